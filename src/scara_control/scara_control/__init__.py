@@ -1,0 +1,1 @@
+"""Fuzzy adaptive iterative learning control, batch engine, controller/coordinator/replay nodes."""

@@ -1,0 +1,26 @@
+from setuptools import find_packages, setup
+
+package_name = "scara_control"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="SCARA cell maintainers",
+    maintainer_email="scara-cell@example.com",
+    description="Fuzzy adaptive iterative learning control, batch engine, controller/coordinator/replay nodes",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            'controller = scara_control.controller_node:main',
+            'coordinator = scara_control.coordinator_node:main',
+            'replay = scara_control.replay_node:main',
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""Simulated parallel SCARA robot: kinematics, Pinocchio closed-chain dynamics, plant node."""

@@ -1,0 +1,1 @@
+"""B-spline pick-and-place path and joint references, trajectory node."""

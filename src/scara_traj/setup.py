@@ -1,0 +1,24 @@
+from setuptools import find_packages, setup
+
+package_name = "scara_traj"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="SCARA cell maintainers",
+    maintainer_email="scara-cell@example.com",
+    description="B-spline pick-and-place path and joint references, trajectory node",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            'trajectory = scara_traj.trajectory_node:main',
+        ],
+    },
+)
