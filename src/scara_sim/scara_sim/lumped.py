@@ -1,0 +1,224 @@
+"""The paper's lumped dynamic model, Eq. (2)-(3): the controller's nominal model.
+
+Reading of Eq. (2)-(3) (documented in src/scara_sim/README.md):
+
+* J = A^-1 B maps thdot to the pose rate Xdot (kinematics). Sub-platform j's velocity is
+  S_j Xdot with S_2 = [I3 0] (lower, at (x, y, z)) and S_1 = [I3, -(h/2pi) k] (upper, at
+  z + gap - (h/2pi) phi); J_j = S_j J, padded with a zero 4th row to 4x4 (Eq. 3d/3e).
+* M_j = (m_j + 2 m_l) diag[1, 1, 1, 0] (Eq. 3a): half of each of the platform's limbs' two
+  bars is lumped at the platform. I_b = (m_b/3 + m_l) b^2 I_4 (Eq. 3b): the proximal rod about
+  its axis plus the other half of the bars at the elbow.
+* M = J_1^T M_1 J_1 + J_2^T M_2 J_2 + I_b (Eq. 2a); C = sum_j J_j^T M_j Jdot_j (Eq. 2b).
+* Eq. (2c) reads J_1^T M_2, a typo for M_1, and omits b and g in M_b g; the consistent
+  gravity (the gradient of the potential) is
+  G = sum_j J_j^T M_j g (0, 0, 1, 0) + (m_b/2 + m_l) b g cos(theta_i).
+
+Linear in the parameters (Property 3): tau = Y(theta, dtheta, ddtheta) p with
+p = (m_1 + 2 m_l, m_2 + 2 m_l, (m_b/3 + m_l) b^2, (m_b/2 + m_l) b g).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from scara_sim.kinematics import ForwardKinematicsError, Kinematics, SingularConfigurationError
+from scara_sim.model_api import Array, Energy, check_vector
+from scara_sim.params import RobotParams
+
+E_Z = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class LumpedParameters:
+    """The four base parameters of the lumped model (Property 3's parameter vector)."""
+
+    mu_1: float  # m_1 + 2 m_l, upper sub-platform with half of limbs 1, 3's bars  [kg]
+    mu_2: float  # m_2 + 2 m_l, lower sub-platform with half of limbs 2, 4's bars  [kg]
+    inertia_b: float  # (m_b/3 + m_l) b^2, each joint's rotor-side inertia  [kg m^2]
+    gravity_b: float  # (m_b/2 + m_l) b g, each joint's gravity moment amplitude  [N m]
+
+    @classmethod
+    def from_robot(cls, p: RobotParams) -> "LumpedParameters":
+        """Eq. (3a)-(3c) evaluated for RobotParams `p`."""
+        return cls(p.m_1 + 2.0 * p.m_l, p.m_2 + 2.0 * p.m_l,
+                   (p.m_b / 3.0 + p.m_l) * p.b ** 2, (p.m_b / 2.0 + p.m_l) * p.b * p.g)
+
+    def vector(self) -> Array:
+        """(mu_1, mu_2, inertia_b, gravity_b) as an array."""
+        return np.array([self.mu_1, self.mu_2, self.inertia_b, self.gravity_b])
+
+
+@dataclass(frozen=True)
+class LumpedTerms:
+    """Kinematic quantities of one state, shared by every lumped-model output."""
+
+    pose: Array  # (x, y, z, phi)
+    jac: tuple[Array, Array]  # J_1, J_2 as 3x4 (upper, lower sub-platform velocity maps)
+    drift: tuple[Array, Array]  # Jdot_j dtheta: platform accelerations at ddtheta = 0
+
+
+class LumpedDynamics:
+    """Eq. (2)-(3) for the robot described by `params` (the controller's own copy).
+
+    The FK that each call needs starts from the previous call's pose (working data kept
+    on the instance; use one instance per thread). `max_cond` bounds the kinematic
+    condition numbers (Kinematics.check_regular) accepted before raising
+    SingularConfigurationError.
+    """
+
+    def __init__(self, params: RobotParams, max_cond: float = 1.0e3) -> None:
+        if not isinstance(params, RobotParams):
+            raise TypeError(f"params must be a RobotParams, got {type(params).__name__}")
+        self.params = params
+        self.kin = Kinematics(params, max_cond=max_cond)
+        self.base = LumpedParameters.from_robot(params)
+        self._s = [np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, -self.kin.screw]]),
+                   np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0.0]])]
+        self._guess = self.kin.home_guess()
+
+    # -- kinematic helpers ---------------------------------------------------------------
+    def pose(self, theta: Array) -> Array:
+        """FK with a warm start from the previous call; home guess as a fallback."""
+        theta = check_vector(theta, "theta")
+        try:
+            pose = self.kin.forward(theta, guess=self._guess)
+        except ForwardKinematicsError:
+            pose = self.kin.forward(theta)
+        self._guess = pose
+        return pose
+
+    def _terms(self, theta: Array, dtheta: Array | None, check: bool = True) -> LumpedTerms:
+        pose = self.pose(theta)
+        if check:
+            self.kin.check_regular(pose, theta)
+        a = self.kin.matrix_a(pose, theta)
+        bdiag = np.diag(self.kin.matrix_b(pose, theta))
+        try:
+            jac = np.linalg.solve(a, np.diag(bdiag))
+        except np.linalg.LinAlgError as exc:
+            raise SingularConfigurationError(
+                f"theta {theta.tolist()} is a singular configuration") from exc
+        j1, j2 = self._s[0] @ jac, self._s[1] @ jac
+        if dtheta is None:
+            z = np.zeros(3)
+            return LumpedTerms(pose, (j1, j2), (z, z))
+        xd0 = self.kin.pose_acceleration(theta, dtheta, np.zeros(4), pose=pose)
+        return LumpedTerms(pose, (j1, j2), (self._s[0] @ xd0, self._s[1] @ xd0))
+
+    def platform_jacobians(self, theta: Array) -> tuple[Array, Array]:
+        """(J_1, J_2) of Eq. (3d)/(3e), each padded to 4x4 (zero last row)."""
+        t = self._terms(check_vector(theta, "theta"), None)
+        return tuple(np.vstack([j, np.zeros((1, 4))]) for j in t.jac)  # type: ignore
+
+    def platform_masses(self) -> tuple[Array, Array]:
+        """(M_1, M_2) of Eq. (3a), 4x4."""
+        d = np.diag([1.0, 1.0, 1.0, 0.0])
+        return self.base.mu_1 * d, self.base.mu_2 * d
+
+    # -- DynamicsModel -------------------------------------------------------------------
+    def mass_matrix(self, theta: Array) -> Array:
+        """Eq. (2a)."""
+        t = self._terms(check_vector(theta, "theta"), None)
+        return self._mass(t)
+
+    def _mass(self, t: LumpedTerms) -> Array:
+        b = self.base
+        j1, j2 = t.jac
+        return b.mu_1 * j1.T @ j1 + b.mu_2 * j2.T @ j2 + b.inertia_b * np.eye(4)
+
+    def coriolis_matrix(self, theta: Array, dtheta: Array) -> Array:
+        """C(theta, dtheta) = sum_j J_j^T M_j Jdot_j (Eq. 2b), 4x4."""
+        theta = check_vector(theta, "theta")
+        dtheta = check_vector(dtheta, "dtheta")
+        t = self._terms(theta, None)
+        pose = t.pose
+        kin = self.kin
+        a = kin.matrix_a(pose, theta)
+        xdot = np.linalg.solve(a, kin.matrix_b(pose, theta) @ dtheta)
+        # Jdot = A^-1 (Bdot - Adot J), with Adot, Bdot from d/dt of the rows of A and B
+        d = kin.attachment_points(pose) - kin.elbow_points(theta)
+        c_dot = np.tile(xdot[:3], (4, 1))
+        c_dot[:, 2] += kin.dz_dphi * xdot[3]
+        dd = c_dot - kin.elbow_tangents(theta) * dtheta[:, None]  # d/dt (C_i - B_i)
+        a_dot = np.column_stack([dd, dd[:, 2] * kin.dz_dphi])
+        th = theta[:, None]
+        tan = kin.elbow_tangents(theta)
+        tan_dot = -self.params.b * (np.cos(th) * kin.u + np.sin(th) * E_Z) * dtheta[:, None]
+        b_dot = np.diag(np.einsum("ij,ij->i", dd, tan) + np.einsum("ij,ij->i", d, tan_dot))
+        jac = np.linalg.solve(a, kin.matrix_b(pose, theta))
+        jac_dot = np.linalg.solve(a, b_dot - a_dot @ jac)
+        j1, j2 = t.jac
+        return (self.base.mu_1 * j1.T @ (self._s[0] @ jac_dot)
+                + self.base.mu_2 * j2.T @ (self._s[1] @ jac_dot))
+
+    def gravity(self, theta: Array) -> Array:
+        """G(theta): corrected Eq. (2c), see the module docstring."""
+        theta = check_vector(theta, "theta")
+        return self._gravity(theta, self._terms(theta, None))
+
+    def _gravity(self, theta: Array, t: LumpedTerms) -> Array:
+        b, g = self.base, self.params.g
+        j1, j2 = t.jac
+        return g * (b.mu_1 * j1[2] + b.mu_2 * j2[2]) + b.gravity_b * np.cos(theta)
+
+    def bias(self, theta: Array, dtheta: Array) -> Array:
+        """C dtheta + G."""
+        theta = check_vector(theta, "theta")
+        dtheta = check_vector(dtheta, "dtheta")
+        t = self._terms(theta, dtheta)
+        return self._bias(theta, t)
+
+    def _bias(self, theta: Array, t: LumpedTerms) -> Array:
+        b = self.base
+        (j1, j2), (a1, a2) = t.jac, t.drift
+        return b.mu_1 * j1.T @ a1 + b.mu_2 * j2.T @ a2 + self._gravity(theta, t)
+
+    def forward(self, theta: Array, dtheta: Array, tau: Array) -> Array:
+        """ddtheta = M^-1 (tau - C dtheta - G)."""
+        theta = check_vector(theta, "theta")
+        dtheta = check_vector(dtheta, "dtheta")
+        tau = check_vector(tau, "tau")
+        t = self._terms(theta, dtheta)
+        return np.linalg.solve(self._mass(t), tau - self._bias(theta, t))
+
+    def inverse(self, theta: Array, dtheta: Array, ddtheta: Array) -> Array:
+        """tau = M ddtheta + C dtheta + G (Eq. 1 without omega)."""
+        theta = check_vector(theta, "theta")
+        dtheta = check_vector(dtheta, "dtheta")
+        ddtheta = check_vector(ddtheta, "ddtheta")
+        t = self._terms(theta, dtheta)
+        return self._mass(t) @ ddtheta + self._bias(theta, t)
+
+    def energy(self, theta: Array, dtheta: Array) -> Energy:
+        """T = 1/2 dtheta^T M dtheta; V = sum_j mu_j g z_j + (m_b/2 + m_l) b g sum sin(theta)."""
+        theta = check_vector(theta, "theta")
+        dtheta = check_vector(dtheta, "dtheta")
+        t = self._terms(theta, None)
+        b, p = self.base, self.params
+        z_2 = t.pose[2]
+        z_1 = z_2 + p.platform_gap - self.kin.screw * t.pose[3]
+        kinetic = 0.5 * float(dtheta @ self._mass(t) @ dtheta)
+        potential = p.g * (b.mu_1 * z_1 + b.mu_2 * z_2) + b.gravity_b * float(np.sum(np.sin(theta)))
+        return Energy(kinetic, potential)
+
+    # -- Property 3 ------------------------------------------------------------------------
+    def parameter_vector(self) -> Array:
+        """p = (m_1 + 2 m_l, m_2 + 2 m_l, (m_b/3 + m_l) b^2, (m_b/2 + m_l) b g)."""
+        return self.base.vector()
+
+    def regressor(self, theta: Array, dtheta: Array, ddtheta: Array) -> Array:
+        """Y (4x4) with Y @ parameter_vector() == inverse(theta, dtheta, ddtheta).
+
+        Columns: J_1^T (J_1 ddtheta + Jdot_1 dtheta + g k), the same for J_2, ddtheta and
+        cos(theta). g is taken from the params (known, not identified).
+        """
+        theta = check_vector(theta, "theta")
+        dtheta = check_vector(dtheta, "dtheta")
+        ddtheta = check_vector(ddtheta, "ddtheta")
+        t = self._terms(theta, dtheta)
+        g = self.params.g * E_Z
+        cols = [j.T @ (j @ ddtheta + a + g) for j, a in zip(t.jac, t.drift)]
+        return np.column_stack(cols + [ddtheta, np.cos(theta)])
+
