@@ -13,9 +13,9 @@ rotation happens during the horizontal travel.
 Time law: sigma = s(tau), tau = t / T, s the 7th-order polynomial with zero velocity,
 acceleration and jerk at both ends, acting on the normalised xyz arc length sigma of the
 spline (u = u(sigma) by Newton on a Gauss-Legendre arc-length table); pose derivatives by
-the chain rule with exact B-spline derivatives (BSpline.derivative). Joint references: closed-form IK for q_d, the
-velocity map (A Xdot = B thdot) for dq_d and its time derivative for ddq_d, never finite
-differences. Grid: dt, N = round(T / dt) + 1 samples including both ends, t_n = n dt.
+the chain rule with exact B-spline derivatives (BSpline.derivative). Joint references:
+closed-form IK for q_d, the velocity map (A Xdot = B thdot) for dq_d and its time
+derivative for ddq_d, never finite differences. Grid: dt, N = round(T / dt) + 1 samples including both ends, t_n = n dt.
 """
 
 from __future__ import annotations
@@ -185,6 +185,13 @@ class PickPath:
         nodes = mid[:, None] + half[:, None] * x[None, :]
         g = self._speed(nodes.ravel()).reshape(nodes.shape)
         return half * (g @ w)
+
+    def arc_fraction(self, u: Array) -> Array:
+        """sigma(u): xyz arc length from the start to C(u), over L."""
+        u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+        j = np.clip(np.searchsorted(self._u_tab, u, side="right") - 1,
+                    0, len(self._u_tab) - 2)
+        return (self._len_tab[j] + self._integral(self._u_tab[j], u)) / self.length
 
     def parameter(self, sigma: Array) -> Array:
         """u with arc length L sigma from the start, by Newton on the tabulated integral."""
