@@ -200,7 +200,8 @@ class LumpedDynamics:
         z_2 = t.pose[2]
         z_1 = z_2 + p.platform_gap - self.kin.screw * t.pose[3]
         kinetic = 0.5 * float(dtheta @ self._mass(t) @ dtheta)
-        potential = p.g * (b.mu_1 * z_1 + b.mu_2 * z_2) + b.gravity_b * float(np.sum(np.sin(theta)))
+        potential = float(p.g * (b.mu_1 * z_1 + b.mu_2 * z_2)
+                          + b.gravity_b * np.sum(np.sin(theta)))
         return Energy(kinetic, potential)
 
     # -- Property 3 ------------------------------------------------------------------------

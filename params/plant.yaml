@@ -1,0 +1,15 @@
+# The simulated robot (plant node): mass-distribution choices of the Pinocchio model, joint
+# friction, actuator limits and the integrator. Geometry and masses are robot.* in robot.yaml.
+plant:
+  ros__parameters:
+    model:
+      bar_inertia: uniform   # equivalent bar: 'uniform' rod or 'lumped' (point masses at ends)
+      ee_inertia: 1.0e-4     # end-effector rotational inertia about z [kg m^2] (assumed)
+    friction:
+      viscous: 0.0           # viscous coefficient per joint [N m s/rad]
+      coulomb: 0.0           # Coulomb torque per joint [N m]
+      smoothing_velocity: 0.01  # tanh smoothing of the Coulomb term [rad/s]
+    limits:
+      torque: 0.0            # |tau_i| limit [N m]; 0 disables clipping
+    integrator:
+      substeps: 1            # RK4 sub-steps per 1 ms plant step

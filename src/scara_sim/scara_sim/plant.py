@@ -1,0 +1,146 @@
+"""The simulated robot: a dynamics model, joint friction, torque limits and an RK4 step.
+
+State and input (python-control style, `dynamics(t, x, u, params)`):
+
+    states  x = [theta_1..4 [rad], dtheta_1..4 [rad/s]]
+    inputs  u = [tau_1..4 [N m]]  motor torque commands (clipped to +-limits.torque)
+    output  xdot = [dtheta, ddtheta [rad/s^2]]
+
+    ddtheta = forward(theta, dtheta, sat(u) - tau_f(dtheta)),
+    tau_f = viscous dtheta + coulomb tanh(dtheta / smoothing_velocity)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from scara_sim.config import ParameterError, build, field_names, load_ros_params, param
+from scara_sim.dynamics import ClosedChainDynamics, ModelConfig
+from scara_sim.model_api import Array, DynamicsModel, StateError, check_vector
+from scara_sim.params import PARAMS_DIR, RobotParams
+
+
+@dataclass(frozen=True)
+class FrictionConfig:
+    """Joint friction of the plant (`plant.friction.*`)."""
+
+    viscous: float = param(0.0, "viscous friction coefficient per joint", "N m s/rad", 0.0)
+    coulomb: float = param(0.0, "Coulomb friction torque per joint", "N m", 0.0)
+    smoothing_velocity: float = param(
+        0.01, "velocity scale of the tanh smoothing of the Coulomb term", "rad/s", 1e-9)
+
+
+@dataclass(frozen=True)
+class LimitsConfig:
+    """Actuator limits (`plant.limits.*`)."""
+
+    torque: float = param(0.0, "symmetric motor torque limit |tau_i|; 0 disables clipping",
+                          "N m", 0.0)
+
+
+@dataclass(frozen=True)
+class IntegratorConfig:
+    """Fixed-step integration (`plant.integrator.*`)."""
+
+    substeps: int = param(1, "RK4 sub-steps per plant step (the step is dt / substeps)", "",
+                          1, 1000)
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Everything under the `plant` node's parameters besides `robot.*`."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    friction: FrictionConfig = field(default_factory=FrictionConfig)
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
+    integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
+
+
+def load_plant_config(path: str | Path | None = None, node_name: str = "plant",
+                      require_all: bool = True) -> PlantConfig:
+    """PlantConfig from `params/plant.yaml` (or `path`).
+
+    Names under model./friction./limits./integrator. that PlantConfig lacks are errors, and
+    with `require_all` (default) so is any missing field; the message names the parameter.
+    """
+    path = PARAMS_DIR / "plant.yaml" if path is None else Path(path)
+    flat = load_ros_params(path, node_name)
+    known = set(field_names(PlantConfig))
+    sections = {n.split(".")[0] for n in known}
+    sub = {k: v for k, v in flat.items() if k.split(".")[0] in sections}
+    unknown = sorted(set(sub) - known)
+    if unknown:
+        raise ParameterError(f"unknown parameter '{unknown[0]}'")
+    return build(PlantConfig, sub, "", require_all=require_all)
+
+
+def friction_torque(dtheta: Array, config: FrictionConfig) -> Array:
+    """tau_f = viscous dtheta + coulomb tanh(dtheta / v_s)  [N m] (opposes motion)."""
+    tau = config.viscous * dtheta
+    if config.coulomb > 0.0:
+        tau = tau + config.coulomb * np.tanh(dtheta / config.smoothing_velocity)
+    return tau
+
+
+def saturate(tau: Array, config: LimitsConfig) -> Array:
+    """Clip to +-limits.torque (no clipping when it is 0)."""
+    if config.torque > 0.0:
+        return np.clip(tau, -config.torque, config.torque)
+    return tau
+
+
+def dynamics(t: float, x: Array, u: Array, params: Mapping[str, Any]) -> Array:
+    """xdot = f(t, x, u) with params {'model': DynamicsModel, 'config': PlantConfig}."""
+    model: DynamicsModel = params["model"]
+    config: PlantConfig = params["config"]
+    theta, dtheta = x[:4], x[4:]
+    tau = saturate(np.asarray(u, dtype=float), config.limits) - friction_torque(
+        dtheta, config.friction)
+    return np.concatenate([dtheta, model.forward(theta, dtheta, tau)])
+
+
+class Plant:
+    """`step(x, tau, dt)`: RK4 with `integrator.substeps` sub-steps, tau held (ZOH)."""
+
+    def __init__(self, model: DynamicsModel | None = None, config: PlantConfig | None = None,
+                 params: RobotParams | None = None) -> None:
+        self.config = PlantConfig() if config is None else config
+        if not isinstance(self.config, PlantConfig):
+            raise TypeError(f"config must be a PlantConfig, got {type(self.config).__name__}")
+        if model is None:
+            if params is None:
+                raise TypeError("Plant needs a model or RobotParams")
+            model = ClosedChainDynamics(params, self.config.model)
+        self.model = model
+        self.params = {"model": model, "config": self.config}
+
+    def applied_torque(self, tau: Array) -> Array:
+        """The motor torque that acts (after clipping)  [N m]."""
+        return saturate(check_vector(tau, "tau"), self.config.limits)
+
+    def xdot(self, x: Array, tau: Array) -> Array:
+        """dynamics(0, x, tau, params)."""
+        return dynamics(0.0, x, tau, self.params)
+
+    def step(self, x: Array, tau: Array, dt: float) -> Array:
+        """x(t + dt) from x(t) under constant tau, by classical RK4 sub-steps."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (8,) or not np.all(np.isfinite(x)):
+            raise StateError(f"x must be a finite array of shape (8,), got {x!r}")
+        tau = check_vector(tau, "tau")
+        if not (dt > 0.0 and np.isfinite(dt)):
+            raise StateError(f"dt must be positive and finite, got {dt!r}")
+        n = self.config.integrator.substeps
+        h = dt / n
+        f = self.xdot
+        for _ in range(n):
+            k1 = f(x, tau)
+            k2 = f(x + 0.5 * h * k1, tau)
+            k3 = f(x + 0.5 * h * k2, tau)
+            k4 = f(x + h * k3, tau)
+            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return x
