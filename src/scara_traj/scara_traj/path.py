@@ -15,7 +15,8 @@ acceleration and jerk at both ends, acting on the normalised xyz arc length sigm
 spline (u = u(sigma) by Newton on a Gauss-Legendre arc-length table); pose derivatives by
 the chain rule with exact B-spline derivatives (BSpline.derivative). Joint references:
 closed-form IK for q_d, the velocity map (A Xdot = B thdot) for dq_d and its time
-derivative for ddq_d, never finite differences. Grid: dt, N = round(T / dt) + 1 samples including both ends, t_n = n dt.
+derivative for ddq_d, never finite differences. Grid: dt, N = round(T / dt) + 1 samples
+including both ends, t_n = n dt.
 """
 
 from __future__ import annotations

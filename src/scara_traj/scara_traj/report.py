@@ -123,6 +123,9 @@ def plot_reference(ref: JointReference, out: str | Path) -> Path:
     axes[1, 0].set_title("joint references (IK)")
     axes[1, 1].set_title("joint velocities (velocity map)")
     axes[1, 2].set_title("joint accelerations (acceleration map)")
+    fig.suptitle(f"pick-path reference: {ref.n_samples} samples, dt = {ref.dt * 1e3:g} ms, "
+                 f"T = {ref.config.duration:g} s (joints 1/4 and 2/3 coincide when the "
+                 "path is symmetric about the xz-plane)", fontsize=10)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
