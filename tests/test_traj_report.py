@@ -12,7 +12,7 @@ from scara_sim.kinematics import Kinematics
 from scara_sim.params import load_robot_params
 from scara_traj.__main__ import main
 from scara_traj.path import JointReference, PathConfig, make_reference
-from scara_traj.report import format_report, plot_reference, report_dict
+from scara_traj.report import ReportError, format_report, plot_reference, report_dict
 
 
 @pytest.fixture(scope="module")
@@ -59,3 +59,13 @@ def test_command_line(tmp_path, capsys) -> None:
     bad.write_text("trajectory:\n  ros__parameters:\n    path:\n      start: [0, 0, -0.95, 0]\n")
     assert main(["--no-figure", "--params", str(bad)]) == 1
     assert "error: path leaves the workspace at t = 0.000 s" in capsys.readouterr().err
+
+
+def test_hand_built_reference_is_accepted_but_not_plotted(ref: JointReference,
+                                                         tmp_path) -> None:
+    bare = JointReference(t=ref.t, q=ref.q, dq=ref.dq, ddq=ref.ddq, pose=ref.pose,
+                          pose_dot=ref.pose_dot, pose_ddot=ref.pose_ddot, dt=ref.dt)
+    assert bare.n_samples == 251 and bare.report is None
+    with pytest.raises(ReportError, match=r"^plot_reference needs a reference from "
+                       r"make_reference \(its config and report are missing\)$"):
+        plot_reference(bare, tmp_path / "x.png")

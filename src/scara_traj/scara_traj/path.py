@@ -278,9 +278,10 @@ class JointReference:
     pose_dot: Array
     pose_ddot: Array
     dt: float  # [s]
-    pose_dddot: Array = field(repr=False)  # Cartesian jerk
-    report: PathReport = field(repr=False)
-    config: PathConfig = field(repr=False)
+    # extras filled by make_reference; optional so consumers may build a reference by hand
+    pose_dddot: Array | None = field(default=None, repr=False)  # Cartesian jerk
+    report: PathReport | None = field(default=None, repr=False)
+    config: PathConfig | None = field(default=None, repr=False)
 
     @property
     def n_samples(self) -> int:

@@ -11,6 +11,10 @@ import numpy as np
 from scara_traj.path import JointReference, PathReport, PickPath
 
 
+class ReportError(ValueError):
+    """A reference lacks what a report needs."""
+
+
 def report_dict(report: PathReport) -> dict[str, Any]:
     """Plain dict of the figures (SI, joint peaks also in degrees)."""
     return {
@@ -63,6 +67,9 @@ def _pose(p: tuple[float, ...]) -> str:
 
 def plot_reference(ref: JointReference, out: str | Path) -> Path:
     """Write the Cartesian path and the joint profiles (the paper's Figure 6) as PNG."""
+    if ref.config is None or ref.report is None:
+        raise ReportError("plot_reference needs a reference from make_reference "
+                          "(its config and report are missing)")
     import matplotlib
 
     matplotlib.use("Agg")
