@@ -1,0 +1,170 @@
+"""Typed configuration of the control laws and of a batch experiment.
+
+One place builds everything from the params files, so the batch engine and the ROS nodes
+(controller, coordinator) get identical objects:
+  params/controller.yaml  node 'controller': controller.*, fuzzy.*, nominal.*
+  params/scenario.yaml    '/**': disturbance.*, sensor.*, seed
+  params/plant.yaml, params/robot.yaml, params/trajectory.yaml (the other packages').
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+from scara_sim.config import ParameterError, build, load_ros_params, param
+from scara_sim.disturbance import ScenarioConfig
+from scara_sim.params import PARAMS_DIR, RobotParams
+
+CONTROLLER_NAMES = ("fuzzy_adaptive_ilc", "d_ilc", "pd_ilc", "ocl_pd_ilc", "feedforward_pd")
+
+
+class UnknownControllerError(ParameterError):
+    """controller.name is not one of CONTROLLER_NAMES."""
+
+
+def check_controller_name(name: str) -> str:
+    if name not in CONTROLLER_NAMES:
+        raise UnknownControllerError(
+            f"unknown controller '{name}'; valid names: {', '.join(CONTROLLER_NAMES)}")
+    return name
+
+
+@dataclass(frozen=True)
+class AdaptiveConfig:
+    """Adaptive ILC of Eq. 9-10 (reading in src/scara_control/README.md)."""
+
+    enabled: bool = param(True, "adaptive term zeta gamma_k (Eq. 9-10) on/off")
+    alpha: list[float] = param([82.0] * 5, "learning gain diag(alpha), 5 entries (Eq. 27)",
+                               "", 0.0)
+    lam: float = param(340.0, "Lambda of the generalised error y = de + Lambda e (Eq. 27)",
+                       "1/s", 0.0)
+    regressor: str = param("full", "Phi: 'bias' = Y(q, dq, 0) (Property 3) or 'full' = "
+                           "Y(q, dq, ddq_d)", "", choices=("bias", "full"))
+    regressor_at: str = param("reference", "evaluate Phi at the 'reference' (q_d, dq_d) or "
+                              "the 'measured' state (slow)", "",
+                              choices=("reference", "measured"))
+    normalize: bool = param(True, "scale Phi's columns to unit peak norm along the path, "
+                            "then Phi so that max lambda_max(Phi Phi^T) = 1")
+    current_iteration: bool = param(
+        True, "use gamma_k(t) = gamma_k-1(t) + alpha zeta^T y_k(t) in the same step (Eq. 9-10 "
+        "literally); false: use gamma_k-1 and update at the iteration end")
+
+
+@dataclass(frozen=True)
+class RobustConfig:
+    enabled: bool = param(True, "robust term D sat(y) (Eq. 9) on/off")
+    d: list[float] = param([2.0] * 4, "D per joint", "N m", 0.0)
+    sat_width: float = param(1.0, "boundary layer of sat(y) = clip(y / width, -1, 1)", "rad/s",
+                             1e-9)
+
+
+@dataclass(frozen=True)
+class IlcConfig:
+    """Baseline ILC laws (d_ilc, pd_ilc, ocl_pd_ilc)."""
+
+    shift: int = param(1, "learn u_k+1(n) from errors at sample n + shift (causal ZOH)", "",
+                       0, 1)
+    d_gamma_d: list[float] = param([120.0] * 4, "D-type learning gain on de", "N m s/rad", 0.0)
+    pd_gamma_p: list[float] = param([2.4e4] * 4, "PD-type learning gain on e", "N m/rad", 0.0)
+    pd_gamma_d: list[float] = param([120.0] * 4, "PD-type learning gain on de", "N m s/rad",
+                                    0.0)
+    ocl_alpha: float = param(0.2, "alpha of Eq. 7b: feedback (1 - alpha) Kp", "", 0.0, 1.0)
+    ocl_beta: float = param(0.2, "beta of Eq. 7b: feedback (1 - beta) Kd", "", 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class StabilityConfig:
+    action: str = param("error", "unstable discrete PD loop: 'error', 'warn' or 'ignore'", "",
+                        choices=("error", "warn", "ignore"))
+    delay: int = param(0, "extra samples of loop delay assumed by the check", "", 0, 5)
+    stride: int = param(10, "check every stride-th sample of the path", "", 1)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """params/controller.yaml, 'controller.*'."""
+
+    name: str = param("fuzzy_adaptive_ilc", "control law", "", choices=CONTROLLER_NAMES)
+    kp0: list[float] = param([2.4e4] * 4, "Kp0 (Eq. 26)", "N m/rad", 0.0)
+    kd0: list[float] = param([120.0] * 4, "Kd0 (Eq. 26)", "N m s/rad", 0.0)
+    feedforward: bool = param(True, "model torque feedforward of Figure 8 on/off")
+    fuzzy_enabled: bool = param(True, "fuzzy gain tuning Kp = Kp0 + dKp (Eq. 8) on/off")
+    adaptive: AdaptiveConfig = field(default_factory=AdaptiveConfig)
+    robust: RobustConfig = field(default_factory=RobustConfig)
+    ilc: IlcConfig = field(default_factory=IlcConfig)
+    stability: StabilityConfig = field(default_factory=StabilityConfig)
+
+    def __post_init__(self) -> None:
+        for name, v, n in (("kp0", self.kp0, 4), ("kd0", self.kd0, 4),
+                           ("adaptive.alpha", self.adaptive.alpha, 5),
+                           ("robust.d", self.robust.d, 4), ("ilc.d_gamma_d", self.ilc.d_gamma_d, 4),
+                           ("ilc.pd_gamma_p", self.ilc.pd_gamma_p, 4),
+                           ("ilc.pd_gamma_d", self.ilc.pd_gamma_d, 4)):
+            if len(v) != n:
+                raise ParameterError(f"parameter 'controller.{name}' needs {n} entries, "
+                                     f"got {len(v)}")
+
+
+def build_controller_config(flat: Mapping[str, Any]) -> ControllerConfig:
+    """ControllerConfig from flat params; an unknown name lists the valid ones."""
+    if "controller.name" in flat:
+        check_controller_name(str(flat["controller.name"]))
+    return build(ControllerConfig, flat, "controller.")
+
+
+@dataclass(frozen=True)
+class ParamFiles:
+    """The params files of one experiment (defaults: the repository's params/)."""
+
+    controller: Path = PARAMS_DIR / "controller.yaml"
+    scenario: Path = PARAMS_DIR / "scenario.yaml"
+    plant: Path = PARAMS_DIR / "plant.yaml"
+    robot: Path = PARAMS_DIR / "robot.yaml"
+    trajectory: Path = PARAMS_DIR / "trajectory.yaml"
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """Everything a run needs except the plant model itself (built by the engine)."""
+
+    controller: ControllerConfig
+    fuzzy: Any  # scara_control.fuzzy.FuzzyConfig
+    nominal: RobotParams  # the controller's (mismatched) robot model
+    scenario: ScenarioConfig
+    iterations: int = 15
+    files: ParamFiles = field(default_factory=ParamFiles)
+
+    def with_controller(self, **changes: Any) -> "ExperimentConfig":
+        return replace(self, controller=replace(self.controller, **changes))
+
+
+def load_experiment(files: ParamFiles | None = None, iterations: int = 15,
+                    overrides: Mapping[str, Any] | None = None) -> ExperimentConfig:
+    """Build the experiment from the params files; `overrides` are flat names such as
+    'controller.name', 'fuzzy.kp_max', 'disturbance.periodic.enabled', 'seed'."""
+    from scara_control.fuzzy import FuzzyConfig  # the fuzzy engineer's module
+
+    files = files or ParamFiles()
+    if iterations < 1:
+        raise ParameterError(f"iterations must be at least 1, got {iterations}")
+    ctrl_flat = load_ros_params(files.controller, "controller")
+    scen_flat = load_ros_params(files.scenario, "scenario")
+    for key, value in (overrides or {}).items():
+        if key.split(".")[0] in ("controller", "fuzzy", "nominal"):
+            ctrl_flat[key] = value
+        elif key.split(".")[0] in ("disturbance", "sensor", "seed"):
+            scen_flat[key] = value
+        else:
+            raise ParameterError(f"unknown override '{key}'")
+    controller = build_controller_config(ctrl_flat)
+    fuzzy = build(FuzzyConfig, ctrl_flat, "fuzzy.")
+    nominal = build(RobotParams, ctrl_flat, "nominal.", require_all=True)
+    scen = {k: v for k, v in scen_flat.items()
+            if k.split(".")[0] in ("disturbance", "sensor", "seed")}
+    scenario = build(ScenarioConfig, scen, "")
+    unknown = sorted(set(scen_flat) - set(scen))
+    if unknown:
+        raise ParameterError(f"unknown parameter '{unknown[0]}' in {files.scenario}")
+    return ExperimentConfig(controller, fuzzy, nominal, scenario, iterations, files)

@@ -1,0 +1,289 @@
+"""Control laws on a 1 ms zero-order hold: Figure 8's feedforward PD, D/PD-type ILC, the
+open-closed-loop PD-ILC of Eq. 6-7 and the fuzzy adaptive ILC of Eq. 8-10.
+
+Every controller shares one per-step protocol, used alike by the batch engine and the ROS
+controller node:
+    reset_iteration(); for n in 0..N-2: tau = command(n, q, dq); observe(N-1, q, dq);
+    end_iteration()  (the learning update; `memory` carries it to the next iteration).
+The reference is fixed at construction; `nominal` is the controller's own (lumped,
+mismatched) model, used for the torque feedforward and the regressor Phi.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from scara_control.config import ControllerConfig, check_controller_name
+from scara_control.memory import ILCMemory
+
+Array = NDArray[np.float64]
+
+
+class ControllerError(ValueError):
+    """A controller was used out of protocol (sample index, shapes)."""
+
+
+class Controller:
+    """Base: model torque feedforward (Figure 8) + PD feedback with gains Kp0, Kd0."""
+
+    name = "feedforward_pd"
+
+    def __init__(self, config: ControllerConfig, reference: Any, nominal: Any) -> None:
+        self.config = config
+        self.q_d = np.asarray(reference.q, dtype=float)
+        self.dq_d = np.asarray(reference.dq, dtype=float)
+        self.ddq_d = np.asarray(reference.ddq, dtype=float)
+        self.samples = self.q_d.shape[0]
+        if self.q_d.shape != (self.samples, 4) or self.dq_d.shape != self.q_d.shape:
+            raise ControllerError(f"reference must have shape (N, 4), got {self.q_d.shape}")
+        self.nominal = nominal
+        self.kp0 = np.array(config.kp0, dtype=float)
+        self.kd0 = np.array(config.kd0, dtype=float)
+        if config.feedforward:  # omega_k(t) of Eq. 9 read as Figure 8's model feedforward
+            self.tau_ff = np.array([nominal.inverse(q, dq, a) for q, dq, a in
+                                    zip(self.q_d, self.dq_d, self.ddq_d)])
+        else:
+            self.tau_ff = np.zeros((self.samples, 4))
+        self.memory = ILCMemory.zeros(self.name, self.samples, self._memory_shapes())
+        self.e = np.zeros((self.samples, 4))
+        self.de = np.zeros((self.samples, 4))
+        self.observed = np.zeros(self.samples, dtype=bool)
+
+    # -- protocol -------------------------------------------------------------------------
+    def _memory_shapes(self) -> dict[str, int]:
+        return {}
+
+    def reset_iteration(self) -> None:
+        self.e[:] = 0.0
+        self.de[:] = 0.0
+        self.observed[:] = False
+
+    def observe(self, n: int, q: Array, dq: Array) -> tuple[Array, Array]:
+        """Record the errors e = q_d - q, de = dq_d - dq of sample n; returns them."""
+        if not 0 <= n < self.samples:
+            raise ControllerError(f"sample {n} outside 0..{self.samples - 1}")
+        e = self.q_d[n] - q
+        de = self.dq_d[n] - dq
+        self.e[n], self.de[n] = e, de
+        self.observed[n] = True
+        return e, de
+
+    def command(self, n: int, q: Array, dq: Array) -> Array:
+        """Torque (4,) to hold over [t_n, t_n+1] from the measurement of sample n."""
+        e, de = self.observe(n, q, dq)
+        return self.tau_ff[n] + self._law(n, e, de)
+
+    def end_iteration(self) -> None:
+        self._learn()
+        self.memory.iterations += 1
+
+    # -- law ------------------------------------------------------------------------------
+    def _law(self, n: int, e: Array, de: Array) -> Array:
+        return self.kp0 * e + self.kd0 * de
+
+    def _learn(self) -> None:
+        pass
+
+    def loop_gains(self, n: int) -> tuple[Array, Array]:
+        """Linear feedback gains (4x4 Kp, Kd) the law applies at sample n (stability)."""
+        return np.diag(self.kp0), np.diag(self.kd0)
+
+    def gain_corners(self) -> tuple[tuple[float, float], ...]:
+        """Additive (dKp, dKd) extremes of gain scheduling (none here)."""
+        return ((0.0, 0.0),)
+
+    def _shifted(self, a: Array) -> tuple[slice, Array]:
+        """(target samples, errors at n + shift) for the learning update."""
+        s = self.config.ilc.shift
+        valid = self.observed[s:] & self.observed[:self.samples - s]
+        src = np.where(valid[:, None], a[s:], 0.0)
+        return slice(0, self.samples - s), src
+
+
+class FeedforwardPD(Controller):
+    """Figure 8: tau = tau_ff(q_d, dq_d, ddq_d) + Kp0 e + Kd0 de, no learning."""
+
+    name = "feedforward_pd"
+
+
+class DTypeIlc(Controller):
+    """D-type ILC on the feedback loop: u_k+1(n) = u_k(n) + Gd de_k(n + shift)."""
+
+    name = "d_ilc"
+
+    def _memory_shapes(self) -> dict[str, int]:
+        return {"u": 4}
+
+    def _law(self, n: int, e: Array, de: Array) -> Array:
+        return self.kp0 * e + self.kd0 * de + self.memory.get("u")[n]
+
+    def _learn(self) -> None:
+        tgt, de = self._shifted(self.de)
+        self.memory.get("u")[tgt] += np.array(self.config.ilc.d_gamma_d) * de
+
+
+class PDTypeIlc(DTypeIlc):
+    """PD-type ILC: u_k+1(n) = u_k(n) + Gp e_k(n + shift) + Gd de_k(n + shift)."""
+
+    name = "pd_ilc"
+
+    def _learn(self) -> None:
+        ilc = self.config.ilc
+        tgt, e = self._shifted(self.e)
+        _, de = self._shifted(self.de)
+        self.memory.get("u")[tgt] += np.array(ilc.pd_gamma_p) * e + np.array(ilc.pd_gamma_d) * de
+
+
+class OpenClosedPDIlc(DTypeIlc):
+    """Eq. 6-7: tau_k+1 = u_k+1 + (1-alpha) Kp e_k+1 + (1-beta) Kd de_k+1 (tau_back), with
+    u_k+1 = u_k + Kp e_k + Kd de_k (tau_fore, previous iteration's errors, shifted)."""
+
+    name = "ocl_pd_ilc"
+
+    def _law(self, n: int, e: Array, de: Array) -> Array:
+        ilc = self.config.ilc
+        return ((1.0 - ilc.ocl_alpha) * self.kp0 * e + (1.0 - ilc.ocl_beta) * self.kd0 * de
+                + self.memory.get("u")[n])
+
+    def _learn(self) -> None:
+        tgt, e = self._shifted(self.e)
+        _, de = self._shifted(self.de)
+        self.memory.get("u")[tgt] += self.kp0 * e + self.kd0 * de
+
+    def loop_gains(self, n: int) -> tuple[Array, Array]:
+        ilc = self.config.ilc
+        return (np.diag((1.0 - ilc.ocl_alpha) * self.kp0),
+                np.diag((1.0 - ilc.ocl_beta) * self.kd0))
+
+
+class FuzzyAdaptiveIlc(Controller):
+    """Eq. 8-10: tau = tau_ff + Kp e + Kd de + zeta gamma_k + D sat(y), y = de + Lambda e,
+    zeta = [Phi sat(y)] (4x5), gamma_k(t) = gamma_k-1(t) + alpha zeta^T y_k(t)."""
+
+    name = "fuzzy_adaptive_ilc"
+
+    def __init__(self, config: ControllerConfig, reference: Any, nominal: Any,
+                 fuzzy: Any = None) -> None:
+        super().__init__(config, reference, nominal)
+        if config.fuzzy_enabled and fuzzy is None:
+            raise ControllerError("fuzzy_enabled needs a FuzzyScheduler")
+        self.fuzzy = fuzzy if config.fuzzy_enabled else None
+        ad, rb = config.adaptive, config.robust
+        self.alpha = np.array(ad.alpha, dtype=float)
+        self.lam = ad.lam
+        self.d = np.array(rb.d, dtype=float)
+        self.width = rb.sat_width
+        acc = self.ddq_d if ad.regressor == "full" else np.zeros_like(self.ddq_d)
+        phi_ref = np.array([nominal.regressor(q, dq, a) for q, dq, a in
+                            zip(self.q_d, self.dq_d, acc)])  # (N, 4, 4), Property 3
+        self.scale = np.ones(4)
+        if ad.normalize:  # unit peak norm per column, then peak lambda_max(Phi Phi^T) = 1
+            peak = np.max(np.linalg.norm(phi_ref, axis=1), axis=0)
+            self.scale = np.where(peak > 1e-12, peak, 1.0)
+            unit = phi_ref / self.scale
+            self.scale = self.scale * np.sqrt(np.max(np.linalg.eigvalsh(
+                np.einsum("nij,nkj->nik", unit, unit))))
+        self.phi = phi_ref / self.scale
+        self._acc = acc
+        self.gamma_new = np.zeros((self.samples, 5))
+        self.zy = np.zeros((self.samples, 5))  # zeta^T y per sample (deferred update)
+
+    def _memory_shapes(self) -> dict[str, int]:
+        return {"gamma": 5}
+
+    def reset_iteration(self) -> None:
+        super().reset_iteration()
+        self.gamma_new[:] = self.memory.get("gamma")
+        self.zy[:] = 0.0
+
+    def _phi(self, n: int, e: Array, de: Array) -> Array:
+        if self.config.adaptive.regressor_at == "reference":
+            return self.phi[n]
+        q, dq = self.q_d[n] - e, self.dq_d[n] - de
+        return self.nominal.regressor(q, dq, self._acc[n]) / self.scale
+
+    def _law(self, n: int, e: Array, de: Array) -> Array:
+        cfg = self.config
+        kp, kd = self.kp0, self.kd0
+        if self.fuzzy is not None:  # Eq. 8
+            corr = self.fuzzy.gains(e, de)
+            kp, kd = kp + corr.d_kp, kd + corr.d_kd
+        tau = kp * e + kd * de
+        y = de + self.lam * e
+        sat = np.clip(y / self.width, -1.0, 1.0)
+        if cfg.adaptive.enabled:
+            zeta = np.empty((4, 5))
+            zeta[:, :4] = self._phi(n, e, de)
+            zeta[:, 4] = sat
+            zy = zeta.T @ y
+            if cfg.adaptive.current_iteration:  # Eq. 10 in the same step
+                g = self.memory.get("gamma")[n] + self.alpha * zy
+                self.gamma_new[n] = g
+            else:
+                g = self.memory.get("gamma")[n]
+                self.zy[n] = zy
+            tau = tau + zeta @ g
+        if cfg.robust.enabled:
+            tau = tau + self.d * sat
+        return tau
+
+    def _learn(self) -> None:
+        if not self.config.adaptive.enabled:
+            return
+        gamma = self.memory.get("gamma")
+        if self.config.adaptive.current_iteration:
+            gamma[:] = self.gamma_new
+            return
+        # deferred: gamma_k(n) = gamma_k-1(n) + alpha zeta(n)^T y(n + shift); the shift is
+        # applied to y, zeta stays at the sample whose command it multiplies
+        s = self.config.ilc.shift
+        y = self.de + self.lam * self.e
+        tgt, y_s = self._shifted(y)
+        zeta_y = np.empty((self.samples - s, 5))
+        commanded = self.observed[:self.samples - s]
+        for i in range(self.samples - s):
+            if not commanded[i]:
+                zeta_y[i] = 0.0
+                continue
+            sat = np.clip((self.de[i] + self.lam * self.e[i]) / self.width, -1.0, 1.0)
+            zeta = np.column_stack([self._phi(i, self.e[i], self.de[i]), sat])
+            zeta_y[i] = zeta.T @ y_s[i]
+        gamma[tgt] += self.alpha * zeta_y
+
+    def loop_gains(self, n: int) -> tuple[Array, Array]:
+        """PD gains plus the linear parts of the current-iteration adaptive term
+        (alpha Phi Phi^T on y) and of the robust term (D / width on y)."""
+        extra = np.zeros((4, 4))
+        ad = self.config.adaptive
+        if ad.enabled and ad.current_iteration:
+            p = self.phi[n]
+            extra += p @ np.diag(self.alpha[:4]) @ p.T
+        if self.config.robust.enabled:
+            extra += np.diag(self.d / self.width)
+        return np.diag(self.kp0) + self.lam * extra, np.diag(self.kd0) + extra
+
+    def gain_corners(self) -> tuple[tuple[float, float], ...]:
+        if self.fuzzy is None:
+            return ((0.0, 0.0),)
+        f = self.fuzzy.config
+        return tuple((p, d) for p in (f.kp_min, f.kp_max) for d in (f.kd_min, f.kd_max))
+
+
+CONTROLLERS: dict[str, type[Controller]] = {
+    c.name: c for c in (FuzzyAdaptiveIlc, DTypeIlc, PDTypeIlc, OpenClosedPDIlc, FeedforwardPD)}
+
+
+def make_controller(config: ControllerConfig, reference: Any, nominal: Any,
+                    fuzzy_config: Any = None) -> Controller:
+    """The controller named by config.name (an unknown name lists the valid ones)."""
+    cls = CONTROLLERS[check_controller_name(config.name)]
+    if cls is FuzzyAdaptiveIlc:
+        scheduler = None
+        if config.fuzzy_enabled:
+            from scara_control.fuzzy import FuzzyScheduler
+            scheduler = FuzzyScheduler(fuzzy_config)
+        return FuzzyAdaptiveIlc(config, reference, nominal, scheduler)
+    return cls(config, reference, nominal)

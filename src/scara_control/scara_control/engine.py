@@ -1,0 +1,227 @@
+"""Batch engine: N iterations of the pick path in-process, on the same plant, path and
+controller code the ROS nodes use (PlantSimulator + Controller protocol).
+
+    python -m scara_control.engine --controller NAME --iterations N --out DIR
+
+Each iteration starts at q_d(0), dq_d(0) (Assumption 1); the controller's memory carries
+over. Errors come from the measured samples 0..N-1. Writes DIR/summary.json, errors.csv
+(first and last iteration) and memory.npz.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from scara_control.config import (CONTROLLER_NAMES, ExperimentConfig, ParamFiles,
+                                  load_experiment)
+from scara_control.controllers import Controller, make_controller
+from scara_control.metrics import (IterationErrors, iteration_errors, write_errors,
+                                   write_summary)
+from scara_control.stability import StabilityReport, check_controller, enforce
+from scara_sim.config import to_dict
+from scara_sim.disturbance import Disturbance, Sensor
+from scara_sim.kinematics import Kinematics
+from scara_sim.lumped import LumpedDynamics
+from scara_sim.params import load_robot_params
+from scara_sim.plant import Plant, load_plant_config
+from scara_sim.simulator import PlantSimulator
+from scara_traj.path import load_path_config, make_reference
+
+Array = NDArray[np.float64]
+ENGINE_NAME = "batch"
+
+
+@dataclass
+class IterationRecord:
+    """Measured errors of one iteration (rad, rad/s) and its indices."""
+
+    errors: IterationErrors
+    e: Array
+    de: Array
+    tau: Array  # applied command (N-1, 4)
+
+
+@dataclass
+class RunResult:
+    controller: str
+    dt: float
+    t: Array
+    iterations: list[IterationRecord] = field(default_factory=list)
+    stability: StabilityReport | None = None
+    seconds_per_iteration: float = 0.0
+
+    @property
+    def errors(self) -> list[IterationErrors]:
+        return [r.errors for r in self.iterations]
+
+
+@dataclass
+class Setup:
+    """The objects of one experiment, built once from an ExperimentConfig."""
+
+    config: ExperimentConfig
+    reference: Any
+    controller: Controller
+    simulator: PlantSimulator
+    plant: Plant
+
+
+def build_setup(config: ExperimentConfig, reference: Any = None, plant: Plant | None = None
+                ) -> Setup:
+    """Reference, plant (Pinocchio truth + friction), disturbance, sensor and controller."""
+    files = config.files
+    robot = load_robot_params(files.robot)
+    if reference is None:
+        reference = make_reference(load_path_config(files.trajectory), Kinematics(robot))
+    if plant is None:
+        plant = Plant(None, load_plant_config(files.plant), robot)
+    scen = config.scenario
+    dist = (Disturbance(scen.disturbance, reference.t, reference.q, reference.dq, scen.seed)
+            if scen.disturbance.any_enabled else None)
+    sensor = (Sensor(scen.sensor, scen.seed, reference.n_samples)
+              if scen.sensor.any_enabled else None)
+    sim = PlantSimulator(plant, dist, sensor, reference.dt)
+    ctrl = make_controller(config.controller, reference, LumpedDynamics(config.nominal),
+                           config.fuzzy)
+    return Setup(config, reference, ctrl, sim, plant)
+
+
+def check_stability(setup: Setup) -> StabilityReport:
+    """Discrete loop spectral radius with the plant's inertia along the path; raises or
+    warns per controller.stability.action."""
+    st = setup.config.controller.stability
+    rep = check_controller(setup.controller, setup.plant.model.mass_matrix, setup.reference.dt,
+                           st.delay, st.stride)
+    enforce(rep, st.action)
+    return rep
+
+
+def run_iteration(ctrl: Controller, sim: PlantSimulator, reference: Any, iteration: int
+                  ) -> IterationRecord:
+    """One pass of the path: the loop every engine (batch or ROS) must reproduce."""
+    n_s = reference.n_samples
+    q_meas, dq_meas = np.empty((n_s, 4)), np.empty((n_s, 4))
+    taus = np.empty((n_s - 1, 4))
+    sim.reset(np.concatenate([reference.q[0], reference.dq[0]]), iteration)
+    ctrl.reset_iteration()
+    for n in range(n_s - 1):
+        q, dq = sim.measure()
+        q_meas[n], dq_meas[n] = q, dq
+        tau = ctrl.command(n, q, dq)
+        taus[n] = tau
+        sim.step(tau)
+    q, dq = sim.measure()
+    q_meas[-1], dq_meas[-1] = q, dq
+    ctrl.observe(n_s - 1, q, dq)
+    ctrl.end_iteration()
+    e, de = reference.q - q_meas, reference.dq - dq_meas
+    return IterationRecord(iteration_errors(iteration, e, de), e, de, taus)
+
+
+def run(setup: Setup, iterations: int | None = None,
+        progress: Callable[[IterationErrors], None] | None = None) -> RunResult:
+    """Run the experiment's iterations; progress(errors) after each."""
+    n_it = setup.config.iterations if iterations is None else iterations
+    result = RunResult(setup.controller.name, setup.reference.dt, setup.reference.t)
+    result.stability = check_stability(setup)
+    t0 = time.perf_counter()
+    for k in range(1, n_it + 1):
+        rec = run_iteration(setup.controller, setup.simulator, setup.reference, k)
+        result.iterations.append(rec)
+        if progress is not None:
+            progress(rec.errors)
+    result.seconds_per_iteration = (time.perf_counter() - t0) / max(n_it, 1)
+    return result
+
+
+def scenario_dict(config: ExperimentConfig) -> dict[str, Any]:
+    """The scenario block of summary.json: disturbances, sensor, seed, model mismatch."""
+    return {**to_dict(config.scenario), "controller_config": to_dict(config.controller),
+            "nominal": to_dict(config.nominal),
+            "files": {k: str(v) for k, v in to_dict(config.files).items()}}
+
+
+def write_run(out_dir: str | Path, setup: Setup, result: RunResult) -> Path:
+    """summary.json, errors.csv (first and last iteration) and memory.npz in out_dir."""
+    out = Path(out_dir)
+    recs = result.iterations
+    extra = {"stability": result.stability.as_dict() if result.stability else None,
+             "seconds_per_iteration": result.seconds_per_iteration}
+    path = write_summary(out, result.controller, ENGINE_NAME, result.dt, len(result.t),
+                         scenario_dict(setup.config), result.errors, extra)
+    if recs:
+        chosen = [recs[0]] if len(recs) == 1 else [recs[0], recs[-1]]
+        write_errors(out, result.t, [(r.errors.iteration, r.e, r.de) for r in chosen])
+    setup.controller.memory.save(out / "memory.npz")
+    return path
+
+
+def format_row(it: IterationErrors) -> str:
+    f = " ".join
+    return (f"{it.iteration:3d}  e_max " + f(f"{v:9.3e}" for v in it.e_max_deg)
+            + "  e_rms " + f(f"{v:9.3e}" for v in it.e_rms_deg))
+
+
+def format_table(errors: Sequence[IterationErrors]) -> str:
+    head = "  k  " + "".join(f"{'e_rms_' + str(j) + ' [deg]':>15}" for j in range(1, 5)) + \
+        "".join(f"{'e_max_' + str(j) + ' [deg]':>15}" for j in range(1, 5))
+    rows = [f"{it.iteration:3d}  " + "".join(f"{v:15.4e}" for v in it.e_rms_deg)
+            + "".join(f"{v:15.4e}" for v in it.e_max_deg) for it in errors]
+    return "\n".join([head] + rows)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m scara_control.engine", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--controller", choices=None, default=None,
+                    help=f"control law ({', '.join(CONTROLLER_NAMES)}); default from "
+                    "params/controller.yaml")
+    ap.add_argument("--iterations", type=int, default=15)
+    ap.add_argument("--out", type=Path, required=True, help="run folder to write")
+    ap.add_argument("--params-dir", type=Path, default=None,
+                    help="folder with controller/scenario/plant/robot/trajectory.yaml")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=YAML",
+                    help="override a parameter, e.g. --set disturbance.periodic.enabled=true")
+    args = ap.parse_args(argv)
+    import yaml
+
+    overrides: dict[str, Any] = {}
+    if args.controller is not None:
+        overrides["controller.name"] = args.controller
+    for item in args.set:
+        name, sep, value = item.partition("=")
+        if not sep:
+            ap.error(f"--set expects NAME=VALUE, got {item!r}")
+        overrides[name.strip()] = yaml.safe_load(value)
+    files = ParamFiles()
+    if args.params_dir is not None:
+        d = args.params_dir
+        files = ParamFiles(d / "controller.yaml", d / "scenario.yaml", d / "plant.yaml",
+                           d / "robot.yaml", d / "trajectory.yaml")
+    try:
+        config = load_experiment(files, args.iterations, overrides)
+        setup = build_setup(config)
+        result = run(setup, progress=lambda it: print(format_row(it), flush=True))
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    path = write_run(args.out, setup, result)
+    st = result.stability
+    if st is not None:
+        print(f"stability: {st.outcome.value}, spectral radius {st.radius_nominal:.3f} "
+              f"(worst gain corner {st.radius_worst:.3f})")
+    print(format_table(result.errors))
+    print(f"{result.seconds_per_iteration * 1e3:.1f} ms per iteration; wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,66 @@
+"""The plant side of one experiment step by step, shared by the batch engine and plant node.
+
+    sim.reset(x0, iteration); for n in 0..N-2: q, dq = sim.measure(); sim.step(tau)
+    q, dq = sim.measure()   # sample N-1
+
+`measure()` returns what the plant publishes (sensor model applied); `step(tau)` holds the
+command plus the disturbance of sample n over [t_n, t_n+1] and advances n.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from scara_sim.disturbance import Disturbance, Sensor
+
+Array = NDArray[np.float64]
+
+
+class SimulatorError(ValueError):
+    """The simulator was used out of protocol or its state blew up."""
+
+
+class PlantSimulator:
+    """Plant + disturbance + sensor on a fixed sample time; `state` is the true x."""
+
+    def __init__(self, plant: Any, disturbance: Disturbance | None, sensor: Sensor | None,
+                 dt: float) -> None:
+        if not dt > 0.0:
+            raise SimulatorError(f"dt must be positive, got {dt}")
+        self.plant, self.disturbance, self.sensor, self.dt = plant, disturbance, sensor, dt
+        self.state = np.zeros(8)
+        self.n = 0
+        self.iteration = 0
+        self.last_torque = np.zeros(4)  # command + disturbance applied over the last step
+
+    def reset(self, x0: Array, iteration: int) -> None:
+        """Start `iteration` (from 1) at the state x0 = [theta, dtheta] (Assumption 1)."""
+        x0 = np.array(x0, dtype=float)
+        if x0.shape != (8,) or not np.all(np.isfinite(x0)):
+            raise SimulatorError(f"x0 must be a finite array of shape (8,), got {x0!r}")
+        self.state, self.n, self.iteration = x0, 0, int(iteration)
+        self.last_torque = np.zeros(4)
+
+    def measure(self) -> tuple[Array, Array]:
+        """(q, dq) of sample n as published (sensor noise / quantisation applied)."""
+        q, dq = self.state[:4], self.state[4:]
+        if self.sensor is None:
+            return q.copy(), dq.copy()
+        return self.sensor.measure(q, dq, self.iteration, self.n)
+
+    def step(self, tau: Array) -> Array:
+        """Apply tau (+ disturbance of sample n) over [t_n, t_n+1]; returns the new state."""
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != (4,) or not np.all(np.isfinite(tau)):
+            raise SimulatorError(f"sample {self.n}: torque must be 4 finite values, got {tau!r}")
+        if self.disturbance is not None:
+            tau = tau + self.disturbance.torque(self.n, self.iteration)
+        x = self.plant.step(self.state, tau, self.dt)
+        if not np.all(np.isfinite(x)):
+            raise SimulatorError(f"sample {self.n}: plant state is not finite")
+        self.state, self.last_torque = x, tau
+        self.n += 1
+        return x
