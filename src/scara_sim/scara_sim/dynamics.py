@@ -152,16 +152,21 @@ class ClosedChainDynamics:
         self.i_elbow = np.array([m.idx_vs[j] for j in ids["bars"]])  # type: ignore
         self.i_plat = m.idx_vs[ids["platform"]]  # type: ignore
         self.i_ee = m.idx_vs[ids["ee"]]  # type: ignore
-        self.r0 = _link_rotations(self.kin)
         self._guess = self.kin.home_guess()
-        sel = np.zeros((4, 3, 4))  # platform velocity of limb i's sub-platform = sel_i Xdot
-        sel[:, :, :3] = np.eye(3)
-        sel[:, 2, 3] = self.kin.dz_dphi
-        self._sel = sel
+        self._last: tuple[Array, Array, Array] | None = None  # (theta, pose, J) of last call
+        self._c0 = params.r * self.kin.u  # C_i - (x, y, z_j)
+        self._c0[UPPER, 2] += params.platform_gap
+        self._b_eye = params.b * np.eye(4)
+        self._eye4, self._zero4 = np.eye(4), np.zeros(4)
+        # stacked order (theta 1..4, (q1, q2) 1..4, x, y, z, phi) -> Pinocchio's v order
+        order = np.concatenate([self.i_theta, np.column_stack([self.i_elbow, self.i_elbow + 1])
+                                .ravel(), self.i_plat + np.arange(3), [self.i_ee]])
+        self._perm = np.argsort(order)
 
     # -- kinematics of the tree --------------------------------------------------------------
     def pose(self, theta: Array) -> Array:
-        """FK with a warm start from the previous call; home guess as a fallback."""
+        """FK (Kinematics.forward) with a warm start from the previous call."""
+        theta = check_vector(theta, "theta")
         try:
             pose = self.kin.forward(theta, guess=self._guess)
         except ForwardKinematicsError:
@@ -175,79 +180,98 @@ class ClosedChainDynamics:
         dtheta = np.zeros(4) if dtheta is None else check_vector(dtheta, "dtheta")
         return self._tree_state(theta, dtheta)
 
+    def _fk(self, theta: Array, elbows: Array) -> tuple[Array, Array]:
+        """Newton on |C_i - B_i|^2 = l^2 from a first-order predictor; (pose, C - B)."""
+        kin, l2 = self.kin, self.params.l ** 2
+        last = self._last
+        x = self._guess.copy() if last is None else last[1] + last[2] @ (theta - last[0])
+        tol = 1e-13 * l2
+        for _ in range(8):
+            c = self._c0 + x[:3]
+            c[:, 2] += kin.dz_dphi * x[3]
+            d = c - elbows
+            res = np.einsum("ij,ij->i", d, d) - l2
+            if np.max(np.abs(res)) < tol:
+                return x, d
+            a = np.column_stack([d, d[:, 2] * kin.dz_dphi])
+            x = x - np.linalg.solve(2.0 * a, res)
+            if not np.all(np.isfinite(x)):
+                break
+        x = self.kin.forward(theta)  # robust path (raises ForwardKinematicsError)
+        return x, kin.attachment_points(x) - elbows
+
     def _tree_state(self, theta: Array, dtheta: Array) -> TreeState:
+        """Analytic S and a0 (README: universal angles from the bar direction)."""
         p, kin = self.params, self.kin
-        pose = self.pose(theta)
-        c, s_th = np.cos(theta)[:, None], np.sin(theta)[:, None]
-        radial = c * kin.u + s_th * K_HAT  # (B_i - A_i) / b
-        tang = p.b * (-s_th * kin.u + c * K_HAT)  # dB_i / dtheta_i
-        d = kin.attachment_points(pose) - kin.A_pts - p.b * radial  # C_i - B_i
+        cth, sth = np.cos(theta), np.sin(theta)
+        xa = cth[:, None] * kin.u + sth[:, None] * K_HAT  # link x axis (radial), (4, 3)
+        za = sth[:, None] * kin.u - cth[:, None] * K_HAT  # link z axis
+        pose, d = self._fk(theta, kin.A_pts + p.b * xa)
+        if np.any(d[:, 2] > 0.0):
+            raise ForwardKinematicsError(
+                f"theta {np.round(theta, 6).tolist()} gives the upper assembly mode")
+        basis = np.stack([xa, kin.w, za], axis=1)  # (4, 3, 3): rows x', w, z'
+        e = np.einsum("ikj,ij->ik", basis, d) / p.l  # bar direction in the link frame
         a = np.column_stack([d, d[:, 2] * kin.dz_dphi])
-        bdiag = np.einsum("ij,ij->i", d, tang)
+        bdiag = -p.b * p.l * e[:, 2]  # (C - B) . dB/dtheta
         self._check_regular(theta, a, bdiag)
-        jac = np.linalg.solve(a, np.diag(bdiag))  # Xdot = J thdot
-        xdot = jac @ dtheta
-        # pose acceleration at ddtheta = 0 (second derivative of the closure)
-        cdot = self._sel @ xdot  # (4, 3) platform velocity at C_i
-        bdot = tang * dtheta[:, None]
-        rel = cdot - bdot
-        bdd = -p.b * radial * dtheta[:, None] ** 2
-        xdd0 = np.linalg.solve(a, np.einsum("ij,ij->i", d, bdd) - np.einsum("ij,ij->i", rel, rel))
-        cdd = self._sel @ xdd0
-        # bar directions e in the link frame: e = Ry(theta)^T R0^T (C - B) / l
-        rt = self._link_frames(theta)  # (4, 3, 3) world -> link
-        dirs = np.einsum("ikj,ik->ij", rt, d) / p.l  # rt stores R (columns = link axes)
-        # d(C - B)/dthdot: (4, 3, 4)
-        dmap = self._sel @ jac  # (4,3,4)
-        dmap[np.arange(4), :, np.arange(4)] -= tang
-        omega = kin.w  # link angular velocity per unit thdot (world)
-        wxd = np.cross(omega, d)  # (4, 3)
-        dmap[np.arange(4), :, np.arange(4)] -= wxd
-        emap = np.einsum("ikj,ikc->ijc", rt, dmap) / p.l  # de/dthdot in link frame (4,3,4)
-        edot = emap @ dtheta  # (4, 3)
-        # second derivative at ddtheta = 0: Rt (dd - 2 w x d' + w x (w x d)), w = thdot w_i
-        w_t = omega * dtheta[:, None]
-        dd_dot = rel
-        dd_dd = cdd - bdd
-        acc = dd_dd - 2.0 * np.cross(w_t, dd_dot) + np.cross(w_t, np.cross(w_t, d))
-        edd = np.einsum("ikj,ik->ij", rt, acc) / p.l
+        a_inv = np.linalg.inv(a)
+        jac = a_inv * bdiag  # Xdot = J thdot
+        self._last = (theta, pose, jac)
+        self._guess = pose
+        # basis rows padded with the screw column: b4 @ Xdot = (C_i velocity) . basis
+        b4 = np.concatenate([basis, basis[:, :, 2:3] * kin.dz_dphi[:, None, None]], axis=2)
+        lmap = b4 @ jac  # (4, 3, 4): d/dthdot of (Cdot . basis)
+        lmap[:, 2, :] += self._b_eye  # - dB/dtheta . z' = + b
+        ddot = lmap @ dtheta  # (C - B)' in link components (4, 3)
+        # pose acceleration at ddtheta = 0: A Xdd0 = (C-B).Bdd0 - |(C-B)'|^2, Bdd0 = -b th'^2 x'
+        w2 = dtheta * dtheta
+        xdd0 = a_inv @ (-p.b * p.l * w2 * e[:, 0] - np.einsum("ij,ij->i", ddot, ddot))
+        dddot = b4 @ xdd0  # (C - B)'' . basis, plus -Bdd0 . x' = b th'^2
+        dddot[:, 0] += p.b * w2
+        # rotating basis: x'' = -th' z', z'' = th' x'
+        edot = ddot / p.l
+        edot[:, 0] -= dtheta * e[:, 2]
+        edot[:, 2] += dtheta * e[:, 0]
+        emap = lmap / p.l
+        emap[:, 0, :] -= np.diag(e[:, 2])
+        emap[:, 2, :] += np.diag(e[:, 0])
+        edd = dddot / p.l
+        edd[:, 0] -= dtheta * (ddot[:, 2] / p.l + edot[:, 2])
+        edd[:, 2] += dtheta * (ddot[:, 0] / p.l + edot[:, 0])
         # universal angles: e = (cos q1 cos q2, sin q2, -sin q1 cos q2)
-        ex, ey, ez = dirs[:, 0], dirs[:, 1], dirs[:, 2]
-        q2 = np.arcsin(np.clip(ey, -1.0, 1.0))
-        q1 = np.arctan2(-ez, ex)
+        ex, ey, ez = e[:, 0], e[:, 1], e[:, 2]
         rho2 = ex * ex + ez * ez
-        cq2 = np.cos(q2)
-        # q1dot = (ez exdot - ex ezdot) / rho2, q2dot = eydot / cos q2 (linear in thdot)
+        rho = np.sqrt(rho2)
+        q1, q2 = np.arctan2(-ez, ex), np.arctan2(ey, rho)
         s_q1 = (ez[:, None] * emap[:, 0, :] - ex[:, None] * emap[:, 2, :]) / rho2[:, None]
-        s_q2 = emap[:, 1, :] / cq2[:, None]
-        q1d, q2d = s_q1 @ dtheta, s_q2 @ dtheta
+        s_q2 = emap[:, 1, :] / rho[:, None]
+        q2d = edot[:, 1] / rho
         num = ez * edot[:, 0] - ex * edot[:, 2]
         q1dd = ((ez * edd[:, 0] - ex * edd[:, 2]) * rho2
-                - num * 2.0 * (ex * edot[:, 0] + ez * edot[:, 2])) / rho2 ** 2
-        q2dd = (edd[:, 1] + np.sin(q2) * q2d ** 2) / cq2
-        # assemble
-        q = np.empty(self.nq)
-        smat = np.zeros((self.nv, 4))
-        a0 = np.zeros(self.nv)
-        q[self.i_theta] = theta
-        smat[self.i_theta, np.arange(4)] = 1.0
-        q[self.i_elbow], q[self.i_elbow + 1] = q1, q2
-        smat[self.i_elbow], smat[self.i_elbow + 1] = s_q1, s_q2
-        a0[self.i_elbow], a0[self.i_elbow + 1] = q1dd, q2dd
-        ip = self.i_plat
-        q[ip:ip + 3], q[self.i_ee] = pose[:3], pose[3]
-        smat[ip:ip + 3], smat[self.i_ee] = jac[:3], jac[3]
-        a0[ip:ip + 3], a0[self.i_ee] = xdd0[:3], xdd0[3]
-        _ = q1d, q2d
+                - 2.0 * num * (ex * edot[:, 0] + ez * edot[:, 2])) / (rho2 * rho2)
+        q2dd = (edd[:, 1] + ey * q2d * q2d) / rho
+        # assemble in the stacked order (theta, elbows, platform, phi), then permute
+        q = np.concatenate([theta, np.column_stack([q1, q2]).ravel(), pose])[self._perm]
+        smat = np.concatenate([self._eye4, np.stack([s_q1, s_q2], axis=1).reshape(8, 4),
+                               jac])[self._perm]
+        a0 = np.concatenate([self._zero4, np.column_stack([q1dd, q2dd]).ravel(),
+                             xdd0])[self._perm]
         return TreeState(pose, q, smat @ dtheta, a0, smat)
 
-    def _link_frames(self, theta: Array) -> Array:
-        """R_i = R0_i Ry(theta_i): columns are link i's axes in the world, (4, 3, 3)."""
-        c, s = np.cos(theta), np.sin(theta)
-        ry = np.zeros((4, 3, 3))
-        ry[:, 0, 0], ry[:, 0, 2], ry[:, 1, 1] = c, s, 1.0
-        ry[:, 2, 0], ry[:, 2, 2] = -s, c
-        return self.r0 @ ry
+    def check_configuration(self, theta: Array, pose: Array) -> None:
+        """Raise when (theta, pose) is in the upper assembly mode or near a singularity."""
+        p, kin = self.params, self.kin
+        xa = np.cos(theta)[:, None] * kin.u + np.sin(theta)[:, None] * K_HAT
+        c = self._c0 + pose[:3]
+        c[:, 2] += kin.dz_dphi * pose[3]
+        d = c - kin.A_pts - p.b * xa
+        if np.any(d[:, 2] > 0.0):
+            raise ForwardKinematicsError(
+                f"theta {np.round(theta, 6).tolist()} gives the upper assembly mode")
+        tang = p.b * (np.cos(theta)[:, None] * K_HAT - np.sin(theta)[:, None] * kin.u)
+        self._check_regular(theta, np.column_stack([d, d[:, 2] * kin.dz_dphi]),
+                            np.einsum("ij,ij->i", d, tang))
 
     def _check_regular(self, theta: Array, a: Array, bdiag: Array) -> None:
         """Cheap singularity test: serial (B_ii) and parallel (Hadamard ratio of A_h)."""
@@ -333,3 +357,120 @@ class ClosedChainDynamics:
             acc[i] = (pin.getFrameClassicalAcceleration(m, d, fe, lwa).linear
                       - pin.getFrameClassicalAcceleration(m, d, fa, lwa).linear)
         return pos, vel, acc
+
+
+# -- oracle: constraint dynamics ----------------------------------------------------------------
+def build_oracle_tree(p: RobotParams, config: ModelConfig
+                      ) -> tuple[pin.Model, dict[str, object], pin.StdVec_RigidConstraintModel]:
+    """Mimic-free tree for pinocchio.constraintDynamics (which rejects mimic joints).
+
+    Same limbs, platform and end-effector as `build_tree`; the screw is a helical joint
+    (pitch h/2pi) from the end-effector to a nut, and the upper sub-platform is a free PZ
+    slider on the lower one, welded to the nut (CONTACT_6D): psi = -phi and
+    dz = (h/2pi) psi. The upper mass m_1 is split evenly between nut and slider (they
+    move as one body). 4 CONTACT_3D constraints close the limbs.
+    """
+    kin = Kinematics(p)
+    model = pin.Model()
+    model.name = "parallel_scara_oracle"
+    model.gravity = pin.Motion(np.array([0.0, 0.0, -p.g, 0.0, 0.0, 0.0]))
+    links, bars = _add_limbs(model, p, kin, config)
+    plat = model.addJoint(0, pin.JointModelTranslation(), pin.SE3.Identity(), "platform")
+    model.appendBodyToJoint(plat, _point_mass(p.m_2), pin.SE3.Identity())
+    ee = model.addJoint(plat, pin.JointModelRZ(), pin.SE3.Identity(), "end_effector")
+    model.appendBodyToJoint(ee, pin.Inertia(0.0, np.zeros(3), np.diag([0, 0, config.ee_inertia])),
+                            pin.SE3.Identity())
+    gap = pin.SE3(np.eye(3), np.array([0.0, 0.0, p.platform_gap]))
+    nut = model.addJoint(ee, pin.JointModelHZ(kin.screw), gap, "nut")
+    model.appendBodyToJoint(nut, _point_mass(0.5 * p.m_1), pin.SE3.Identity())
+    up = model.addJoint(plat, pin.JointModelPZ(), gap, "upper")
+    model.appendBodyToJoint(up, _point_mass(0.5 * p.m_1), pin.SE3.Identity())
+    cms = pin.StdVec_RigidConstraintModel()
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    end = pin.SE3(np.eye(3), np.array([p.l, 0.0, 0.0]))
+    for i in range(4):
+        cms.append(pin.RigidConstraintModel(
+            pin.ContactType.CONTACT_3D, model, bars[i], end, up if UPPER[i] else plat,
+            pin.SE3(np.eye(3), p.r * kin.u[i]), lwa))
+    cms.append(pin.RigidConstraintModel(pin.ContactType.CONTACT_6D, model, nut,
+                                        pin.SE3.Identity(), up, pin.SE3.Identity(),
+                                        pin.ReferenceFrame.LOCAL))
+    ids = {"links": links, "bars": bars, "platform": plat, "ee": ee, "nut": nut, "upper": up}
+    return model, ids, cms
+
+
+class ConstraintOracle:
+    """pinocchio.constraintDynamics on the mimic-free tree (test oracle, fast plant stepper).
+
+    `stabilization` [rad/s] sets Baumgarte gains Kp = w^2, Kd = 2 w on every constraint
+    (0: none, the exact constrained acceleration).
+    """
+
+    def __init__(self, params: RobotParams, config: ModelConfig | None = None,
+                 stabilization: float = 0.0) -> None:
+        config = ModelConfig() if config is None else config
+        self.primary = ClosedChainDynamics(params, config)
+        self.model, ids, self.constraints = build_oracle_tree(params, config)
+        self.data = self.model.createData()
+        w = float(stabilization)
+        if not (np.isfinite(w) and w >= 0.0):
+            raise ValueError(f"stabilization must be finite and >= 0, got {stabilization!r}")
+        for c in self.constraints:
+            c.setBaumgarteCorrectorParameters(pin.BaumgarteCorrectorParameters(w * w, 2.0 * w))
+        self.cdata = pin.StdVec_RigidConstraintData()
+        for c in self.constraints:
+            self.cdata.append(c.createData())
+        pin.initConstraintDynamics(self.model, self.data, self.constraints, self.cdata)
+        # the weld has 4 structurally zero rows: proximal regularisation mu, which converges
+        # in 2 iterations to ~1e-14 relative here (its residual test never passes)
+        self.prox = pin.ProximalSettings(1e-12, 1e-8, 3)
+        m, pm = self.model, self.primary.model
+        self.nv = m.nv
+        self.i_theta = np.array([m.idx_vs[j] for j in ids["links"]])  # type: ignore
+        # primary v index -> oracle v index for every primary joint but the mimic
+        dst, src = [], []
+        for j in range(1, pm.njoints):
+            name = pm.names[j]
+            if name == "upper":
+                continue
+            jo = m.getJointId(name)
+            for k in range(pm.joints[j].nv):
+                src.append(pm.idx_vs[j] + k)
+                dst.append(m.idx_vs[jo] + k)
+        self._src, self._dst = np.array(src), np.array(dst)
+        self.i_phi = m.idx_vs[ids["ee"]]  # type: ignore
+        self.i_plat = m.idx_vs[ids["platform"]]  # type: ignore
+        self.i_nut = m.idx_vs[ids["nut"]]  # type: ignore
+        self.i_up = m.idx_vs[ids["upper"]]  # type: ignore
+        self.screw = self.primary.kin.screw
+
+    def from_primary(self, x: Array) -> Array:
+        """A primary q or v (or a) -> the oracle's (nut psi = -phi, slider dz = -(h/2pi) phi)."""
+        out = np.zeros(self.nv)
+        out[self._dst] = x[self._src]
+        out[self.i_nut] = -out[self.i_phi]
+        out[self.i_up] = -self.screw * out[self.i_phi]
+        return out
+
+    def tree(self, theta: Array, dtheta: Array) -> tuple[Array, Array]:
+        """Consistent oracle (q, v) for an actuated state (via the primary's FK and S)."""
+        ts = self.primary.tree_state(theta, dtheta)
+        return self.from_primary(ts.q), self.from_primary(ts.v)
+
+    def tree_acceleration(self, q: Array, v: Array, tau: Array) -> Array:
+        """constraintDynamics with tau on the actuated joints only."""
+        tau_tree = np.zeros(self.nv)
+        tau_tree[self.i_theta] = tau
+        return pin.constraintDynamics(self.model, self.data, q, v, tau_tree, self.constraints,
+                                      self.cdata, self.prox)
+
+    def check(self, q: Array) -> None:
+        """The primary's singularity / assembly-mode test on an oracle configuration."""
+        i = self.i_plat
+        self.primary.check_configuration(q[self.i_theta],
+                                         np.array([q[i], q[i + 1], q[i + 2], q[self.i_phi]]))
+
+    def forward(self, theta: Array, dtheta: Array, tau: Array) -> Array:
+        """ddtheta from constraintDynamics (compare with ClosedChainDynamics.forward)."""
+        q, v = self.tree(check_vector(theta, "theta"), check_vector(dtheta, "dtheta"))
+        return self.tree_acceleration(q, v, check_vector(tau, "tau"))[self.i_theta]

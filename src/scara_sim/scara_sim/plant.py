@@ -14,12 +14,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, cast
 
 import numpy as np
 
 from scara_sim.config import ParameterError, build, field_names, load_ros_params, param
-from scara_sim.dynamics import ClosedChainDynamics, ModelConfig
+from scara_sim.dynamics import ClosedChainDynamics, ConstraintOracle, ModelConfig
 from scara_sim.model_api import Array, DynamicsModel, StateError, check_vector
 from scara_sim.params import PARAMS_DIR, RobotParams
 
@@ -42,12 +42,21 @@ class LimitsConfig:
                           "N m", 0.0)
 
 
+METHODS = ("tree", "reduced")
+
+
 @dataclass(frozen=True)
 class IntegratorConfig:
     """Fixed-step integration (`plant.integrator.*`)."""
 
     substeps: int = param(1, "RK4 sub-steps per plant step (the step is dt / substeps)", "",
                           1, 1000)
+    method: str = param(
+        "tree", "'tree': RK4 on the Pinocchio tree state with constraintDynamics (fast); "
+        "'reduced': RK4 on (theta, dtheta) with model.forward", "", choices=METHODS)
+    stabilization: float = param(
+        20.0, "Baumgarte rate of the tree method's constraint drift correction "
+        "(Kp = w^2, Kd = 2 w)", "rad/s", 0.0, 1.0e3)
 
 
 @dataclass(frozen=True)
@@ -104,7 +113,13 @@ def dynamics(t: float, x: Array, u: Array, params: Mapping[str, Any]) -> Array:
 
 
 class Plant:
-    """`step(x, tau, dt)`: RK4 with `integrator.substeps` sub-steps, tau held (ZOH)."""
+    """`step(x, tau, dt)`: RK4 with `integrator.substeps` sub-steps, tau held (ZOH).
+
+    With a ClosedChainDynamics model and `integrator.method = 'tree'`, the RK4 runs on the
+    Pinocchio tree's (q, v) with constraintDynamics (Baumgarte-stabilised), kept between calls
+    while the x passed in is the x last returned; otherwise on (theta, dtheta) with
+    `model.forward`. Both integrate the same ODE (tests compare them).
+    """
 
     def __init__(self, model: DynamicsModel | None = None, config: PlantConfig | None = None,
                  params: RobotParams | None = None) -> None:
@@ -115,8 +130,15 @@ class Plant:
             if params is None:
                 raise TypeError("Plant needs a model or RobotParams")
             model = ClosedChainDynamics(params, self.config.model)
+        if not isinstance(model, DynamicsModel):
+            raise TypeError(f"model must implement DynamicsModel, got {type(model).__name__}")
         self.model = model
         self.params = {"model": model, "config": self.config}
+        integ = self.config.integrator
+        self.oracle: ConstraintOracle | None = None
+        if integ.method == "tree" and isinstance(model, ClosedChainDynamics):
+            self.oracle = ConstraintOracle(model.params, model.config, integ.stabilization)
+        self._cache: tuple[Array, Array, Array] | None = None  # (x, q, v) of the last step
 
     def applied_torque(self, tau: Array) -> Array:
         """The motor torque that acts (after clipping)  [N m]."""
@@ -125,6 +147,10 @@ class Plant:
     def xdot(self, x: Array, tau: Array) -> Array:
         """dynamics(0, x, tau, params)."""
         return dynamics(0.0, x, tau, self.params)
+
+    def reset(self) -> None:
+        """Forget the tree state kept between steps."""
+        self._cache = None
 
     def step(self, x: Array, tau: Array, dt: float) -> Array:
         """x(t + dt) from x(t) under constant tau, by classical RK4 sub-steps."""
@@ -136,6 +162,8 @@ class Plant:
             raise StateError(f"dt must be positive and finite, got {dt!r}")
         n = self.config.integrator.substeps
         h = dt / n
+        if self.oracle is not None:
+            return self._step_tree(x, tau, h, n)
         f = self.xdot
         for _ in range(n):
             k1 = f(x, tau)
@@ -144,3 +172,33 @@ class Plant:
             k4 = f(x + h * k3, tau)
             x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         return x
+
+    def _step_tree(self, x: Array, tau: Array, h: float, n: int) -> Array:
+        oracle = cast(ConstraintOracle, self.oracle)
+        cache = self._cache
+        if cache is not None and np.array_equal(cache[0], x):
+            q, v = cache[1], cache[2]
+        else:
+            q, v = oracle.tree(x[:4], x[4:])
+        tau = saturate(tau, self.config.limits)
+        fric = self.config.friction
+        it = oracle.i_theta
+        acc = oracle.tree_acceleration
+
+        def f(vv: Array, qq: Array) -> Array:
+            return acc(qq, vv, tau - friction_torque(vv[it], fric))
+
+        for _ in range(n):
+            a1 = f(v, q)
+            v2 = v + 0.5 * h * a1
+            a2 = f(v2, q + 0.5 * h * v)
+            v3 = v + 0.5 * h * a2
+            a3 = f(v3, q + 0.5 * h * v2)
+            v4 = v + h * a3
+            a4 = f(v4, q + h * v3)
+            q = q + (h / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4)
+            v = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        oracle.check(q)
+        out = np.concatenate([q[it], v[it]])
+        self._cache = (out.copy(), q, v)
+        return out
