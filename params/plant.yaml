@@ -13,3 +13,5 @@ plant:
       torque: 0.0            # |tau_i| limit [N m]; 0 disables clipping
     integrator:
       substeps: 1            # RK4 sub-steps per 1 ms plant step
+      method: tree           # 'tree' (constraintDynamics on the Pinocchio tree) or 'reduced'
+      stabilization: 20.0    # Baumgarte rate of the tree method's drift correction [rad/s]

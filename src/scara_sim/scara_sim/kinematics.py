@@ -230,9 +230,11 @@ class Kinematics:
         return Conditioning(float(np.linalg.cond(j_h)), float(np.linalg.cond(a_h)), min_b)
 
     def check_regular(self, pose: Array, theta: Array | None = None) -> Conditioning:
-        """Raise SingularConfigurationError when cond(J_h) or cond(A_h) exceeds max_cond."""
+        """Raise SingularConfigurationError when cond(J_h) or cond(A_h) exceeds max_cond,
+        or min_b (serial measure) is below 1 / max_cond (a symmetric serial singularity
+        leaves cond(J_h) finite)."""
         c = self.conditioning(pose, theta)
-        worst = max(c.cond_jacobian, c.cond_a)
+        worst = max(c.cond_jacobian, c.cond_a, 1.0 / max(c.min_b, 1e-300))
         if not np.isfinite(worst) or worst > self.max_cond:
             raise SingularConfigurationError(
                 f"pose {_fmt(pose)} is too near a singularity: condition number "
