@@ -1,0 +1,200 @@
+"""Control laws, controller configuration, disturbances and the sensor model."""
+
+import dataclasses
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from scara_control.config import (CONTROLLER_NAMES, UnknownControllerError,
+                                  build_controller_config, load_experiment)
+from scara_control.controllers import CONTROLLERS, ControllerError, make_controller
+from scara_sim.config import ParameterError
+from scara_sim.disturbance import (Disturbance, DisturbanceConfig, NonPeriodicConfig,
+                                   PeriodicConfig, RandomPhaseConfig, Sensor, SensorConfig)
+from scara_sim.kinematics import Kinematics
+from scara_sim.lumped import LumpedDynamics
+from scara_sim.params import load_robot_params
+from scara_traj.path import load_path_config, make_reference
+
+N = 40
+
+
+@pytest.fixture(scope="module")
+def exp():
+    return load_experiment(iterations=2)
+
+
+@pytest.fixture(scope="module")
+def ref():
+    full = make_reference(load_path_config(), Kinematics(load_robot_params()))
+    return SimpleNamespace(t=full.t[:N], q=full.q[:N], dq=full.dq[:N], ddq=full.ddq[:N],
+                           dt=full.dt, n_samples=N)
+
+
+@pytest.fixture(scope="module")
+def nominal(exp):
+    return LumpedDynamics(exp.nominal)
+
+
+def ctrl_of(exp, ref, nominal, **changes):
+    cfg = dataclasses.replace(exp.controller, **changes)
+    return make_controller(cfg, ref, nominal, exp.fuzzy)
+
+
+def test_unknown_controller_lists_valid_names(exp):
+    with pytest.raises(UnknownControllerError,
+                       match="unknown controller 'p_ilc'; valid names: fuzzy_adaptive_ilc, "
+                       "d_ilc, pd_ilc, ocl_pd_ilc, feedforward_pd"):
+        build_controller_config({"controller.name": "p_ilc"})
+    with pytest.raises(UnknownControllerError, match="unknown controller 'x'"):
+        load_experiment(overrides={"controller.name": "x"})
+    assert set(CONTROLLERS) == set(CONTROLLER_NAMES)
+
+
+def test_config_messages():
+    with pytest.raises(ParameterError, match=r"'controller.adaptive.alpha' needs 5 entries"):
+        build_controller_config({"controller.adaptive.alpha": [82.0] * 4})
+    with pytest.raises(ParameterError, match="unknown parameter 'controller.gain'"):
+        build_controller_config({"controller.gain": 1.0})
+    with pytest.raises(ParameterError, match="unknown override 'plant.x'"):
+        load_experiment(overrides={"plant.x": 1})
+
+
+def test_default_scenario_mismatch(exp):
+    robot = load_robot_params()
+    for name in ("m_b", "m_l", "m_1", "m_2"):
+        off = abs(getattr(exp.nominal, name) / getattr(robot, name) - 1.0)
+        assert off >= 0.10 - 1e-9, name
+    assert not exp.scenario.disturbance.any_enabled and not exp.scenario.sensor.any_enabled
+
+
+def test_feedforward_pd_on_reference_is_model_torque(exp, ref, nominal):
+    c = ctrl_of(exp, ref, nominal, name="feedforward_pd")
+    c.reset_iteration()
+    n = 17
+    tau = c.command(n, ref.q[n], ref.dq[n])
+    assert tau == pytest.approx(nominal.inverse(ref.q[n], ref.dq[n], ref.ddq[n]), rel=1e-12)
+    e = np.array([1e-3, 0, 0, -2e-3])
+    tau2 = c.command(n, ref.q[n] - e, ref.dq[n])
+    assert tau2 - tau == pytest.approx(np.array(exp.controller.kp0) * e, rel=1e-9)
+    with pytest.raises(ControllerError, match=r"sample 40 outside 0..39"):
+        c.command(N, ref.q[0], ref.dq[0])
+
+
+def _feed(c, ref, e, de):
+    c.reset_iteration()
+    for n in range(N - 1):
+        c.command(n, ref.q[n] - e[n], ref.dq[n] - de[n])
+    c.observe(N - 1, ref.q[-1] - e[-1], ref.dq[-1] - de[-1])
+    c.end_iteration()
+
+
+@pytest.mark.parametrize("name", ["d_ilc", "pd_ilc", "ocl_pd_ilc"])
+def test_ilc_updates_use_shifted_errors(exp, ref, nominal, name):
+    c = ctrl_of(exp, ref, nominal, name=name)
+    rng = np.random.default_rng(1)
+    e, de = rng.normal(size=(N, 4)) * 1e-4, rng.normal(size=(N, 4)) * 1e-3
+    _feed(c, ref, e, de)
+    ilc = exp.controller.ilc
+    if name == "d_ilc":
+        expect = np.array(ilc.d_gamma_d) * de[1:]
+    elif name == "pd_ilc":
+        expect = np.array(ilc.pd_gamma_p) * e[1:] + np.array(ilc.pd_gamma_d) * de[1:]
+    else:  # Eq. 7a: tau_fore = Kp e_k + Kd de_k
+        expect = np.array(exp.controller.kp0) * e[1:] + np.array(exp.controller.kd0) * de[1:]
+    u = c.memory.get("u")
+    np.testing.assert_allclose(u[:-1], expect, rtol=1e-8, atol=1e-9)
+    assert np.all(u[-1] == 0.0) and c.memory.iterations == 1
+    # next iteration applies it: command at n includes u(n)
+    c.reset_iteration()
+    n = 5
+    base = ctrl_of(exp, ref, nominal, name=name)
+    base.reset_iteration()
+    diff = c.command(n, ref.q[n], ref.dq[n]) - base.command(n, ref.q[n], ref.dq[n])
+    np.testing.assert_allclose(diff, u[n], rtol=1e-8, atol=1e-9)
+
+
+def test_fuzzy_adaptive_eq10_current_iteration(exp, ref, nominal):
+    c = ctrl_of(exp, ref, nominal, fuzzy_enabled=False)
+    ad, rb = exp.controller.adaptive, exp.controller.robust
+    rng = np.random.default_rng(2)
+    e, de = rng.normal(size=(N, 4)) * 1e-4, rng.normal(size=(N, 4)) * 1e-3
+    c.reset_iteration()
+    n = 9
+    tau = c.command(n, ref.q[n] - e[n], ref.dq[n] - de[n])
+    y = de[n] + ad.lam * e[n]
+    sat = np.clip(y / rb.sat_width, -1, 1)
+    zeta = np.column_stack([c.phi[n], sat])
+    gamma = np.array(ad.alpha) * (zeta.T @ y)  # gamma_0 = alpha zeta^T y_0 (Eq. 20)
+    expect = (c.tau_ff[n] + np.array(exp.controller.kp0) * e[n]
+              + np.array(exp.controller.kd0) * de[n] + zeta @ gamma + np.array(rb.d) * sat)
+    np.testing.assert_allclose(tau, expect, rtol=1e-9, atol=1e-9)
+    c.end_iteration()
+    np.testing.assert_allclose(c.memory.get("gamma")[n], gamma, rtol=1e-8, atol=1e-12)
+    assert np.all(c.memory.get("gamma")[n + 1] == 0.0)
+    # normalised regressor: alpha is the peak learning gain on y
+    lam_max = max(np.linalg.eigvalsh(p @ p.T).max() for p in c.phi)
+    assert lam_max <= 1.0 + 1e-9
+
+
+def test_switches_remove_terms(exp, ref, nominal):
+    off = ctrl_of(exp, ref, nominal, fuzzy_enabled=False, feedforward=False,
+                  adaptive=dataclasses.replace(exp.controller.adaptive, enabled=False),
+                  robust=dataclasses.replace(exp.controller.robust, enabled=False))
+    off.reset_iteration()
+    e, de = np.full(4, 1e-4), np.full(4, -1e-3)
+    tau = off.command(3, ref.q[3] - e, ref.dq[3] - de)
+    np.testing.assert_allclose(tau, np.array(exp.controller.kp0) * e
+                               + np.array(exp.controller.kd0) * de, rtol=1e-12)
+
+
+def test_fuzzy_gains_enter_the_law(exp, ref, nominal):
+    from scara_control.fuzzy import FuzzyScheduler
+    c = ctrl_of(exp, ref, nominal,
+                adaptive=dataclasses.replace(exp.controller.adaptive, enabled=False),
+                robust=dataclasses.replace(exp.controller.robust, enabled=False))
+    c.reset_iteration()
+    e, de = np.array([0.01, -0.002, 0.0, 0.004]), np.array([0.02, 0.0, -0.005, 0.01])
+    tau = c.command(4, ref.q[4] - e, ref.dq[4] - de)
+    g = FuzzyScheduler(exp.fuzzy).gains(e, de)
+    expect = c.tau_ff[4] + (np.array(exp.controller.kp0) + g.d_kp) * e + \
+        (np.array(exp.controller.kd0) + g.d_kd) * de
+    np.testing.assert_allclose(tau, expect, rtol=1e-9, atol=1e-9)
+
+
+def test_disturbances(ref):
+    t, qd, dqd = ref.t, ref.q, ref.dq
+    cfg = DisturbanceConfig(PeriodicConfig(True, [1.0, 2.0, 0.0, 0.5], 30.0, 0.3),
+                            NonPeriodicConfig(True, 2.0, 1.0))
+    d = Disturbance(cfg, t, qd, dqd, seed=3)
+    n = 11
+    expect = np.array([1.0, 2.0, 0.0, 0.5]) * np.sin(30.0 * t[n] + 0.3) + \
+        2.0 * np.sin(qd[n]) - np.sin(dqd[n])
+    np.testing.assert_allclose(d.torque(n, 1), expect, rtol=1e-12)
+    np.testing.assert_array_equal(d.table(1), d.table(7))  # repeats every iteration
+    rp = Disturbance(DisturbanceConfig(random_phase=RandomPhaseConfig(True)), t, qd, dqd, 3)
+    assert not np.allclose(rp.table(1), rp.table(2))  # phase changes per iteration
+    again = Disturbance(DisturbanceConfig(random_phase=RandomPhaseConfig(True)), t, qd, dqd, 3)
+    np.testing.assert_array_equal(rp.table(2), again.table(2))  # but is reproducible
+    assert 0.0 <= rp.phase(5) < 2 * np.pi
+    with pytest.raises(ParameterError, match="'disturbance.periodic.amplitude' needs 4"):
+        DisturbanceConfig(PeriodicConfig(True, [1.0]))
+
+
+def test_sensor_noise_and_quantization():
+    q, dq = np.array([0.1, -0.2, 0.3, 1e-9]), np.zeros(4)
+    quant = Sensor(SensorConfig(quantization_enabled=True, counts_per_rev=1000))
+    qm, dqm = quant.measure(q, dq, 1)
+    step = 2 * np.pi / 1000
+    assert np.all(np.abs(qm - q) <= step / 2 + 1e-15)
+    np.testing.assert_allclose(qm / step, np.round(qm / step), atol=1e-9)
+    assert qm[3] == 0.0
+    noisy = Sensor(SensorConfig(noise_enabled=True, noise_q=1e-3, noise_dq=1e-2), seed=4)
+    a = [noisy.measure(q, dq, 1, n)[0] for n in range(200)]
+    b = Sensor(SensorConfig(noise_enabled=True, noise_q=1e-3, noise_dq=1e-2), seed=4)
+    assert np.array_equal(b.measure(q, dq, 1, 57)[0], a[57])  # indexed by (iteration, n)
+    assert np.std(np.array(a) - q) == pytest.approx(1e-3, rel=0.15)
+    assert not np.array_equal(noisy.measure(q, dq, 2, 57)[0], a[57])
+    with pytest.raises(ValueError, match=r"sensor sample 5000 outside 0..4095"):
+        noisy.measure(q, dq, 1, 5000)

@@ -1,0 +1,74 @@
+"""Error indices, summary.json and errors.csv, ILC memory round trips."""
+
+import json
+
+import numpy as np
+import pytest
+
+from scara_control.memory import ILCMemory, ILCMemoryError
+from scara_control.metrics import (MetricsError, iteration_errors, read_errors, read_summary,
+                                   reduction, write_errors, write_summary)
+
+
+def test_indices_by_hand():
+    e = np.zeros((4, 4))
+    e[:, 0] = np.radians([1.0, -1.0, 3.0, -3.0])
+    de = np.zeros((4, 4))
+    de[2, 3] = np.radians(-7.0)
+    it = iteration_errors(1, e, de)
+    assert it.e_max_deg[0] == pytest.approx(3.0)
+    assert it.e_ave_deg[0] == pytest.approx(2.0)
+    assert it.e_rms_deg[0] == pytest.approx(np.sqrt(5.0))
+    assert it.ev_max_deg_s == pytest.approx((0.0, 0.0, 0.0, 7.0))
+    assert reduction([2.0, 4.0], [1.0, 1.0]) == pytest.approx([0.5, 0.75])
+
+
+def test_bad_errors_messages():
+    with pytest.raises(MetricsError, match=r"equal shapes \(N, 4\)"):
+        iteration_errors(1, np.zeros((3, 3)), np.zeros((3, 3)))
+    with pytest.raises(MetricsError, match="iteration 2: errors are not finite"):
+        iteration_errors(2, np.full((3, 4), np.nan), np.zeros((3, 4)))
+    with pytest.raises(MetricsError, match="iteration index starts at 1"):
+        iteration_errors(0, np.zeros((3, 4)), np.zeros((3, 4)))
+
+
+def test_summary_and_errors_round_trip(tmp_path):
+    rng = np.random.default_rng(0)
+    its = [iteration_errors(k, rng.normal(size=(5, 4)), rng.normal(size=(5, 4)))
+           for k in (1, 2)]
+    p = write_summary(tmp_path, "d_ilc", "batch", 1e-3, 5, {"seed": 1}, its, {"x": 3})
+    raw = json.loads(p.read_text())
+    assert raw["controller"] == "d_ilc" and raw["samples"] == 5 and raw["x"] == 3
+    assert len(raw["iterations"][0]["e_rms_deg"]) == 4
+    assert read_summary(tmp_path)["iterations"] == its
+    with pytest.raises(MetricsError, match=r"numbered 1..n in order"):
+        write_summary(tmp_path, "d_ilc", "batch", 1e-3, 5, {}, its[::-1])
+    t = np.arange(5) * 1e-3
+    runs = [(1, rng.normal(size=(5, 4)), rng.normal(size=(5, 4))),
+            (15, rng.normal(size=(5, 4)), rng.normal(size=(5, 4)))]
+    write_errors(tmp_path, t, runs)
+    back = read_errors(tmp_path)
+    assert sorted(back) == [1, 15]
+    np.testing.assert_array_equal(back[15][1], runs[1][1])  # repr() keeps every bit
+    np.testing.assert_array_equal(back[1][0], t)
+
+
+def test_memory_round_trip_and_checks(tmp_path):
+    mem = ILCMemory.zeros("fuzzy_adaptive_ilc", 7, {"gamma": 5})
+    mem.get("gamma")[3] = [1.0, 2.0, 3.0, 4.0, 5.0e-300]
+    mem.iterations = 4
+    path = mem.save(tmp_path / "m")
+    assert path.suffix == ".npz"
+    back = ILCMemory.load(path, controller="fuzzy_adaptive_ilc", samples=7)
+    assert back.equals(mem) and back.iterations == 4
+    with pytest.raises(ILCMemoryError, match="belongs to controller 'fuzzy_adaptive_ilc', "
+                       "not 'd_ilc'"):
+        ILCMemory.load(path, controller="d_ilc")
+    with pytest.raises(ILCMemoryError, match="has 7 samples, expected 8"):
+        ILCMemory.load(path, samples=8)
+    with pytest.raises(ILCMemoryError, match=r"must have shape \(7, m\)"):
+        mem.set("u", np.zeros((6, 4)))
+    with pytest.raises(ILCMemoryError, match=r"memory has no array 'u' \(has: gamma\)"):
+        mem.get("u")
+    with pytest.raises(ILCMemoryError, match="cannot read ILC memory"):
+        ILCMemory.load(tmp_path / "missing.npz")

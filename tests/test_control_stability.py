@@ -1,0 +1,60 @@
+"""Discrete ZOH PD loop: the issue's numbers and the guard's outcomes."""
+
+import numpy as np
+import pytest
+
+from scara_control.stability import (Stability, UnstableLoopError, UnstableLoopWarning,
+                                     check_path, closed_loop_matrix, critical_inertia, enforce,
+                                     spectral_radius)
+
+KP, KD, DT = 2.4e4, 120.0, 1e-3
+
+
+def test_single_joint_radius_is_079():
+    assert spectral_radius(0.08, KP, KD, DT) == pytest.approx(0.792, abs=1e-3)
+
+
+def test_critical_inertia_without_and_with_delay():
+    assert critical_inertia(KP, KD, DT) == pytest.approx(KD * DT / 2, rel=1e-6)  # 0.06
+    assert critical_inertia(KP, KD, DT, delay=1) == pytest.approx(0.14, abs=0.005)
+    assert spectral_radius(0.08, KP, KD, DT, delay=1) > 1.0
+
+
+def test_zoh_matrix_matches_simulation_of_double_integrator():
+    # one step of the closed loop equals the exact ZOH solution of M qdd = u
+    m, q, v = 0.1, 0.01, -0.2
+    u = -KP * q - KD * v
+    x1 = closed_loop_matrix(m, KP, KD, DT) @ np.array([q, v])
+    assert x1 == pytest.approx([q + DT * v + 0.5 * DT**2 * u / m, v + DT * u / m], rel=1e-12)
+
+
+def test_multijoint_decoupled_equals_single_joint():
+    ms = np.diag([0.08, 0.2, 0.5, 1.0])
+    expected = max(spectral_radius(m, KP, KD, DT) for m in np.diag(ms))
+    assert spectral_radius(ms, KP, KD, DT) == pytest.approx(expected, rel=1e-9)
+
+
+def test_check_path_outcomes_and_enforce():
+    stable = check_path(np.array([np.eye(2) * 0.2] * 3), KP, KD, DT)
+    assert stable.outcome is Stability.STABLE
+    marginal = check_path(np.array([np.eye(2) * 0.08]), KP, KD, DT, corners=((0.0, 120.0),))
+    assert marginal.outcome is Stability.MARGINAL and marginal.worst_corner == (0.0, 120.0)
+    with pytest.warns(UnstableLoopWarning, match="gain corner"):
+        enforce(marginal)
+    unstable = check_path(np.array([np.eye(2) * 0.2, np.eye(2) * 0.05]), KP, KD, DT)
+    assert unstable.outcome is Stability.UNSTABLE and unstable.worst_sample == 1
+    with pytest.raises(UnstableLoopError, match=r"spectral radius \d\.\d+ >= 1 at sample 1"):
+        enforce(unstable)
+    with pytest.warns(UnstableLoopWarning, match="unstable"):
+        enforce(unstable, "warn")
+    with pytest.raises(ValueError, match="stability action must be error, warn or ignore"):
+        enforce(stable, "maybe")
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="inertia must be square"):
+        closed_loop_matrix(np.ones((2, 3)), KP, KD, DT)
+    with pytest.raises(ValueError, match="gain must be scalar"):
+        closed_loop_matrix(np.eye(2), np.ones(3), KD, DT)
+    with pytest.raises(ValueError, match="no stability boundary"):
+        critical_inertia(KP, KD, DT, low=1.0, high=2.0)

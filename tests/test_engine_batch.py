@@ -1,0 +1,93 @@
+"""Batch engine on a shortened grid with the Pinocchio plant: learning, resume, outputs."""
+
+import dataclasses
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from scara_control import engine
+from scara_control.config import load_experiment
+from scara_control.memory import ILCMemory
+from scara_control.stability import UnstableLoopError
+from scara_sim.kinematics import Kinematics
+from scara_sim.params import load_robot_params
+from scara_sim.plant import Plant, load_plant_config
+from scara_traj.path import load_path_config, make_reference
+
+N = 60
+
+
+@pytest.fixture(scope="module")
+def ref():
+    full = make_reference(load_path_config(), Kinematics(load_robot_params()))
+    return SimpleNamespace(t=full.t[:N], q=full.q[:N], dq=full.dq[:N], ddq=full.ddq[:N],
+                           dt=full.dt, n_samples=N)
+
+
+@pytest.fixture(scope="module")
+def plant():
+    return Plant(None, load_plant_config(), load_robot_params())
+
+
+def setup_of(ref, plant, iterations=3, **overrides):
+    cfg = load_experiment(iterations=iterations, overrides=overrides)
+    return engine.build_setup(cfg, reference=ref, plant=plant)
+
+
+@pytest.fixture(scope="module")
+def full_ref():
+    return make_reference(load_path_config(), Kinematics(load_robot_params()))
+
+
+def test_learning_lowers_rms_and_outputs(full_ref, plant, tmp_path):
+    s = setup_of(full_ref, plant, 3, **{"controller.fuzzy_enabled": False})
+    res = engine.run(s)
+    rms = np.array([it.e_rms_deg for it in res.errors])
+    assert np.all(rms[1] < rms[0]) and np.all(rms[2] < rms[1])
+    assert res.stability is not None and res.stability.radius_nominal < 1.0
+    path = engine.write_run(tmp_path, s, res)
+    doc = json.loads(path.read_text())
+    assert doc["controller"] == "fuzzy_adaptive_ilc" and doc["engine"] == "batch"
+    assert doc["samples"] == 251 and doc["dt"] == pytest.approx(1e-3)
+    assert [d["iteration"] for d in doc["iterations"]] == [1, 2, 3]
+    assert doc["iterations"][2]["e_rms_deg"] == pytest.approx(list(rms[2]), rel=1e-15)
+    assert "disturbance" in doc["scenario"] and "nominal" in doc["scenario"]
+    assert (tmp_path / "errors.csv").is_file() and (tmp_path / "memory.npz").is_file()
+
+
+def test_feedforward_pd_repeats_and_ilc_differs(ref, plant):
+    s = setup_of(ref, plant, 2, **{"controller.name": "feedforward_pd"})
+    e = s.controller and engine.run(s).errors
+    assert e[0].e_rms_deg == e[1].e_rms_deg  # no learning, deterministic plant
+    d = engine.run(setup_of(ref, plant, 2, **{"controller.name": "d_ilc"})).errors
+    assert d[0].e_rms_deg == e[0].e_rms_deg  # same first iteration (empty memory)
+    assert d[1].e_rms_deg != d[0].e_rms_deg
+
+
+def test_resume_from_saved_memory_is_exact(ref, plant, tmp_path):
+    over = {"controller.fuzzy_enabled": False, "disturbance.random_phase.enabled": True,
+            "sensor.noise_enabled": True}
+    straight = engine.run(setup_of(ref, plant, 3, **over)).errors
+    s = setup_of(ref, plant, 2, **over)
+    engine.run(s)
+    s.controller.memory.save(tmp_path / "mem.npz")
+    s2 = setup_of(ref, plant, 3, **over)
+    mem = ILCMemory.load(tmp_path / "mem.npz", controller="fuzzy_adaptive_ilc", samples=N)
+    s2.controller.memory = mem
+    rec = engine.run_iteration(s2.controller, s2.simulator, s2.reference, 3)
+    assert rec.errors == straight[2]
+
+
+def test_unstable_configuration_is_refused(ref, plant):
+    s = setup_of(ref, plant, 1, **{"controller.fuzzy_enabled": False,
+                                   "controller.adaptive.normalize": False})
+    with pytest.raises(UnstableLoopError, match="discrete PD loop unstable: spectral radius"):
+        engine.run(s)
+
+
+def test_cli_unknown_controller(capsys, tmp_path):
+    assert engine.main(["--controller", "nope", "--iterations", "1", "--out",
+                        str(tmp_path)]) == 2
+    assert "unknown controller 'nope'; valid names: fuzzy_adaptive_ilc" in capsys.readouterr().err
