@@ -4,7 +4,8 @@ plant:
   ros__parameters:
     model:
       bar_inertia: uniform   # equivalent bar: 'uniform' rod or 'lumped' (point masses at ends)
-      ee_inertia: 1.0e-4     # end-effector rotational inertia about z [kg m^2] (assumed)
+      ee_inertia: 1.0e-5     # end-effector (screw shaft + tool) inertia about z [kg m^2]
+                             # (assumed; reflected through the screw: x (2 pi / h)^2)
     friction:
       viscous: 0.0           # viscous coefficient per joint [N m s/rad]
       coulomb: 0.0           # Coulomb torque per joint [N m]

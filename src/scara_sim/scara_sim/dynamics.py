@@ -42,7 +42,7 @@ class ModelConfig:
         "uniform", "equivalent bar's inertia: 'uniform' rod (I = 2 m_l l^2/12) or 'lumped' "
         "(two point masses m_l at its ends, I = 2 m_l (l/2)^2)", "", choices=BAR_INERTIA)
     ee_inertia: float = param(
-        1.0e-4, "rotational inertia of the end-effector (screw shaft and tool) about z",
+        1.0e-5, "rotational inertia of the end-effector (screw shaft and tool) about z",
         "kg m^2", 0.0, 1.0)
 
     def __post_init__(self) -> None:
@@ -368,7 +368,7 @@ def build_oracle_tree(p: RobotParams, config: ModelConfig
     (pitch h/2pi) from the end-effector to a nut, and the upper sub-platform is a free PZ
     slider on the lower one, welded to the nut (CONTACT_6D): psi = -phi and
     dz = (h/2pi) psi. The upper mass m_1 is split evenly between nut and slider (they
-    move as one body). 4 CONTACT_3D constraints close the limbs.
+    move as one body; the nut's spin inertia never acts since the weld stops its spin). 4 CONTACT_3D constraints close the limbs.
     """
     kin = Kinematics(p)
     model = pin.Model()
@@ -382,7 +382,11 @@ def build_oracle_tree(p: RobotParams, config: ModelConfig
                             pin.SE3.Identity())
     gap = pin.SE3(np.eye(3), np.array([0.0, 0.0, p.platform_gap]))
     nut = model.addJoint(ee, pin.JointModelHZ(kin.screw), gap, "nut")
-    model.appendBodyToJoint(nut, _point_mass(0.5 * p.m_1), pin.SE3.Identity())
+    # the weld keeps the nut from turning (psi + phi = 0), so its inertia about z never
+    # acts; it is nonzero only to keep the tree's mass matrix definite when ee_inertia = 0
+    nut_inertia = np.diag([0.0, 0.0, 0.5 * p.m_1 * p.r ** 2])
+    model.appendBodyToJoint(nut, pin.Inertia(0.5 * p.m_1, np.zeros(3), nut_inertia),
+                            pin.SE3.Identity())
     up = model.addJoint(plat, pin.JointModelPZ(), gap, "upper")
     model.appendBodyToJoint(up, _point_mass(0.5 * p.m_1), pin.SE3.Identity())
     cms = pin.StdVec_RigidConstraintModel()
