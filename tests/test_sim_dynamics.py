@@ -119,8 +119,10 @@ def test_energy_rate_is_the_power(real: ClosedChainDynamics) -> None:
 def test_bad_input_is_refused(params, real) -> None:  # noqa: ANN001
     with pytest.raises(ValueError, match="'model.bar_inertia' = 'solid' is not one of"):
         ModelConfig(bar_inertia="solid")
-    with pytest.raises(ValueError, match="'model.ee_inertia' must be finite and >= 0"):
+    with pytest.raises(ValueError, match=r"'model.ee_inertia' = -1.0 is below its minimum"):
         ModelConfig(ee_inertia=-1.0)
+    with pytest.raises(ValueError, match=r"'model.ee_inertia' must be finite, got nan"):
+        ModelConfig(ee_inertia=float("nan"))
     with pytest.raises(TypeError, match="config must be a ModelConfig, got dict"):
         ClosedChainDynamics(params, {})  # type: ignore[arg-type]
     with pytest.raises(ForwardKinematicsError, match="upper assembly mode"):

@@ -188,3 +188,9 @@ def leaf_fields(obj: Any, prefix: str = "") -> list[tuple[str, Any, Mapping[str,
 def to_dict(obj: Any) -> dict[str, Any]:
     """Nested plain-dict form of a config dataclass (for summary.json)."""
     return dataclasses.asdict(obj)
+
+
+def check_fields(obj: Any, prefix: str = "") -> None:
+    """Range/choice checks of every leaf field (for `__post_init__` of direct construction)."""
+    for name, value, meta in leaf_fields(obj, prefix):
+        _check_range(name, value, meta)

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from scara_sim.config import param
+from scara_sim.config import ParameterError, check_fields, param
 from scara_sim.kinematics import (UPPER, ForwardKinematicsError, Kinematics,
                                   SingularConfigurationError)
 from scara_sim.model_api import Array, Energy, check_vector
@@ -46,11 +46,10 @@ class ModelConfig:
         "kg m^2", 0.0, 1.0)
 
     def __post_init__(self) -> None:
-        if self.bar_inertia not in BAR_INERTIA:
-            raise ValueError(f"parameter 'model.bar_inertia' = {self.bar_inertia!r} is not "
-                             f"one of: {', '.join(BAR_INERTIA)}")
-        if not (np.isfinite(self.ee_inertia) and self.ee_inertia >= 0.0):
-            raise ValueError("parameter 'model.ee_inertia' must be finite and >= 0")
+        if not (isinstance(self.ee_inertia, (int, float)) and np.isfinite(self.ee_inertia)):
+            raise ParameterError(f"parameter 'model.ee_inertia' must be finite, got "
+                                 f"{self.ee_inertia!r}")
+        check_fields(self, "model.")
 
 
 @dataclass(frozen=True)

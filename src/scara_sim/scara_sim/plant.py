@@ -18,7 +18,8 @@ from typing import Any, Mapping, cast
 
 import numpy as np
 
-from scara_sim.config import ParameterError, build, field_names, load_ros_params, param
+from scara_sim.config import (ParameterError, build, check_fields, field_names, load_ros_params,
+                              param)
 from scara_sim.dynamics import ClosedChainDynamics, ConstraintOracle, ModelConfig
 from scara_sim.model_api import Array, DynamicsModel, StateError, check_vector
 from scara_sim.params import PARAMS_DIR, RobotParams
@@ -33,6 +34,9 @@ class FrictionConfig:
     smoothing_velocity: float = param(
         0.01, "velocity scale of the tanh smoothing of the Coulomb term", "rad/s", 1e-9)
 
+    def __post_init__(self) -> None:
+        check_fields(self, "friction.")
+
 
 @dataclass(frozen=True)
 class LimitsConfig:
@@ -40,6 +44,9 @@ class LimitsConfig:
 
     torque: float = param(0.0, "symmetric motor torque limit |tau_i|; 0 disables clipping",
                           "N m", 0.0)
+
+    def __post_init__(self) -> None:
+        check_fields(self, "limits.")
 
 
 METHODS = ("tree", "reduced")
@@ -57,6 +64,9 @@ class IntegratorConfig:
     stabilization: float = param(
         20.0, "Baumgarte rate of the tree method's constraint drift correction "
         "(Kp = w^2, Kd = 2 w)", "rad/s", 0.0, 1.0e3)
+
+    def __post_init__(self) -> None:
+        check_fields(self, "integrator.")
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,147 @@
+"""Plant: RK4 step (tree and reduced methods), energy drift, friction, limits, errors."""
+
+import numpy as np
+import pytest
+
+from scara_sim.dynamics import ClosedChainDynamics, ModelConfig
+from scara_sim.lumped import LumpedDynamics
+from scara_sim.model_api import StateError
+from scara_sim.params import load_robot_params
+from scara_sim.plant import (FrictionConfig, IntegratorConfig, LimitsConfig, Plant,
+                             PlantConfig, dynamics, friction_torque)
+
+POSE = np.array([0.02, -0.03, -0.55, 0.3])
+DTH0 = np.array([0.5, -0.3, 0.2, 0.4])
+
+
+@pytest.fixture(scope="module")
+def params():  # noqa: ANN201
+    return load_robot_params()
+
+
+def _plant(params, method: str = "tree", **kw) -> Plant:  # noqa: ANN001
+    cfg = PlantConfig(integrator=IntegratorConfig(method=method, **kw))
+    return Plant(config=cfg, params=params)
+
+
+def _free_motion(plant: Plant, steps: int) -> tuple[np.ndarray, float]:
+    """Constant torque = G(theta_0): conservative, so T + V - tau0 . theta is constant."""
+    model = plant.model
+    th = model.kin.inverse(POSE)
+    tau0 = model.gravity(th)
+    x = np.concatenate([th, DTH0])
+
+    def total(x: np.ndarray) -> float:
+        return model.energy(x[:4], x[4:]).total - float(tau0 @ x[:4])
+    e0, xs = total(x), [x]
+    for _ in range(steps):
+        x = plant.step(x, tau0, 1e-3)
+        xs.append(x)
+    return np.array(xs), abs(total(x) - e0) / abs(e0)
+
+
+@pytest.mark.parametrize("method", ["tree", "reduced"])
+def test_energy_drift_over_one_second(params, method: str) -> None:  # noqa: ANN001
+    xs, drift = _free_motion(_plant(params, method), 1000)
+    assert drift < 1e-9  # the issue asks 1e-6; measured ~1e-11 (tree), ~1e-15 (reduced)
+    assert np.ptp(xs[:, 0]) > 0.05  # it did move
+
+
+def test_tree_and_reduced_methods_agree(params) -> None:  # noqa: ANN001
+    a, _ = _free_motion(_plant(params, "tree"), 200)
+    b, _ = _free_motion(_plant(params, "reduced"), 200)
+    assert np.max(np.abs(a - b)) < 1e-9
+
+
+def test_rk4_is_fourth_order(params) -> None:  # noqa: ANN001
+    plant = _plant(params, "reduced")
+    th = plant.model.kin.inverse(POSE)
+    x0, tau = np.concatenate([th, 3 * DTH0]), np.array([3.0, -2.0, 1.0, 0.5])
+    fine = Plant(plant.model, PlantConfig(integrator=IntegratorConfig(
+        method="reduced", substeps=16))).step(x0, tau, 0.02)
+    e1 = np.max(np.abs(plant.step(x0, tau, 0.02) - fine))
+    two = Plant(plant.model, PlantConfig(integrator=IntegratorConfig(method="reduced",
+                                                                     substeps=2)))
+    e2 = np.max(np.abs(two.step(x0, tau, 0.02) - fine))
+    assert 10.0 < e1 / e2 < 22.0
+
+
+def test_friction_dissipates(params) -> None:  # noqa: ANN001
+    cfg = PlantConfig(friction=FrictionConfig(viscous=0.05, coulomb=0.1,
+                                              smoothing_velocity=0.01))
+    plant = Plant(config=cfg, params=params)
+    model = plant.model
+    th = model.kin.inverse(POSE)
+    tau0 = model.gravity(th)
+    x = np.concatenate([th, DTH0])
+    energies = []
+    for _ in range(200):
+        x = plant.step(x, tau0, 1e-3)
+        energies.append(model.energy(x[:4], x[4:]).total - float(tau0 @ x[:4]))
+    assert np.all(np.diff(energies) < 0.0)
+
+
+def test_friction_torque_formula() -> None:
+    cfg = FrictionConfig(viscous=0.2, coulomb=0.5, smoothing_velocity=0.1)
+    dth = np.array([-1.0, 0.0, 0.05, 3.0])
+    assert np.allclose(friction_torque(dth, cfg), 0.2 * dth + 0.5 * np.tanh(dth / 0.1))
+
+
+def test_torque_limit_clips(params) -> None:  # noqa: ANN001
+    cfg = PlantConfig(limits=LimitsConfig(torque=5.0))
+    plant = Plant(config=cfg, params=params)
+    assert np.allclose(plant.applied_torque(np.array([9.0, -9.0, 1.0, -5.5])),
+                       [5.0, -5.0, 1.0, -5.0])
+    th = plant.model.kin.inverse(POSE)
+    x = np.concatenate([th, np.zeros(4)])
+    a = plant.step(x, np.array([50.0, -50.0, 1.0, 2.0]), 1e-3)
+    plant.reset()
+    b = plant.step(x, np.array([5.0, -5.0, 1.0, 2.0]), 1e-3)
+    assert np.array_equal(a, b)
+
+
+def test_step_from_another_state_rebuilds_the_tree(params) -> None:  # noqa: ANN001
+    plant, fresh = _plant(params), _plant(params)
+    th = plant.model.kin.inverse(POSE)
+    x = np.concatenate([th, DTH0])
+    tau = plant.model.gravity(th)
+    plant.step(plant.step(x, tau, 1e-3), tau, 1e-3)
+    assert np.array_equal(plant.step(x, tau, 1e-3), fresh.step(x, tau, 1e-3))
+
+
+def test_python_control_style_dynamics_and_other_models(params) -> None:  # noqa: ANN001
+    lumped = LumpedDynamics(params)
+    plant = Plant(lumped, PlantConfig())
+    assert plant.oracle is None  # generic path for a non-Pinocchio model
+    th = lumped.kin.inverse(POSE)
+    x = np.concatenate([th, DTH0])
+    u = np.array([1.0, 2.0, 3.0, 4.0])
+    xdot = dynamics(0.0, x, u, plant.params)
+    assert np.allclose(xdot[:4], DTH0)
+    assert np.allclose(xdot[4:], lumped.forward(th, DTH0, u))
+    assert np.all(np.isfinite(plant.step(x, u, 1e-3)))
+
+
+def test_bad_input_is_refused(params) -> None:  # noqa: ANN001
+    plant = _plant(params)
+    with pytest.raises(StateError, match=r"x must be a finite array of shape \(8,\)"):
+        plant.step(np.zeros(4), np.zeros(4), 1e-3)
+    with pytest.raises(StateError, match="dt must be positive and finite, got 0.0"):
+        plant.step(np.zeros(8), np.zeros(4), 0.0)
+    with pytest.raises(TypeError, match="config must be a PlantConfig, got dict"):
+        Plant(config={}, params=params)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="Plant needs a model or RobotParams"):
+        Plant()
+    with pytest.raises(ValueError, match="'integrator.method' = 'euler' is not one of"):
+        IntegratorConfig(method="euler")
+    with pytest.raises(ValueError, match="'friction.viscous' = -0.1 is below its minimum 0.0"):
+        FrictionConfig(viscous=-0.1)
+
+
+def test_leaving_the_workspace_raises(params) -> None:  # noqa: ANN001
+    plant = Plant(ClosedChainDynamics(params, ModelConfig()), PlantConfig())
+    th = plant.model.kin.inverse(POSE)
+    x = np.concatenate([th, np.zeros(4)])
+    with pytest.raises(ValueError, match="singularity|assembly mode|forward kinematics"):
+        for _ in range(2000):
+            x = plant.step(x, np.array([-60.0, -60.0, -60.0, -60.0]), 1e-3)
