@@ -32,6 +32,7 @@ controller:
         action: error          # unstable discrete loop: error | warn | ignore
         delay: 0               # extra samples of delay assumed by the check
         stride: 10             # check every 10th sample of the path
+        divergence_limit: 0.2  # stop a run when any |e| exceeds this [rad]
     fuzzy:                     # FuzzyConfig (scara_control.fuzzy), paper Section 3.2
       e_min: [-0.05, -0.01, -0.05, -0.01]   # [rad]
       e_max: [0.05, 0.01, 0.05, 0.01]       # [rad]

@@ -91,3 +91,10 @@ def test_cli_unknown_controller(capsys, tmp_path):
     assert engine.main(["--controller", "nope", "--iterations", "1", "--out",
                         str(tmp_path)]) == 2
     assert "unknown controller 'nope'; valid names: fuzzy_adaptive_ilc" in capsys.readouterr().err
+
+
+def test_divergence_is_a_clear_error(ref, plant):
+    s = setup_of(ref, plant, 1, **{"controller.fuzzy_enabled": False,
+                                   "controller.stability.divergence_limit": 1e-9})
+    with pytest.raises(engine.DivergenceError, match=r"iteration 1, sample \d+: \|e\| = "):
+        engine.run(s)

@@ -80,6 +80,7 @@ class StabilityConfig:
                         choices=("error", "warn", "ignore"))
     delay: int = param(0, "extra samples of loop delay assumed by the check", "", 0, 5)
     stride: int = param(10, "check every stride-th sample of the path", "", 1)
+    divergence_limit: float = param(0.2, "stop a run when any |e| exceeds this", "rad", 0.0)
 
 
 @dataclass(frozen=True)

@@ -39,6 +39,10 @@ Array = NDArray[np.float64]
 ENGINE_NAME = "batch"
 
 
+class DivergenceError(ValueError):
+    """The closed loop blew up during an iteration (error limit or plant failure)."""
+
+
 @dataclass
 class IterationRecord:
     """Measured errors of one iteration (rad, rad/s) and its indices."""
@@ -112,12 +116,21 @@ def run_iteration(ctrl: Controller, sim: PlantSimulator, reference: Any, iterati
     taus = np.empty((n_s - 1, 4))
     sim.reset(np.concatenate([reference.q[0], reference.dq[0]]), iteration)
     ctrl.reset_iteration()
+    limit = ctrl.config.stability.divergence_limit
     for n in range(n_s - 1):
         q, dq = sim.measure()
         q_meas[n], dq_meas[n] = q, dq
+        err = float(np.max(np.abs(reference.q[n] - q)))
+        if err > limit:
+            raise DivergenceError(f"iteration {iteration}, sample {n}: |e| = {err:.3g} rad "
+                                  f"exceeds controller.stability.divergence_limit = {limit:g}")
         tau = ctrl.command(n, q, dq)
         taus[n] = tau
-        sim.step(tau)
+        try:
+            sim.step(tau)
+        except ValueError as exc:
+            raise DivergenceError(f"iteration {iteration}, sample {n}: plant step failed "
+                                  f"({exc})") from exc
     q, dq = sim.measure()
     q_meas[-1], dq_meas[-1] = q, dq
     ctrl.observe(n_s - 1, q, dq)

@@ -1,0 +1,88 @@
+"""Benchmark of the batch engine and the control laws: writes bench/results_control.json.
+
+Measures ms per batch iteration (251 steps, plant + controller) for every law, us per
+controller step, and the plant-only iteration as the same-run reference (ratios). The goal
+is a batch iteration within 20 ms; the paper reports 0.3-0.5 s per iteration.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from scara_control import engine
+from scara_control.config import CONTROLLER_NAMES, load_experiment
+
+ROOT = Path(__file__).resolve().parents[1]
+GOAL_MS = 20.0
+
+
+def best_of(fn, repeat: int) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def main() -> None:
+    warnings.simplefilter("ignore")
+    base = engine.build_setup(load_experiment(iterations=1))
+    ref, plant, sim = base.reference, base.plant, base.simulator
+    n_s = ref.n_samples
+    x0 = np.concatenate([ref.q[0], ref.dq[0]])
+    tau0 = base.controller.tau_ff
+
+    def plant_only() -> None:
+        sim.reset(x0, 1)
+        for n in range(n_s - 1):
+            sim.measure()
+            sim.step(tau0[n])
+
+    t_plant = best_of(plant_only, 3)
+    rows = {}
+    for name in CONTROLLER_NAMES:
+        variants = [(name, {"controller.name": name})]
+        if name == "fuzzy_adaptive_ilc":
+            variants.append((name + "/no_fuzzy", {"controller.fuzzy_enabled": False}))
+        for label, over in variants:
+            s = engine.build_setup(load_experiment(iterations=1, overrides=over), ref, plant)
+            k = [0]
+
+            def one_iteration() -> None:
+                k[0] += 1
+                engine.run_iteration(s.controller, s.simulator, ref, k[0])
+
+            t_it = best_of(one_iteration, 3)
+            c = s.controller
+            c.reset_iteration()
+            q, dq = ref.q[:n_s - 1] + 1e-5, ref.dq[:n_s - 1] - 1e-4
+
+            def steps() -> None:
+                for n in range(n_s - 1):
+                    c.command(n, q[n], dq[n])
+
+            t_ctrl = best_of(steps, 3) / (n_s - 1)
+            rows[label] = {"ms_per_iteration": 1e3 * t_it, "us_per_controller_step": 1e6 * t_ctrl,
+                           "ratio_to_plant_only_iteration": t_it / t_plant,
+                           "ratio_to_goal_20ms": 1e3 * t_it / GOAL_MS,
+                           "speedup_vs_paper_0.3s": 0.3 / t_it}
+    out = {"samples": n_s, "plant_only_ms_per_iteration": 1e3 * t_plant,
+           "plant_us_per_step": 1e6 * t_plant / (n_s - 1), "goal_ms_per_iteration": GOAL_MS,
+           "paper_s_per_iteration": [0.3, 0.5], "controllers": rows}
+    print(f"plant only: {1e3 * t_plant:.1f} ms per iteration ({n_s - 1} steps)")
+    print(f"{'controller':28s} {'ms/iter':>9s} {'us/step':>9s} {'x plant':>8s} {'x goal':>8s}")
+    for label, r in rows.items():
+        print(f"{label:28s} {r['ms_per_iteration']:9.1f} {r['us_per_controller_step']:9.1f} "
+              f"{r['ratio_to_plant_only_iteration']:8.2f} {r['ratio_to_goal_20ms']:8.2f}")
+    (ROOT / "bench").mkdir(exist_ok=True)
+    (ROOT / "bench" / "results_control.json").write_text(json.dumps(out, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
