@@ -80,10 +80,11 @@ def _bar_inertia(p: RobotParams, config: ModelConfig) -> pin.Inertia:
 
 def _add_limbs(model: pin.Model, p: RobotParams, kin: Kinematics, config: ModelConfig
                ) -> tuple[list[int], list[int]]:
-    links, bars = [], []
+    """Limb by limb (Pinocchio needs depth-first order): v = (theta_1, elbow_1 (2), ...)."""
     rods = pin.Inertia(p.m_b, np.array([p.b / 2.0, 0.0, 0.0]),
                        np.diag([0.0, 1.0, 1.0]) * p.m_b * p.b ** 2 / 12.0)
     bar = _bar_inertia(p, config)
+    links, bars = [], []
     for i, r0 in enumerate(_link_rotations(kin)):
         j = model.addJoint(0, pin.JointModelRY(), pin.SE3(r0, kin.A_pts[i]), f"theta_{i + 1}")
         model.appendBodyToJoint(j, rods, pin.SE3.Identity())
@@ -91,7 +92,8 @@ def _add_limbs(model: pin.Model, p: RobotParams, kin: Kinematics, config: ModelC
                                                       np.array([0.0, 0.0, 1.0])),
                            pin.SE3(np.eye(3), np.array([p.b, 0.0, 0.0])), f"elbow_{i + 1}")
         model.appendBodyToJoint(e, bar, pin.SE3.Identity())
-        model.addFrame(pin.Frame(f"bar_end_{i + 1}", e, pin.SE3(np.eye(3), np.array([p.l, 0.0, 0.0])),
+        model.addFrame(pin.Frame(f"bar_end_{i + 1}", e,
+                                 pin.SE3(np.eye(3), np.array([p.l, 0.0, 0.0])),
                                  pin.FrameType.OP_FRAME))
         links.append(j)
         bars.append(e)
@@ -429,7 +431,13 @@ class ConstraintOracle:
         self.prox = pin.ProximalSettings(1e-12, 1e-8, 3)
         m, pm = self.model, self.primary.model
         self.nv = m.nv
-        self.i_theta = np.array([m.idx_vs[j] for j in ids["links"]])  # type: ignore
+        i_theta = [m.idx_vs[j] for j in ids["links"]]  # type: ignore
+        # a (strided) slice when evenly spaced (it is: 0, 3, 6, 9), else an index array
+        step = i_theta[1] - i_theta[0]
+        evenly = step > 0 and i_theta == list(range(i_theta[0], i_theta[0] + 4 * step, step))
+        self.i_theta: slice | Array = (slice(i_theta[0], i_theta[0] + 4 * step, step)
+                                       if evenly else np.array(i_theta))
+        self._tau_tree = np.zeros(m.nv)
         # primary v index -> oracle v index for every primary joint but the mimic
         dst, src = [], []
         for j in range(1, pm.njoints):
@@ -461,8 +469,8 @@ class ConstraintOracle:
         return self.from_primary(ts.q), self.from_primary(ts.v)
 
     def tree_acceleration(self, q: Array, v: Array, tau: Array) -> Array:
-        """constraintDynamics with tau on the actuated joints only."""
-        tau_tree = np.zeros(self.nv)
+        """constraintDynamics with tau on the actuated joints only (returns a new array)."""
+        tau_tree = self._tau_tree
         tau_tree[self.i_theta] = tau
         return pin.constraintDynamics(self.model, self.data, q, v, tau_tree, self.constraints,
                                       self.cdata, self.prox)

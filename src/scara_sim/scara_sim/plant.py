@@ -195,8 +195,12 @@ class Plant:
         it = oracle.i_theta
         acc = oracle.tree_acceleration
 
-        def f(vv: Array, qq: Array) -> Array:
-            return acc(qq, vv, tau - friction_torque(vv[it], fric))
+        if fric.viscous == 0.0 and fric.coulomb == 0.0:
+            def f(vv: Array, qq: Array) -> Array:
+                return acc(qq, vv, tau)
+        else:
+            def f(vv: Array, qq: Array) -> Array:
+                return acc(qq, vv, tau - friction_torque(vv[it], fric))
 
         for _ in range(n):
             a1 = f(v, q)
