@@ -19,6 +19,7 @@ nut welded (CONTACT_6D) to the upper sub-platform.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -438,6 +439,10 @@ class ConstraintOracle:
         self.i_theta: slice | Array = (slice(i_theta[0], i_theta[0] + 4 * step, step)
                                        if evenly else np.array(i_theta))
         self._tau_tree = np.zeros(m.nv)
+        i_el = np.array([m.idx_vs[j] for j in ids["bars"]])  # type: ignore
+        self._i_q1, self._i_q2 = i_el, i_el + 1  # nq = nv for every joint here
+        self._a_h = np.zeros((4, 4))
+        self._sigma = self.primary.kin.dz_dphi / self.primary.kin.screw  # -1 upper, 0 lower
         # primary v index -> oracle v index for every primary joint but the mimic
         dst, src = [], []
         for j in range(1, pm.njoints):
@@ -476,10 +481,31 @@ class ConstraintOracle:
                                       self.cdata, self.prox)
 
     def check(self, q: Array) -> None:
-        """The primary's singularity / assembly-mode test on an oracle configuration."""
-        i = self.i_plat
-        self.primary.check_configuration(q[self.i_theta],
-                                         np.array([q[i], q[i + 1], q[i + 2], q[self.i_phi]]))
+        """Assembly-mode and singularity test on an oracle configuration, from the elbow
+        angles: with psi = theta + q1, (C - B)/l = cos q2 (cos psi u + sin psi k) + sin q2 w,
+        so B_ii/(b l) = sin q1 cos q2 (serial) and A_h follows row by row (parallel); the
+        same measures and limits as ClosedChainDynamics (1 / max_cond)."""
+        th, q1, q2 = q[self.i_theta], q[self._i_q1], q[self._i_q2]
+        psi = th + q1
+        cq2 = np.cos(q2)
+        dz = cq2 * np.sin(psi)
+        if max(dz.tolist()) > 0.0:  # builtin reductions: cheaper than numpy's on 4 values
+            raise ForwardKinematicsError(
+                f"theta {np.round(th, 6).tolist()} gives the upper assembly mode")
+        kin, limit = self.primary.kin, 1.0 / self.primary.max_cond
+        min_b = min(abs(b) for b in (np.sin(q1) * cq2).tolist())
+        a_h = self._a_h
+        a_h[:, :2] = ((cq2 * np.cos(psi))[:, None] * kin.u[:, :2]
+                      + np.sin(q2)[:, None] * kin.w[:, :2])
+        a_h[:, 2] = dz
+        a_h[:, 3] = dz * self._sigma
+        norms2 = np.einsum("ij,ij->i", a_h, a_h).tolist()
+        ratio = abs(float(np.linalg.det(a_h))) / math.sqrt(math.prod(norms2))
+        if not (min_b > limit and ratio > limit):
+            raise SingularConfigurationError(
+                f"theta {np.round(th, 6).tolist()} is too near a singularity "
+                f"(serial measure {min_b:.3g}, parallel measure {ratio:.3g}, "
+                f"limit {limit:.3g})")
 
     def forward(self, theta: Array, dtheta: Array, tau: Array) -> Array:
         """ddtheta from constraintDynamics (compare with ClosedChainDynamics.forward)."""

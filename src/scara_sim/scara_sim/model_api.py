@@ -79,6 +79,6 @@ def check_vector(v: Array, name: str) -> Array:
     arr = np.asarray(v, dtype=np.float64)
     if arr.shape != (4,):
         raise StateError(f"{name} must have shape (4,), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise StateError(f"{name} must be finite, got {arr.tolist()}")
     return arr

@@ -165,7 +165,7 @@ class Plant:
     def step(self, x: Array, tau: Array, dt: float) -> Array:
         """x(t + dt) from x(t) under constant tau, by classical RK4 sub-steps."""
         x = np.asarray(x, dtype=float)
-        if x.shape != (8,) or not np.all(np.isfinite(x)):
+        if x.shape != (8,) or not np.isfinite(x).all():
             raise StateError(f"x must be a finite array of shape (8,), got {x!r}")
         tau = check_vector(tau, "tau")
         if not (dt > 0.0 and np.isfinite(dt)):
@@ -202,16 +202,18 @@ class Plant:
             def f(vv: Array, qq: Array) -> Array:
                 return acc(qq, vv, tau - friction_torque(vv[it], fric))
 
+        h2, h6, hh6 = 0.5 * h, h / 6.0, h * h / 6.0
         for _ in range(n):
+            # classical RK4 on (q, v) with qdot = v: the q stages are q + c h v_stage
             a1 = f(v, q)
-            v2 = v + 0.5 * h * a1
-            a2 = f(v2, q + 0.5 * h * v)
-            v3 = v + 0.5 * h * a2
-            a3 = f(v3, q + 0.5 * h * v2)
-            v4 = v + h * a3
-            a4 = f(v4, q + h * v3)
-            q = q + (h / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4)
-            v = v + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            v2 = v + h2 * a1
+            a2 = f(v2, q + h2 * v)
+            v3 = v + h2 * a2
+            a3 = f(v3, q + h2 * v2)
+            a4 = f(v + h * a3, q + h * v3)
+            s23 = a2 + a3
+            q = q + h * v + hh6 * (a1 + s23)  # = q + h/6 (v1 + 2 v2 + 2 v3 + v4)
+            v = v + h6 * (a1 + a4 + 2.0 * s23)
         oracle.check(q)
         out = np.concatenate([q[it], v[it]])
         self._cache = (out.copy(), q, v)

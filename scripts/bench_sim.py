@@ -1,0 +1,133 @@
+#!/usr/bin/env python3
+"""Benchmark of the robot model: forward dynamics, the 1 ms plant step, energy drift.
+
+Timings are the best of several repeats, reported in microseconds and as ratios to one bare
+pinocchio.aba call on the (mimic-free) tree measured in the same run. Writes
+bench/results_sim.json. Goal (issue 2): one 1 ms integration step within 100 us.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import timeit
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from scara_sim.dynamics import ClosedChainDynamics, ConstraintOracle, ModelConfig
+from scara_sim.lumped import LumpedDynamics
+from scara_sim.params import REPO_ROOT, load_robot_params
+from scara_sim.plant import IntegratorConfig, Plant, PlantConfig, load_plant_config
+
+POSE = np.array([0.02, -0.03, -0.55, 0.3])
+DTH = np.array([0.5, -0.3, 0.2, 0.4])
+GOAL_STEP_US = 100.0
+
+
+def best_us(fn, number: int, repeat: int = 7) -> float:  # noqa: ANN001
+    return min(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6
+
+
+def energy_drift(plant: Plant, steps: int = 1000) -> float:
+    """|E(1 s) - E(0)| / |E(0)| under constant tau = G(theta_0), no friction."""
+    model = plant.model
+    th = model.kin.inverse(POSE)
+    tau0 = model.gravity(th)
+    x = np.concatenate([th, DTH])
+
+    def total(x: np.ndarray) -> float:
+        return model.energy(x[:4], x[4:]).total - float(tau0 @ x[:4])
+    e0 = total(x)
+    for _ in range(steps):
+        x = plant.step(x, tau0, 1e-3)
+    return abs(total(x) - e0) / abs(e0)
+
+
+def model_differences(params) -> dict[str, float]:  # noqa: ANN001
+    """Real (uniform-rod) bars and end-effector inertia vs the paper's lumped model."""
+    from scara_traj.path import load_path_config, make_reference
+    lumped = LumpedDynamics(params)
+    ref = make_reference(load_path_config(), lumped.kin)
+    out = {}
+    for name, cfg in (("uniform_bars", ModelConfig(ee_inertia=0.0)),
+                      ("uniform_bars_ee", ModelConfig())):
+        real = ClosedChainDynamics(params, cfg)
+        dm = max(float(np.max(np.abs(real.mass_matrix(q) - lumped.mass_matrix(q)))
+                       / np.max(np.abs(lumped.mass_matrix(q)))) for q in ref.q[::5])
+        tl = np.array([lumped.inverse(*s) for s in zip(ref.q, ref.dq, ref.ddq)])
+        tr = np.array([real.inverse(*s) for s in zip(ref.q, ref.dq, ref.ddq)])
+        out[f"{name}_mass_matrix_rel"] = dm
+        out[f"{name}_pick_torque_rel_to_peak"] = float(np.max(np.abs(tr - tl))
+                                                       / np.max(np.abs(tl)))
+        out[f"{name}_pick_torque_max_abs_nm"] = float(np.max(np.abs(tr - tl)))
+    out["pick_peak_torque_nm"] = float(np.max(np.abs(tl)))
+    return out
+
+
+def main() -> int:
+    params = load_robot_params()
+    cfg = load_plant_config()
+    real = ClosedChainDynamics(params, cfg.model)
+    lumped = LumpedDynamics(params)
+    oracle = ConstraintOracle(params, cfg.model, cfg.integrator.stabilization)
+    th = real.kin.inverse(POSE)
+    tau = real.gravity(th)
+    q, v = oracle.tree(th, DTH)
+    tau_tree = np.zeros(oracle.nv)
+    tau_tree[oracle.i_theta] = tau
+    m, d = oracle.model, oracle.data
+
+    aba = best_us(lambda: pin.aba(m, d, q, v, tau_tree), 2000)
+    times = {
+        "pinocchio_aba_tree": aba,
+        "constraint_dynamics_tree": best_us(lambda: oracle.tree_acceleration(q, v, tau), 1000),
+        "forward_closed_chain": best_us(lambda: real.forward(th, DTH, tau), 200),
+        "forward_lumped": best_us(lambda: lumped.forward(th, DTH, tau), 200),
+    }
+    plants = {}
+    for method in ("tree", "reduced"):
+        pc = PlantConfig(model=cfg.model, friction=cfg.friction, limits=cfg.limits,
+                         integrator=IntegratorConfig(method=method,
+                                                     stabilization=cfg.integrator.stabilization))
+        plant = Plant(config=pc, params=params)
+        plants[method] = plant
+        state = {"x": np.concatenate([th, DTH])}
+
+        def run(plant: Plant = plant, state: dict = state) -> None:
+            state["x"] = plant.step(state["x"], tau, 1e-3)
+        times[f"plant_step_{method}"] = best_us(run, 100 if method == "tree" else 20, 5)
+    drift = {k: energy_drift(p) for k, p in plants.items()}
+    diffs = model_differences(params)
+
+    print(f"{'quantity':34s} {'us':>10s} {'x aba':>8s}")
+    for k, t in times.items():
+        print(f"{k:34s} {t:10.1f} {t / aba:8.1f}")
+    step = times["plant_step_tree"]
+    verdict = "met" if step <= GOAL_STEP_US else f"missed by {step / GOAL_STEP_US:.2f}x"
+    print(f"goal: 1 ms plant step <= {GOAL_STEP_US:.0f} us (tree method): {verdict}")
+    for k, e in drift.items():
+        print(f"energy drift over 1 s, {k:7s}: {e:.3e} (relative, goal < 1e-6)")
+    for k, val in diffs.items():
+        print(f"{k:44s} {val:.4g}")
+    out = {
+        "machine": platform.processor() or platform.machine(),
+        "python": platform.python_version(),
+        "pinocchio": pin.__version__,
+        "times_us": times,
+        "ratios_to_aba": {k: t / aba for k, t in times.items()},
+        "goal_step_us": GOAL_STEP_US,
+        "goal_met": bool(step <= GOAL_STEP_US),
+        "energy_drift_1s": drift,
+        "model_differences": diffs,
+    }
+    path = REPO_ROOT / "bench" / "results_sim.json"
+    path.parent.mkdir(exist_ok=True)
+    path.write_text(json.dumps(out, indent=2) + "\n")
+    print(f"wrote {Path(path).relative_to(REPO_ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
