@@ -1,0 +1,124 @@
+"""ROS adapter shared by the cell's nodes: QoS profiles and a lean spin loop.
+
+`LeanLoop` serves the per-step ("hot") subscriptions from one rcl wait set and takes their
+messages directly (what `rclpy.wait_for_message` does), about three times faster than a
+SingleThreadedExecutor round trip; services, timers and parameter services still go through
+a normal executor, polled whenever one of them is ready or the wait times out.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Callable
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+# Per-step topics: reliable, deep enough for a whole iteration (a slow recorder never makes a
+# writer drop a sample).
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+# Planned path: published once, kept for late joiners.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class LeanLoop:
+    """Spin `node`: hot subscriptions via a wait set, everything else via an executor."""
+
+    def __init__(self, node: Node, idle_timeout: float = 0.02) -> None:
+        self.node = node
+        self.executor = SingleThreadedExecutor(context=node.context)
+        self.executor.add_node(node)
+        self.hot: list[tuple[Any, Callable[[Any], None]]] = []
+        self.idle_ns = int(idle_timeout * 1e9)
+        self.stopped = False
+        self._ws: Any = None
+
+    def add_hot(self, msg_type: Any, topic: str, handler: Callable[[Any], None],
+                qos: QoSProfile = STREAM_QOS, raw: bool = False) -> Any:
+        """A subscription served on the fast path; the executor path calls the same handler,
+        so no message is lost or doubled whichever path takes it."""
+        sub = self.node.create_subscription(msg_type, topic, handler, qos, raw=raw)
+        self.hot.append((sub, handler))
+        self._ws = None
+        return sub
+
+    def _wait_set(self) -> Any:
+        if self._ws is None:
+            n_srv = len(list(self.node.services))
+            self._ws = _rclpy.WaitSet(len(self.hot), 0, 0, 0, n_srv, 0,
+                                      self.node.context.handle)
+        return self._ws
+
+    def _others(self) -> None:
+        for _ in range(8):  # services, timers, graph: a few ready callbacks at most
+            before = time.monotonic()
+            self.executor.spin_once(timeout_sec=0.0)
+            if time.monotonic() - before < 1e-4:
+                break
+
+    def spin_once(self, timeout_ns: int | None = None) -> int:
+        """Wait once; dispatch every ready hot message; return how many were handled."""
+        ws = self._wait_set()
+        ws.clear_entities()
+        for sub, _ in self.hot:
+            ws.add_subscription(sub.handle)
+        services = list(self.node.services)
+        for srv in services:
+            ws.add_service(srv.handle)
+        ws.wait(self.idle_ns if timeout_ns is None else timeout_ns)
+        ready = set(ws.get_ready_entities("subscription"))
+        handled = 0
+        for sub, handler in self.hot:
+            if sub.handle.pointer not in ready:
+                continue
+            while True:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, sub.raw)
+                if got is None:
+                    break
+                handler(got[0])
+                handled += 1
+        if ws.get_ready_entities("service") or not ready:
+            self._others()
+        return handled
+
+    def spin(self, until: Callable[[], bool] | None = None) -> None:
+        """Spin until stop() or `until()` is true or the context shuts down."""
+        while not self.stopped and self.node.context.ok():
+            if until is not None and until():
+                return
+            self.spin_once()
+
+    def stop(self) -> None:
+        self.stopped = True
+
+
+def wait_matched(pub: Any, subs: int = 1, timeout: float = 10.0, loop: LeanLoop | None = None
+                 ) -> bool:
+    """Wait until `pub` has `subs` matched subscriptions (True) or the timeout passes."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pub.get_subscription_count() >= subs:
+            return True
+        if loop is not None:
+            loop.spin_once(timeout_ns=5_000_000)
+        else:
+            time.sleep(0.005)
+    return False
+
+
+def init_context(args: list[str] | None) -> Any:
+    """rclpy.init with the process's ROS arguments; returns the context."""
+    ctx = rclpy.Context()
+    rclpy.init(args=args, context=ctx)
+    return ctx
