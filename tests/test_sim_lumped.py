@@ -94,3 +94,14 @@ def test_unreachable_joint_angles_are_refused() -> None:
     lumped = LumpedDynamics(RobotParams())
     with pytest.raises(ValueError, match="forward kinematics"):
         lumped.mass_matrix(np.array([0.5, 0.5, -1.5, -1.5]))
+
+
+def test_warm_start_survives_far_jumps() -> None:
+    """The FK predictor from the previous call must not change the answer."""
+    params = load_robot_params()
+    warm = LumpedDynamics(params)
+    for pose in random_poses(20, seed=7):
+        th = warm.kin.inverse(pose)
+        assert np.allclose(warm.pose(th), pose, atol=1e-10)
+        assert np.allclose(warm.mass_matrix(th), LumpedDynamics(params).mass_matrix(th),
+                           rtol=1e-12, atol=1e-14)

@@ -28,6 +28,7 @@ import pinocchio as pin
 from scara_sim.config import ParameterError, check_fields, param
 from scara_sim.kinematics import (UPPER, ForwardKinematicsError, Kinematics,
                                   SingularConfigurationError)
+from scara_sim.lumped import solve_closure
 from scara_sim.model_api import Array, Energy, check_vector
 from scara_sim.params import RobotParams
 
@@ -184,23 +185,9 @@ class ClosedChainDynamics:
 
     def _fk(self, theta: Array, elbows: Array) -> tuple[Array, Array]:
         """Newton on |C_i - B_i|^2 = l^2 from a first-order predictor; (pose, C - B)."""
-        kin, l2 = self.kin, self.params.l ** 2
         last = self._last
-        x = self._guess.copy() if last is None else last[1] + last[2] @ (theta - last[0])
-        tol = 1e-13 * l2
-        for _ in range(8):
-            c = self._c0 + x[:3]
-            c[:, 2] += kin.dz_dphi * x[3]
-            d = c - elbows
-            res = np.einsum("ij,ij->i", d, d) - l2
-            if np.max(np.abs(res)) < tol:
-                return x, d
-            a = np.column_stack([d, d[:, 2] * kin.dz_dphi])
-            x = x - np.linalg.solve(2.0 * a, res)
-            if not np.all(np.isfinite(x)):
-                break
-        x = self.kin.forward(theta)  # robust path (raises ForwardKinematicsError)
-        return x, kin.attachment_points(x) - elbows
+        guess = self._guess if last is None else last[1] + last[2] @ (theta - last[0])
+        return solve_closure(self.kin, self._c0, theta, elbows, guess)
 
     def _tree_state(self, theta: Array, dtheta: Array) -> TreeState:
         """Analytic S and a0 (README: universal angles from the bar direction)."""
@@ -208,10 +195,7 @@ class ClosedChainDynamics:
         cth, sth = np.cos(theta), np.sin(theta)
         xa = cth[:, None] * kin.u + sth[:, None] * K_HAT  # link x axis (radial), (4, 3)
         za = sth[:, None] * kin.u - cth[:, None] * K_HAT  # link z axis
-        pose, d = self._fk(theta, kin.A_pts + p.b * xa)
-        if np.any(d[:, 2] > 0.0):
-            raise ForwardKinematicsError(
-                f"theta {np.round(theta, 6).tolist()} gives the upper assembly mode")
+        pose, d = self._fk(theta, kin.A_pts + p.b * xa)  # lower assembly mode guaranteed
         basis = np.stack([xa, kin.w, za], axis=1)  # (4, 3, 3): rows x', w, z'
         e = np.einsum("ikj,ij->ik", basis, d) / p.l  # bar direction in the link frame
         a = np.column_stack([d, d[:, 2] * kin.dz_dphi])

@@ -19,15 +19,64 @@ p = (m_1 + 2 m_l, m_2 + 2 m_l, (m_b/3 + m_l) b^2, (m_b/2 + m_l) b g).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from scara_sim.kinematics import ForwardKinematicsError, Kinematics, SingularConfigurationError
+from scara_sim.kinematics import (UPPER, ForwardKinematicsError, Kinematics,
+                                  SingularConfigurationError)
 from scara_sim.model_api import Array, Energy, check_vector
 from scara_sim.params import RobotParams
 
 E_Z = np.array([0.0, 0.0, 1.0])
+
+
+def solve_closure(kin: Kinematics, c0: Array, theta: Array, elbows: Array, guess: Array
+                  ) -> tuple[Array, Array]:
+    """FK: Newton on |C_i - B_i|^2 = l^2 from `guess`; returns (pose, C - B).
+
+    `c0` = C_i - (x, y, z_j) (r u_i, plus the gap on the upper platform). Falls back to
+    Kinematics.forward (home guess; raises ForwardKinematicsError) when Newton fails or
+    lands on the upper assembly mode.
+    """
+    l2 = kin.params.l ** 2
+    x = np.array(guess, dtype=float)
+    d = None
+    for _ in range(8):
+        c = c0 + x[:3]
+        c[:, 2] += kin.dz_dphi * x[3]
+        d = c - elbows
+        res = np.einsum("ij,ij->i", d, d) - l2
+        if max(abs(r) for r in res.tolist()) < 1e-13 * l2:
+            break
+        a = np.column_stack([d, d[:, 2] * kin.dz_dphi])
+        x = x - np.linalg.solve(2.0 * a, res)
+        if not np.isfinite(x).all():
+            d = None
+            break
+    else:
+        d = None
+    if d is None or max(d[:, 2].tolist()) > 0.0:
+        x = kin.forward(theta)  # from the home guess; raises for the upper assembly mode
+        d = kin.attachment_points(x) - elbows
+    return x, d
+
+
+def check_measures(theta: Array, a: Array, bdiag: Array, p: RobotParams, screw: float,
+                   max_cond: float) -> None:
+    """SingularConfigurationError when min|B_ii|/(b l) (serial) or the Hadamard ratio
+    |det A_h| / prod |rows of A_h| (parallel; phi column scaled by 1/screw) < 1/max_cond."""
+    limit = 1.0 / max_cond
+    min_b = min(abs(v) for v in bdiag.tolist()) / (p.b * p.l)
+    a_h = a.copy()
+    a_h[:, 3] /= screw
+    ratio = abs(float(np.linalg.det(a_h))) / math.sqrt(
+        math.prod(np.einsum("ij,ij->i", a_h, a_h).tolist()))
+    if not (min_b > limit and ratio > limit):
+        raise SingularConfigurationError(
+            f"theta {np.round(theta, 6).tolist()} is too near a singularity "
+            f"(serial measure {min_b:.3g}, parallel measure {ratio:.3g}, limit {limit:.3g})")
 
 
 @dataclass(frozen=True)
@@ -62,10 +111,10 @@ class LumpedTerms:
 class LumpedDynamics:
     """Eq. (2)-(3) for the robot described by `params` (the controller's own copy).
 
-    The FK that each call needs starts from the previous call's pose (working data kept
-    on the instance; use one instance per thread). `max_cond` bounds the kinematic
-    condition numbers (Kinematics.check_regular) accepted before raising
-    SingularConfigurationError.
+    The FK that each call needs starts from a first-order prediction off the previous call
+    (working data kept on the instance; use one instance per thread). `max_cond` sets the
+    singularity limit 1/max_cond on the serial measure min|B_ii|/(b l) and the parallel
+    measure (Hadamard ratio of A_h) before SingularConfigurationError.
     """
 
     def __init__(self, params: RobotParams, max_cond: float = 1.0e3) -> None:
@@ -76,36 +125,53 @@ class LumpedDynamics:
         self.base = LumpedParameters.from_robot(params)
         self._s = [np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, -self.kin.screw]]),
                    np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0.0]])]
+        self.max_cond = float(max_cond)
         self._guess = self.kin.home_guess()
+        self._last: tuple[Array, Array, Array] | None = None  # (theta, pose, J) of last call
+        self._c0 = params.r * self.kin.u  # C_i - (x, y, z_j)
+        self._c0[UPPER, 2] += params.platform_gap
+        sel = np.zeros((4, 3, 4))  # velocity of C_i = sel_i Xdot
+        sel[:, :, :3] = np.eye(3)
+        sel[:, 2, 3] = self.kin.dz_dphi
+        self._sel = sel
 
     # -- kinematic helpers ---------------------------------------------------------------
     def pose(self, theta: Array) -> Array:
-        """FK with a warm start from the previous call; home guess as a fallback."""
+        """FK (Newton from a first-order predictor off the previous call)."""
         theta = check_vector(theta, "theta")
-        try:
-            pose = self.kin.forward(theta, guess=self._guess)
-        except ForwardKinematicsError:
-            pose = self.kin.forward(theta)
-        self._guess = pose
-        return pose
+        return self._terms(theta, None, check=False).pose
 
     def _terms(self, theta: Array, dtheta: Array | None, check: bool = True) -> LumpedTerms:
-        pose = self.pose(theta)
+        p, kin = self.params, self.kin
+        cth, sth = np.cos(theta)[:, None], np.sin(theta)[:, None]
+        radial = cth * kin.u + sth * E_Z
+        tang = p.b * (cth * E_Z - sth * kin.u)  # dB_i / dtheta_i
+        last = self._last
+        guess = self._guess if last is None else last[1] + last[2] @ (theta - last[0])
+        pose, d = solve_closure(kin, self._c0, theta, kin.A_pts + p.b * radial, guess)
+        a = np.column_stack([d, d[:, 2] * kin.dz_dphi])
+        bdiag = np.einsum("ij,ij->i", d, tang)
         if check:
-            self.kin.check_regular(pose, theta)
-        a = self.kin.matrix_a(pose, theta)
-        bdiag = np.diag(self.kin.matrix_b(pose, theta))
+            check_measures(theta, a, bdiag, p, kin.screw, self.max_cond)
         try:
-            jac = np.linalg.solve(a, np.diag(bdiag))
+            a_inv = np.linalg.inv(a)
         except np.linalg.LinAlgError as exc:
             raise SingularConfigurationError(
                 f"theta {theta.tolist()} is a singular configuration") from exc
+        jac = a_inv * bdiag  # Xdot = J thdot = A^-1 B thdot
+        self._last = (theta, pose, jac)
+        self._guess = pose
         j1, j2 = self._s[0] @ jac, self._s[1] @ jac
         if dtheta is None:
             z = np.zeros(3)
             return LumpedTerms(pose, (j1, j2), (z, z))
-        xd0 = self.kin.pose_acceleration(theta, dtheta, np.zeros(4), pose=pose)
-        return LumpedTerms(pose, (j1, j2), (self._s[0] @ xd0, self._s[1] @ xd0))
+        # pose acceleration at ddtheta = 0 (second derivative of the closure):
+        # A Xdd0 = (C - B) . Bdd0 - |Cdot - Bdot|^2, Bdd0 = -b thdot^2 radial
+        xdot = jac @ dtheta
+        rel = self._sel @ xdot - tang * dtheta[:, None]
+        xdd0 = a_inv @ (-p.b * dtheta * dtheta * np.einsum("ij,ij->i", d, radial)
+                        - np.einsum("ij,ij->i", rel, rel))
+        return LumpedTerms(pose, (j1, j2), (self._s[0] @ xdd0, self._s[1] @ xdd0))
 
     def platform_jacobians(self, theta: Array) -> tuple[Array, Array]:
         """(J_1, J_2) of Eq. (3d)/(3e), each padded to 4x4 (zero last row)."""
