@@ -354,7 +354,8 @@ def build_oracle_tree(p: RobotParams, config: ModelConfig
     (pitch h/2pi) from the end-effector to a nut, and the upper sub-platform is a free PZ
     slider on the lower one, welded to the nut (CONTACT_6D): psi = -phi and
     dz = (h/2pi) psi. The upper mass m_1 is split evenly between nut and slider (they
-    move as one body; the nut's spin inertia never acts since the weld stops its spin). 4 CONTACT_3D constraints close the limbs.
+    move as one body; the nut's spin inertia never acts since the weld stops its spin).
+    4 CONTACT_3D constraints close the limbs.
     """
     kin = Kinematics(p)
     model = pin.Model()

@@ -24,8 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scara_sim.kinematics import (UPPER, ForwardKinematicsError, Kinematics,
-                                  SingularConfigurationError)
+from scara_sim.kinematics import UPPER, Kinematics, SingularConfigurationError
 from scara_sim.model_api import Array, Energy, check_vector
 from scara_sim.params import RobotParams
 
