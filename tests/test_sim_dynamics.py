@@ -134,3 +134,16 @@ def test_singular_configuration_is_refused(real: ClosedChainDynamics) -> None:
     theta = real.kin.inverse(np.array([0.0, 0.0, z + 1e-8, 0.0]))
     with pytest.raises(SingularConfigurationError, match="too near a singularity"):
         real.forward(theta, np.zeros(4), np.zeros(4))
+
+
+def test_projection_matches_finite_differences(real: ClosedChainDynamics) -> None:
+    """S = dq_tree/dtheta and a0 = d/dt (S thdot) at ddtheta = 0, by central differences."""
+    h = 1e-6
+    for th, dth, _ in _states(real.kin, 5, 6):
+        ts = real.tree_state(th, dth)
+        fd_s = np.column_stack([(real.tree_state(th + h * e).q - real.tree_state(th - h * e).q)
+                                / (2 * h) for e in np.eye(4)])
+        assert np.allclose(ts.s, fd_s, rtol=1e-6, atol=1e-7)
+        fd_a0 = (real.tree_state(th + h * dth, dth).v - real.tree_state(th - h * dth, dth).v) / (
+            2 * h)
+        assert np.allclose(ts.a0, fd_a0, rtol=1e-5, atol=1e-6 * np.max(np.abs(ts.a0)))
