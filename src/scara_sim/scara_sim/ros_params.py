@@ -46,7 +46,7 @@ def descriptor(name: str, typ: Any, meta: typing.Mapping[str, Any]) -> Parameter
     text = meta.get("description", "")
     if meta.get("unit"):
         text += f" [{meta['unit']}]"
-    d = ParameterDescriptor(name=name, type=int(ptype), description=text)
+    d = ParameterDescriptor(name=name, type=ptype.value, description=text)
     if meta.get("choices"):
         d.additional_constraints = "one of: " + ", ".join(meta["choices"])
     low, high = meta.get("low"), meta.get("high")

@@ -1,0 +1,91 @@
+"""Replay node: republish a recorded bag with its recorded timing (rate factor, loop).
+
+Topics keep their recorded types and QoS (depth, reliability, durability); /clock is
+republished as recorded, so sim-time subscribers see the recorded time line.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import time
+from typing import Any
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from scara_control.replay import ReplayError, read_bag, wall_offsets
+from scara_sim.config import ParameterError
+from scara_sim.ros_io import init_context
+from scara_sim.ros_params import check_unknown, declare_value
+
+
+def get_message(type_name: str) -> Any:
+    """The message class of 'pkg/msg/Type'."""
+    pkg, _, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+def _qos(d: dict[str, Any]) -> QoSProfile:
+    return QoSProfile(
+        depth=int(d.get("depth", 10)) or 10,
+        reliability=ReliabilityPolicy.BEST_EFFORT if d.get("reliability") == "best_effort"
+        else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if d.get("durability") ==
+        "transient_local" else DurabilityPolicy.VOLATILE)
+
+
+class ReplayNode:
+    def __init__(self, context: Any) -> None:
+        self.node = node = Node("replay", context=context)
+        self.bag = declare_value(node, "bag", "", "bag folder (metadata.yaml + .mcap)")
+        self.rate = declare_value(node, "rate", 1.0, "replay speed factor", 1e-3, 1e3)
+        self.loop = declare_value(node, "loop", False, "start again at the end")
+        self.wait = declare_value(node, "wait_subscribers", 0, "wait for this many "
+                                  "subscribers on each topic before starting", 0, 100)
+        check_unknown(node, ("",))
+        if not self.bag:
+            raise ParameterError("missing required parameter 'bag'")
+        self.content = read_bag(self.bag)
+        self.pubs = {}
+        for t in self.content.topics.values():
+            self.pubs[t.name] = node.create_publisher(get_message(t.type_name), t.name,
+                                                      _qos(t.qos))
+
+    def run(self) -> int:
+        end = time.monotonic() + 10.0
+        while self.wait and time.monotonic() < end and any(
+                p.get_subscription_count() < self.wait for p in self.pubs.values()):
+            time.sleep(0.01)
+        offsets = wall_offsets(self.content, self.rate)
+        log = self.node.get_logger()
+        while self.node.context.ok():
+            start = time.monotonic()
+            for (topic, _, data), due in zip(self.content.messages, offsets):
+                delay = start + due - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                self.pubs[topic].publish(data)
+            log.info(f"replayed {len(self.content.messages)} messages in "
+                     f"{time.monotonic() - start:.3f} s")
+            if not self.loop:
+                break
+        time.sleep(0.5)  # let reliable readers fetch the last samples
+        return 0
+
+
+def main(args: list[str] | None = None) -> int:
+    ctx = init_context(args if args is not None else sys.argv)
+    try:
+        node = ReplayNode(ctx)
+    except (ParameterError, ReplayError, TypeError, ValueError) as exc:
+        print(f"[replay] error: {exc}", file=sys.stderr)
+        ctx.try_shutdown()
+        return 2
+    try:
+        return node.run()
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        node.node.destroy_node()
+        ctx.try_shutdown()

@@ -1,0 +1,160 @@
+"""Plant node: the Pinocchio closed-chain robot (PlantSimulator) stepped in lockstep.
+
+Publishes /clock and /joint_states (measured q, dq; effort = torque applied over the step
+that led to the sample) for every sample; takes /joint_torque_cmd (std_msgs/Float64MultiArray,
+four torques). Lockstep: after publishing sample n it waits for the command computed from it,
+applies it over [t_n, t_n+1] and publishes sample n+1; a run is samples 0..N-1 of the path
+received on /planned_path. Services: ~/reset (back to the start state), ~/start (run).
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+import numpy as np
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from scara_sim.config import ParameterError
+from scara_sim.disturbance import Disturbance, ScenarioConfig, Sensor
+from scara_sim.params import RobotParams
+from scara_sim.plant import Plant, PlantConfig
+from scara_sim.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, init_context
+from scara_sim.ros_params import check_unknown, declare_config, declare_value
+from scara_sim.simulator import PlantSimulator
+
+JOINTS = ["joint1", "joint2", "joint3", "joint4"]
+
+
+class PlantNode:
+    def __init__(self, context: Any) -> None:
+        self.node = node = Node("plant", context=context)
+        self.robot = declare_config(node, RobotParams, "robot.")
+        self.config = declare_config(node, PlantConfig, "")
+        self.scenario = declare_config(node, ScenarioConfig, "")
+        declare_value(node, "iteration", 1, "index of the next run (seeds disturbance and "
+                      "noise streams; the coordinator sets it)", 1, 1_000_000)
+        self.reset_state = declare_value(
+            node, "reset_state", [float("nan")] * 8, "state [theta(4), dtheta(4)] ~/reset "
+            "puts the plant in; NaN entries mean the path's start state [rad, rad/s]")
+        check_unknown(node, ("",))
+        self.plant = Plant(None, self.config, self.robot)
+        self.sim: PlantSimulator | None = None
+        self.reference: Any = None
+        self.running = False
+        self.refused = 0
+        self.stray = 0
+        self.clock_ns = 0
+        self.dt_ns = 1_000_000
+        self.pub_js = node.create_publisher(JointState, "/joint_states", STREAM_QOS)
+        self.pub_clock = node.create_publisher(Clock, "/clock", STREAM_QOS)
+        node.create_subscription(JointTrajectory, "/planned_path", self._on_path, LATCHED_QOS)
+        node.create_service(Trigger, "~/reset", self._on_reset)
+        node.create_service(Trigger, "~/start", self._on_start)
+        self.loop = LeanLoop(node)
+        self.loop.add_hot(Float64MultiArray, "/joint_torque_cmd", self._on_cmd)
+        self.js = JointState(name=list(JOINTS))
+
+    # -- path and reset ---------------------------------------------------------------
+    def _on_path(self, msg: JointTrajectory) -> None:
+        from scara_traj.ros_convert import reference_from_msg  # path message -> reference
+        self.reference = ref = reference_from_msg(msg)
+        scen = self.scenario
+        dist = (Disturbance(scen.disturbance, ref.t, ref.q, ref.dq, scen.seed)
+                if scen.disturbance.any_enabled else None)
+        sensor = Sensor(scen.sensor, scen.seed, ref.n_samples) if scen.sensor.any_enabled \
+            else None
+        self.sim = PlantSimulator(self.plant, dist, sensor, ref.dt)
+        self.dt_ns = int(round(ref.dt * 1e9))
+        self._reset()
+        self.node.get_logger().info(f"planned path received: {ref.n_samples} samples")
+
+    def _reset(self) -> None:
+        ref, sim = self.reference, self.sim
+        x0 = np.concatenate([ref.q[0], ref.dq[0]])
+        given = np.array(self.node.get_parameter("reset_state").value, dtype=float)
+        x0 = np.where(np.isnan(given), x0, given) if given.shape == (8,) else x0
+        sim.reset(x0, int(self.node.get_parameter("iteration").value))
+        self.running = False
+
+    def _on_reset(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        if self.sim is None:
+            res.success, res.message = False, "no planned path yet"
+            return res
+        if self.running:
+            self.node.get_logger().warn(f"reset during a run at sample {self.sim.n}: "
+                                        "run aborted")
+        self._reset()
+        res.success, res.message = True, f"reset (iteration {self.sim.iteration})"
+        return res
+
+    def _on_start(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        if self.sim is None or self.running or self.sim.n != 0:
+            res.success = False
+            res.message = ("no planned path yet" if self.sim is None else
+                           "already running" if self.running else "reset first")
+            return res
+        self.running = True
+        self.run_start_ns = self.clock_ns
+        res.success, res.message = True, f"run of {self.reference.n_samples} samples"
+        self._publish()
+        return res
+
+    # -- lockstep ---------------------------------------------------------------------
+    def _publish(self) -> None:
+        sim = self.sim
+        stamp = self.run_start_ns + sim.n * self.dt_ns
+        self.clock_ns = stamp + self.dt_ns  # the next run starts one sample later
+        clk = Clock()
+        clk.clock.sec, clk.clock.nanosec = divmod(stamp, 1_000_000_000)
+        self.pub_clock.publish(clk)
+        q, dq = sim.measure()
+        js = self.js
+        js.header.stamp = clk.clock
+        js.position, js.velocity, js.effort = q.tolist(), dq.tolist(), \
+            sim.last_torque.tolist()
+        self.pub_js.publish(js)
+        if sim.n == self.reference.n_samples - 1:
+            self.running = False
+
+    def _on_cmd(self, msg: Float64MultiArray) -> None:
+        tau = np.asarray(msg.data, dtype=float)
+        if tau.shape != (4,) or not np.all(np.isfinite(tau)):
+            self.refused += 1
+            self.node.get_logger().error(
+                f"refused torque command #{self.refused}: need 4 finite values, got "
+                f"{list(msg.data)!r}")
+            return
+        if not self.running:
+            self.stray += 1
+            return
+        try:
+            self.sim.step(tau)
+        except ValueError as exc:
+            self.node.get_logger().error(f"plant step failed, run aborted: {exc}")
+            self.running = False
+            return
+        self._publish()
+
+
+def main(args: list[str] | None = None) -> int:
+    ctx = init_context(args if args is not None else sys.argv)
+    try:
+        plant = PlantNode(ctx)
+    except (ParameterError, TypeError, ValueError) as exc:
+        print(f"[plant] parameter error: {exc}", file=sys.stderr)
+        ctx.try_shutdown()
+        return 2
+    try:
+        plant.loop.spin()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        plant.node.destroy_node()
+        ctx.try_shutdown()
+    return 0

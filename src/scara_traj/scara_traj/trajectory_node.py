@@ -1,0 +1,74 @@
+"""Trajectory node: the B-spline pick path's joint references on the sim clock.
+
+Publishes the whole plan once, transient local, on /planned_path (JointTrajectory, one point
+per sample) and /planned_path_cartesian (nav_msgs/Path); then streams sample n on /reference
+(a one-point JointTrajectory stamped with the sim time) for the n-th /clock tick after
+~/reset (n = 0 .. N-1).
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+from nav_msgs.msg import Path
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from scara_sim.config import ParameterError
+from scara_sim.kinematics import Kinematics
+from scara_sim.params import RobotParams
+from scara_sim.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, init_context
+from scara_sim.ros_params import check_unknown, declare_config
+from scara_traj.path import PathConfig, make_reference
+from scara_traj.ros_convert import cartesian_path, planned_path, sample_msg, time_to_ns
+
+
+class TrajectoryNode:
+    def __init__(self, context: Any) -> None:
+        self.node = node = Node("trajectory", context=context)
+        robot = declare_config(node, RobotParams, "robot.")
+        config = declare_config(node, PathConfig, "path.")
+        check_unknown(node, ("",))
+        self.reference = make_reference(config, Kinematics(robot))
+        self.n = 0
+        self.pub_plan = node.create_publisher(JointTrajectory, "/planned_path", LATCHED_QOS)
+        self.pub_cart = node.create_publisher(Path, "/planned_path_cartesian", LATCHED_QOS)
+        self.pub_ref = node.create_publisher(JointTrajectory, "/reference", STREAM_QOS)
+        self.pub_plan.publish(planned_path(self.reference))
+        self.pub_cart.publish(cartesian_path(self.reference))
+        node.create_service(Trigger, "~/reset", self._on_reset)
+        self.loop = LeanLoop(node)
+        self.loop.add_hot(Clock, "/clock", self._on_clock)
+        node.get_logger().info(f"planned path published: {self.reference.n_samples} samples")
+
+    def _on_reset(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        self.n = 0
+        res.success, res.message = True, "reference rewound to sample 0"
+        return res
+
+    def _on_clock(self, msg: Clock) -> None:
+        if self.n >= self.reference.n_samples:
+            return
+        self.pub_ref.publish(sample_msg(self.reference, self.n, time_to_ns(msg.clock)))
+        self.n += 1
+
+
+def main(args: list[str] | None = None) -> int:
+    ctx = init_context(args if args is not None else sys.argv)
+    try:
+        traj = TrajectoryNode(ctx)
+    except (ParameterError, TypeError, ValueError) as exc:
+        print(f"[trajectory] parameter error: {exc}", file=sys.stderr)
+        ctx.try_shutdown()
+        return 2
+    try:
+        traj.loop.spin()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        traj.node.destroy_node()
+        ctx.try_shutdown()
+    return 0
