@@ -9,6 +9,7 @@ restarted cell resumes learning (the file is loaded at start when it exists).
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -82,6 +83,7 @@ class ControllerNode:
             return self._fail(res, "no planned path yet")
         self.ctrl.reset_iteration()
         self.n, self.armed, self.complete = 0, True, False
+        self.compute_s = 0.0
         res.success, res.message = True, f"armed for {self.samples} samples"
         return res
 
@@ -91,6 +93,9 @@ class ControllerNode:
                               "samples): nothing learnt")
         self.ctrl.end_iteration()
         self.complete = False
+        self.node.get_logger().info(
+            f"iteration learnt; control law {self.compute_s / max(self.n - 1, 1) * 1e6:.0f} us "
+            "per sample")
         if self.memory_file:
             self.ctrl.memory.save(self.memory_file)
         res.success = True
@@ -110,7 +115,9 @@ class ControllerNode:
         q = np.array(msg.position, dtype=float)
         dq = np.array(msg.velocity, dtype=float)
         if self.n < self.samples - 1:
+            t0 = time.perf_counter()
             self.cmd.data = self.ctrl.command(self.n, q, dq).tolist()
+            self.compute_s += time.perf_counter() - t0
             self.pub.publish(self.cmd)
             self.n += 1
             return

@@ -77,7 +77,7 @@ class Coordinator:
         files = ParamFiles(*(self.params_dir / f"{n}.yaml" for n in
                              ("controller", "scenario", "plant", "robot", "trajectory")))
         self.experiment = load_experiment(files, self.iterations)
-        self.loop = LeanLoop(node)
+        self.loop = LeanLoop(node, batch_period=0.02)
         self.buf: dict[str, list[bytes]] = {t: [] for t in STREAMS}
         for topic, (typ, _) in STREAMS.items():
             self.loop.add_hot(typ, topic, self.buf[topic].append, raw=True)
@@ -135,6 +135,10 @@ class Coordinator:
                             f"{'received' if self.latched else 'not received'})")
         self.reference = reference_from_msg(
             deserialize_message(self.latched["/planned_path"], JointTrajectory))
+        # first calls carry the services' discovery delay: make them here, not in a run
+        self._set_iteration(1)
+        for key in ("ctrl_reset", "traj_reset", "plant_reset"):
+            self._trigger(key)
 
     # -- one iteration ------------------------------------------------------------------
     def run_iteration(self, k: int) -> Any:

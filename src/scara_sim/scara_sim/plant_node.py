@@ -59,6 +59,7 @@ class PlantNode:
         self.loop = LeanLoop(node)
         self.loop.add_hot(Float64MultiArray, "/joint_torque_cmd", self._on_cmd)
         self.js = JointState(name=list(JOINTS))
+        self.clk = Clock()
 
     # -- path and reset ---------------------------------------------------------------
     def _on_path(self, msg: JointTrajectory) -> None:
@@ -110,15 +111,15 @@ class PlantNode:
         sim = self.sim
         stamp = self.run_start_ns + sim.n * self.dt_ns
         self.clock_ns = stamp + self.dt_ns  # the next run starts one sample later
-        clk = Clock()
+        clk = self.clk
         clk.clock.sec, clk.clock.nanosec = divmod(stamp, 1_000_000_000)
-        self.pub_clock.publish(clk)
         q, dq = sim.measure()
         js = self.js
         js.header.stamp = clk.clock
         js.position, js.velocity, js.effort = q.tolist(), dq.tolist(), \
             sim.last_torque.tolist()
-        self.pub_js.publish(js)
+        self.pub_js.publish(js)  # first: the controller waits for it
+        self.pub_clock.publish(clk)
         if sim.n == self.reference.n_samples - 1:
             self.running = False
 

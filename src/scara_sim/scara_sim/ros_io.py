@@ -17,16 +17,17 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-# Per-step topics: reliable, deep enough for a whole iteration (a slow recorder never makes a
-# writer drop a sample).
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
+# Per-step topics: reliable and deep enough that an observer draining its queue every few
+# tens of ms (recorder, trajectory) never makes a writer drop a sample; deeper histories cost
+# measurable latency per publish.
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=500,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 # Planned path: published once, kept for late joiners.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -34,8 +35,13 @@ EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 class LeanLoop:
     """Spin `node`: hot subscriptions via a wait set, everything else via an executor."""
 
-    def __init__(self, node: Node, idle_timeout: float = 0.02) -> None:
+    def __init__(self, node: Node, idle_timeout: float = 0.05, batch_period: float = 0.0
+                 ) -> None:
+        """`batch_period` > 0: wake at most that often and take every queued message at once
+        (for observers off the lockstep path: fewer wake-ups, less CPU taken from it)."""
         self.node = node
+        self.batch_period = batch_period
+        self._last_wake = 0.0
         self.executor = SingleThreadedExecutor(context=node.context)
         self.executor.add_node(node)
         self.hot: list[tuple[Any, Callable[[Any], None]]] = []
@@ -59,15 +65,19 @@ class LeanLoop:
                                       self.node.context.handle)
         return self._ws
 
-    def _others(self) -> None:
-        for _ in range(8):  # services, timers, graph: a few ready callbacks at most
-            before = time.monotonic()
+    def _others(self, n_ready: int) -> None:
+        """Executor callbacks (one per spin_once): the ready services, then one more for
+        timers and other entities."""
+        for _ in range(n_ready + 1):
             self.executor.spin_once(timeout_sec=0.0)
-            if time.monotonic() - before < 1e-4:
-                break
 
     def spin_once(self, timeout_ns: int | None = None) -> int:
         """Wait once; dispatch every ready hot message; return how many were handled."""
+        if self.batch_period > 0.0:
+            pause = self._last_wake + self.batch_period - time.monotonic()
+            if pause > 0.0:
+                time.sleep(pause)
+            self._last_wake = time.monotonic()
         ws = self._wait_set()
         ws.clear_entities()
         for sub, _ in self.hot:
@@ -88,8 +98,9 @@ class LeanLoop:
                     break
                 handler(got[0])
                 handled += 1
-        if ws.get_ready_entities("service") or not ready:
-            self._others()
+        services_ready = ws.get_ready_entities("service")
+        if services_ready or not ready:
+            self._others(len(services_ready))
         return handled
 
     def spin(self, until: Callable[[], bool] | None = None) -> None:

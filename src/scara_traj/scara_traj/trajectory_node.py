@@ -23,7 +23,7 @@ from scara_sim.params import RobotParams
 from scara_sim.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, init_context
 from scara_sim.ros_params import check_unknown, declare_config
 from scara_traj.path import PathConfig, make_reference
-from scara_traj.ros_convert import cartesian_path, planned_path, sample_msg, time_to_ns
+from scara_traj.ros_convert import cartesian_path, planned_path, sample_msg
 
 
 class TrajectoryNode:
@@ -40,7 +40,9 @@ class TrajectoryNode:
         self.pub_plan.publish(planned_path(self.reference))
         self.pub_cart.publish(cartesian_path(self.reference))
         node.create_service(Trigger, "~/reset", self._on_reset)
-        self.loop = LeanLoop(node)
+        self.samples = [sample_msg(self.reference, n, 0)
+                        for n in range(self.reference.n_samples)]
+        self.loop = LeanLoop(node, batch_period=0.005)
         self.loop.add_hot(Clock, "/clock", self._on_clock)
         node.get_logger().info(f"planned path published: {self.reference.n_samples} samples")
 
@@ -52,7 +54,9 @@ class TrajectoryNode:
     def _on_clock(self, msg: Clock) -> None:
         if self.n >= self.reference.n_samples:
             return
-        self.pub_ref.publish(sample_msg(self.reference, self.n, time_to_ns(msg.clock)))
+        out = self.samples[self.n]
+        out.header.stamp = msg.clock
+        self.pub_ref.publish(out)
         self.n += 1
 
 
