@@ -54,7 +54,10 @@ class OracleScheduler:
         self.config = FuzzyConfig() if config is None else config
         self.rules = RuleBase() if rules is None else rules
         self.linear = self.config.mapping == "linear"
-        self.sims = [self._build(j, cache) for j in range(4)]
+        self.cache = cache
+        self._systems: dict[tuple, ctrl.ControlSystem] = {}  # shared by equal domains
+        self.sims = [self._build(j, cache) for j in range(4)]  # scalar inputs
+        self._array_sims: dict[int, ctrl.ControlSystemSimulation] = {}
 
     def _build(self, j: int, cache: bool) -> ctrl.ControlSystemSimulation:
         cfg = self.config
@@ -63,44 +66,60 @@ class OracleScheduler:
                     (cfg.kp_min, cfg.kp_max), (cfg.kd_min, cfg.kd_max)]
         else:
             lims = [(-3.0, 3.0)] * 4
-        e = _input("e", *lims[0])
-        de = _input("de", *lims[1])
-        kp = _output("dkp", *lims[2], cfg.output_points)
-        kd = _output("dkd", *lims[3], cfg.output_points)
-        rules = []
-        kp_rows = [r.split() for r in self.rules.kp]
-        kd_rows = [r.split() for r in self.rules.kd]
-        for i, a in enumerate(LABELS):
-            for k, b in enumerate(LABELS):
-                rules.append(ctrl.Rule(e[a] & de[b], kp[kp_rows[i][k]]))
-                rules.append(ctrl.Rule(e[a] & de[b], kd[kd_rows[i][k]]))
-        return ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules), cache=cache)
+        key = tuple(lims)
+        if key not in self._systems:
+            e = _input("e", *lims[0])
+            de = _input("de", *lims[1])
+            kp = _output("dkp", *lims[2], cfg.output_points)
+            kd = _output("dkd", *lims[3], cfg.output_points)
+            rules = []
+            kp_rows = [r.split() for r in self.rules.kp]
+            kd_rows = [r.split() for r in self.rules.kd]
+            for i, a in enumerate(LABELS):
+                for k, b in enumerate(LABELS):  # one rule, two consequents (Tables 2 and 3)
+                    rules.append(ctrl.Rule(e[a] & de[b], [kp[kp_rows[i][k]],
+                                                          kd[kd_rows[i][k]]]))
+            self._systems[key] = ctrl.ControlSystem(rules)
+        return ctrl.ControlSystemSimulation(self._systems[key], cache=cache)
 
     @staticmethod
-    def _scale_in(x: float, lo: float, hi: float) -> float:
-        x = min(max(x, lo), hi)
-        return 3.0 * x / -lo if x < 0.0 else 3.0 * x / hi
+    def _scale_in(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+        x = np.clip(np.asarray(x, dtype=np.float64), lo, hi)
+        return np.where(x < 0.0, 3.0 * x / -lo, 3.0 * x / hi)
 
     @staticmethod
-    def _scale_out(y: float, lo: float, hi: float) -> float:
-        return -lo * y / 3.0 if y < 0.0 else hi * y / 3.0
+    def _scale_out(y: np.ndarray, lo: float, hi: float) -> np.ndarray:
+        y = np.asarray(y, dtype=np.float64)
+        return np.where(y < 0.0, -lo * y / 3.0, hi * y / 3.0)
 
-    def joint(self, j: int, e: float, de: float) -> tuple[float, float]:
-        """(dKp, dKd) of joint j (0-based)."""
+    def joint(self, j: int, e: float | np.ndarray,
+              de: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(dKp, dKd) of joint j (0-based) for scalar or same-shape array inputs."""
         cfg = self.config
         sim = self.sims[j]
+        e = np.asarray(e, dtype=np.float64)
+        de = np.asarray(de, dtype=np.float64)
+        shape = np.broadcast_shapes(e.shape, de.shape)
+        e, de = np.broadcast_to(e, shape).ravel(), np.broadcast_to(de, shape).ravel()
         if not self.linear:
             e = self._scale_in(e, cfg.e_min[j], cfg.e_max[j])
             de = self._scale_in(de, cfg.de_min[j], cfg.de_max[j])
-        sim.input["e"] = float(e)
-        sim.input["de"] = float(de)
+        if e.size == 1:
+            sim.input["e"], sim.input["de"] = float(e[0]), float(de[0])
+        else:  # skfuzzy resets a simulation that switches between array and scalar inputs
+            if j not in self._array_sims:
+                self._array_sims[j] = self._build(j, False)
+            sim = self._array_sims[j]
+            sim.input["e"], sim.input["de"] = e, de
         sim.compute()
-        kp, kd = float(sim.output["dkp"]), float(sim.output["dkd"])
+        kp = np.asarray(sim.output["dkp"], dtype=np.float64)
+        kd = np.asarray(sim.output["dkd"], dtype=np.float64)
         if not self.linear:
             kp = self._scale_out(kp, cfg.kp_min, cfg.kp_max)
             kd = self._scale_out(kd, cfg.kd_min, cfg.kd_max)
-        return kp, kd
+        return kp.reshape(shape), kd.reshape(shape)
 
     def gains(self, e: np.ndarray, de: np.ndarray) -> GainCorrection:
-        out = np.array([self.joint(j, e[j], de[j]) for j in range(4)])
+        """dKp, dKd (4,) as FuzzyScheduler.gains, one ControlSystemSimulation per joint."""
+        out = np.array([[float(v) for v in self.joint(j, e[j], de[j])] for j in range(4)])
         return GainCorrection(d_kp=out[:, 0], d_kd=out[:, 1])
