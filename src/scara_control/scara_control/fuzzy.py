@@ -336,7 +336,8 @@ class FuzzyScheduler:
     def _fuzzify(self, x: Array, lo: Array, hi: Array, name: str) -> Array:
         if self.outside is OutsidePolicy.RAISE and np.any((x < lo) | (x > hi)):
             raise FuzzyInputError(f"{name} outside its physical domain: {x.tolist()}")
-        return to_fuzzy(np.clip(x, lo, hi), lo, hi, self.mapping)
+        u = to_fuzzy(np.minimum(np.maximum(x, lo), hi), lo, hi, self.mapping)
+        return np.minimum(np.maximum(u, -HALF_WIDTH), HALF_WIDTH)  # saturate, and rounding
 
     def _evaluate(self, u: Array, v: Array, table: NDArray[np.int64]) -> Array:
         """Crisp fuzzy-domain outputs (R,) for fuzzy inputs u, v (R,), table index (R,).
@@ -345,8 +346,9 @@ class FuzzyScheduler:
         aggregate max over 49 rules reduces to a max over those four.
         """
         top = N_SETS - 2
-        iu = np.clip(np.floor(u + HALF_WIDTH).astype(np.int64), 0, top)
-        iv = np.clip(np.floor(v + HALF_WIDTH).astype(np.int64), 0, top)
+        # u, v are saturated to [-3, 3]: truncation is floor, 3 belongs to the last pair
+        iu = np.minimum((u + HALF_WIDTH).astype(np.int64), top)
+        iv = np.minimum((v + HALF_WIDTH).astype(np.int64), top)
         tu, tv = u + HALF_WIDTH - iu, v + HALF_WIDTH - iv
         mu = np.stack([1.0 - tu, tu], axis=1)  # (R, 2) memberships of sets iu, iu + 1
         mv = np.stack([1.0 - tv, tv], axis=1)
@@ -365,13 +367,13 @@ class FuzzyScheduler:
         c = k - HALF_WIDTH
         rise = np.where(k == N_SETS - 1, np.interp(cut, self._s_mf, self._s_x), c - 1.0 + cut)
         fall = np.where(k == 0, np.interp(cut, self._z_mf, self._z_x), c + 1.0 - cut)
-        p = np.sort(np.clip(np.concatenate([rise, fall], axis=1), -HALF_WIDTH, HALF_WIDTH),
-                    axis=1)  # (R, 8)
+        p = np.concatenate([rise, fall], axis=1)  # Z's rise, S's fall: clipped to the ends
+        p = np.sort(np.minimum(np.maximum(p, -HALF_WIDTH), HALF_WIDTH), axis=1)  # (R, 8)
         shift = self._block * k[:, None, :]  # set k's samples live at grid + block * k
         mf = np.interp(p[:, :, None] + shift, self._cat_x, self._cat_mf)  # (R, 8, 4)
         a = np.max(np.minimum(mf, cut[:, None, :]), axis=2)  # aggregated value at p
         m = self._grid.size
-        seg = np.clip(np.floor((p + HALF_WIDTH) / self._step).astype(np.int64), 0, m - 2)
+        seg = np.minimum(((p + HALF_WIDTH) / self._step).astype(np.int64), m - 2)
         xl, xr = self._grid[seg], self._grid[seg + 1]
         rows = np.arange(u.shape[0])[:, None]
         yl, yr = agg[rows, seg], agg[rows, seg + 1]
@@ -379,8 +381,8 @@ class FuzzyScheduler:
         first[:, 1:] = seg[:, 1:] != seg[:, :-1]
         last = np.ones_like(seg, dtype=bool)
         last[:, :-1] = first[:, 1:]
-        prev_x = np.where(first, xl, np.roll(p, 1, axis=1))
-        prev_y = np.where(first, yl, np.roll(a, 1, axis=1))
+        prev_x = np.where(first, xl, np.concatenate([xl[:, :1], p[:, :-1]], axis=1))
+        prev_y = np.where(first, yl, np.concatenate([yl[:, :1], a[:, :-1]], axis=1))
         d_area, d_moment = _trapezoid(prev_x, prev_y, p, a)
         t_area, t_moment = _trapezoid(p, a, xr, yr)
         b_area, b_moment = _trapezoid(xl, yl, xr, yr)
