@@ -36,7 +36,10 @@ class ControllerNode:
         self.node = node = Node("controller", context=context)
         overrides = node._parameter_overrides
         if "controller.name" in overrides:
-            check_controller_name(str(overrides["controller.name"].value))
+            try:
+                check_controller_name(str(overrides["controller.name"].value))
+            except ParameterError as exc:
+                raise ParameterError(f"parameter 'controller.name': {exc}") from exc
         missing = [f"nominal.{n}" for n in field_names(RobotParams)
                    if f"nominal.{n}" not in overrides]
         if missing:

@@ -1,0 +1,334 @@
+"""Launch-free integration tests of the ROS cell: installed executables as processes.
+
+One module-scoped 3-iteration experiment (plant, trajectory, controller, coordinator and a
+probe node of the test) is inspected by several tests; the fault tests start their own
+cells, each on its own ROS_DOMAIN_ID with localhost-only discovery.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ros_helpers import (PARAMS, Cell, Probe, Proc, coordinator_cmd, exe, new_domain,
+                         node_args, ros_env)
+
+pytestmark = pytest.mark.timeout(240)
+ITER = 3
+N = 251
+STREAM_TYPES = {
+    "/joint_states": "sensor_msgs/msg/JointState", "/clock": "rosgraph_msgs/msg/Clock",
+    "/joint_torque_cmd": "std_msgs/msg/Float64MultiArray",
+    "/reference": "trajectory_msgs/msg/JointTrajectory",
+    "/planned_path": "trajectory_msgs/msg/JointTrajectory",
+    "/planned_path_cartesian": "nav_msgs/msg/Path",
+    "/iteration_errors": "std_msgs/msg/Float64MultiArray"}
+
+
+def _deep_qos():
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+DEEP_QOS = _deep_qos()
+
+
+def batch_errors(iterations: int):
+    from scara_control.config import load_experiment
+    from scara_control.engine import build_setup, run
+
+    setup = build_setup(load_experiment(iterations=iterations))
+    return run(setup).errors
+
+
+@pytest.fixture(scope="module")
+def batch():
+    return batch_errors(ITER)
+
+
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory):
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from scara_sim.ros_io import EVENT_QOS
+
+    tmp = tmp_path_factory.mktemp("experiment")
+    domain = new_domain()
+    cell = Cell(domain, tmp / "logs")
+    probe = Probe(domain)
+    states, errors, graph = [], [], {}
+    probe.node.create_subscription(JointState, "/joint_states", states.append, DEEP_QOS)
+    probe.node.create_subscription(Float64MultiArray, "/iteration_errors", errors.append,
+                                   EVENT_QOS)
+    out = tmp / "run"
+    coord = subprocess.Popen(coordinator_cmd(out, ITER), env=ros_env(domain),
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        end = time.monotonic() + 180
+        while coord.poll() is None and time.monotonic() < end:
+            probe.spin(0.005)
+            if not graph and len(states) > 10:
+                graph.update({n: t for n, t in probe.node.get_topic_names_and_types()})
+        if coord.poll() is None:
+            coord.kill()
+        text = coord.communicate(timeout=10)[0]
+        probe.wait_for(lambda: len(errors) >= ITER and len(states) >= ITER * N, 5.0,
+                       "the probe's last messages")
+    finally:
+        probe.close()
+        cell.stop()
+    yield {"out": out, "rc": coord.returncode, "stdout": text, "states": states,
+           "errors": errors, "graph": graph, "cell": cell}
+
+
+def test_coordinator_finishes_with_progress_lines(experiment):
+    assert experiment["rc"] == 0, experiment["stdout"]
+    lines = [ln for ln in experiment["stdout"].splitlines() if ln.startswith("iteration ")]
+    assert len(lines) == ITER
+    assert all("E_max" in ln and "E_rms" in ln and "wall" in ln for ln in lines)
+
+
+def test_graph_topics_and_types(experiment):
+    graph = experiment["graph"]
+    for topic, typ in STREAM_TYPES.items():
+        if topic == "/iteration_errors":
+            continue
+        assert graph.get(topic) == [typ], (topic, graph.get(topic))
+
+
+def test_one_joint_state_per_step_exact_counts(experiment):
+    states = experiment["states"]
+    assert len(states) == ITER * N
+    ns = np.array([s.header.stamp.sec * 10**9 + s.header.stamp.nanosec for s in states])
+    assert np.all(np.diff(ns) == 1_000_000)  # one sample per 1 ms step, none lost or doubled
+    assert all(len(s.position) == 4 and len(s.effort) == 4 for s in states)
+
+
+def test_iteration_errors_topic(experiment, batch):
+    msgs = experiment["errors"]
+    assert [int(m.data[0]) for m in msgs] == list(range(1, ITER + 1))
+    for m, b in zip(msgs, batch):
+        assert np.allclose(m.data[1:5], b.e_max_deg, rtol=0, atol=1e-9)
+
+
+def test_ros_errors_equal_batch(experiment, batch):
+    doc = json.loads((experiment["out"] / "summary.json").read_text())
+    assert doc["engine"] == "ros" and doc["samples"] == N
+    assert len(doc["iterations"]) == ITER
+    for it, b in zip(doc["iterations"], batch):
+        for key in ("e_max_deg", "e_rms_deg", "e_ave_deg"):
+            assert np.max(np.abs(np.array(it[key]) - getattr(b, key))) < 1e-9, key
+
+
+def test_bags_read_back_by_rosbags(experiment):
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    want = {"/joint_states": N, "/clock": N, "/reference": N, "/joint_torque_cmd": N - 1,
+            "/planned_path": 1, "/planned_path_cartesian": 1, "/iteration_errors": 1}
+    bags = sorted((experiment["out"] / "bags").iterdir())
+    assert [b.name for b in bags] == [f"iteration_{k:02d}" for k in range(1, ITER + 1)]
+    prev_end = -1
+    for bag in bags:
+        assert (bag / "metadata.yaml").is_file() and (bag / f"{bag.name}_0.mcap").is_file()
+        with Reader(bag) as r:
+            assert {c.topic: c.msgcount for c in r.connections} == want
+            assert {c.topic: c.msgtype for c in r.connections} == STREAM_TYPES
+            assert all(c.ext.offered_qos_profiles for c in r.connections)
+            stamps, clock = [], []
+            for conn, t, raw in r.messages():
+                msg = ts.deserialize_cdr(raw, conn.msgtype)
+                if conn.topic == "/joint_states":
+                    assert t == msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+                    stamps.append(t)
+                elif conn.topic == "/clock":
+                    clock.append(msg.clock.sec * 10**9 + msg.clock.nanosec)
+            assert stamps == clock
+            assert np.all(np.diff(stamps) == 1_000_000) and stamps[0] > prev_end
+            prev_end = stamps[-1]
+
+
+def test_replay_reproduces_bag(experiment, tmp_path):
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from scara_control.replay import read_bag
+
+    bag = experiment["out"] / "bags" / "iteration_02"
+    content = read_bag(bag)
+    domain = new_domain()
+    probe = Probe(domain)
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
+    got: dict[str, list[bytes]] = {"/joint_states": [], "/clock": [], "/joint_torque_cmd": []}
+    for topic, typ in (("/joint_states", JointState), ("/clock", Clock),
+                       ("/joint_torque_cmd", Float64MultiArray)):
+        probe.node.create_subscription(typ, topic, got[topic].append, qos, raw=True)
+    rep = Proc([exe("scara_control", "replay"), "--ros-args", "-p", f"bag:={bag}",
+                "-p", "rate:=2.0", "-p", "wait_subscribers:=1"], ros_env(domain),
+               tmp_path / "replay.log")
+    try:
+        t0 = time.monotonic()
+        probe.wait_for(lambda: len(got["/joint_states"]) >= N and
+                       len(got["/joint_torque_cmd"]) >= N - 1, 60, "replayed messages")
+        elapsed = time.monotonic() - t0
+        probe.wait_for(lambda: rep.p.poll() is not None, 20, "replay exit")
+    finally:
+        rep.stop()
+        probe.close()
+    assert rep.p.returncode == 0, rep.text()
+    for topic, data in got.items():
+        assert data == [d for t, _, d in content.messages if t == topic], topic
+    # recorded timing at rate 2: the 250 ms iteration takes >= 125 ms
+    assert elapsed >= content.duration_ns / 1e9 / 2 * 0.9
+
+
+def _drain(probe, quiet: float = 0.2) -> None:
+    """Spin until no callback ran for `quiet` seconds."""
+    last = time.monotonic()
+    while time.monotonic() - last < quiet:
+        before = time.monotonic()
+        probe.spin(0.02)
+        if time.monotonic() - before < 0.019:
+            last = time.monotonic()
+
+
+def _drive_iteration(probe, states, k: int) -> None:
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from std_srvs.srv import Trigger
+
+    p = Parameter(name="iteration", value=ParameterValue(
+        type=ParameterType.PARAMETER_INTEGER, integer_value=k))
+    assert probe.call(SetParameters, "/plant/set_parameters",
+                      SetParameters.Request(parameters=[p])).results[0].successful
+    for srv in ("/controller/reset_iteration", "/trajectory/reset", "/plant/reset"):
+        assert probe.call(Trigger, srv).success, srv
+    states.clear()
+    assert probe.call(Trigger, "/plant/start").success
+
+
+def test_reset_mid_iteration_and_invalid_commands(tmp_path, batch):
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+
+    from scara_sim.ros_io import STREAM_QOS
+    from scara_traj.path import load_path_config, make_reference
+    from scara_sim.kinematics import Kinematics
+    from scara_sim.params import load_robot_params
+
+    ref = make_reference(load_path_config(), Kinematics(load_robot_params()))
+    domain = new_domain()
+    cell = Cell(domain, tmp_path)
+    probe = Probe(domain)
+    states: list = []
+    probe.node.create_subscription(JointState, "/joint_states", states.append, STREAM_QOS)
+    bad = probe.node.create_publisher(Float64MultiArray, "/joint_torque_cmd", STREAM_QOS)
+    try:
+        probe.wait_for(lambda: probe.node.count_publishers("/planned_path") > 0, 60,
+                       "the trajectory node")
+        time.sleep(1.0)
+        _drive_iteration(probe, states, 1)
+        probe.wait_for(lambda: len(states) >= 100, 30, "100 samples")
+        assert probe.call(Trigger, "/plant/reset").success  # mid-iteration
+        _drain(probe)
+        n_aborted = len(states)
+        time.sleep(0.5)
+        _drain(probe)
+        assert len(states) == n_aborted < N  # the run stopped at the reset
+        _drive_iteration(probe, states, 1)
+        for data in ([1.0, 2.0, 3.0], [0.0, float("nan"), 0.0, 0.0]):
+            bad.publish(Float64MultiArray(data=data))
+        probe.wait_for(lambda: len(states) >= N, 30, "a full iteration")
+        time.sleep(0.3)
+        _drain(probe)
+        assert len(states) == N
+        q = np.array([s.position for s in states])
+        e_max_deg = np.degrees(np.max(np.abs(ref.q - q), axis=0))
+        assert np.allclose(e_max_deg, batch[0].e_max_deg, rtol=0, atol=1e-9)
+    finally:
+        probe.close()
+        cell.stop()
+    log = cell.procs["plant"].text()
+    assert "reset during a run" in log
+    assert "refused torque command #1" in log and "refused torque command #2" in log
+
+
+def _bad_params(tmp_path: Path, fname: str, old: str, new: str) -> Path:
+    d = tmp_path / "params"
+    d.mkdir(exist_ok=True)
+    for f in PARAMS.glob("*.yaml"):
+        (d / f.name).write_text(f.read_text())
+    text = (d / fname).read_text()
+    assert old in text
+    (d / fname).write_text(text.replace(old, new))
+    return d
+
+
+@pytest.mark.parametrize("node,fname,old,new,name", [
+    ("plant", "plant.yaml", "viscous: 0.0", "viscous: -1.0", "friction.viscous"),
+    ("plant", "plant.yaml", "viscous: 0.0", "visc0us: 0.0", "friction.visc0us"),
+    ("controller", "controller.yaml", "name: fuzzy_adaptive_ilc", "name: bogus",
+     "controller.name"),
+    ("trajectory", "trajectory.yaml", "duration: 0.25", "duration: fast", "path.duration"),
+])
+def test_bad_parameter_stops_node(tmp_path, node, fname, old, new, name):
+    params = _bad_params(tmp_path, fname, old, new)
+    pkg = {"plant": "scara_sim", "trajectory": "scara_traj", "controller": "scara_control"}
+    res = subprocess.run([exe(pkg[node], node), *node_args(node, params)], timeout=60,
+                         env=ros_env(new_domain()), capture_output=True, text=True)
+    assert res.returncode != 0
+    assert name in res.stderr, res.stderr
+
+
+def test_missing_parameter_file_stops_node(tmp_path):
+    res = subprocess.run([exe("scara_sim", "plant"), "--ros-args", "--params-file",
+                          str(tmp_path / "nope.yaml")], timeout=60,
+                         env=ros_env(new_domain()), capture_output=True, text=True)
+    assert res.returncode != 0
+
+
+def test_killing_controller_stops_coordinator(tmp_path):
+    from rosbags.rosbag2 import Reader
+
+    domain = new_domain()
+    cell = Cell(domain, tmp_path / "logs")
+    out = tmp_path / "run"
+    coord = subprocess.Popen(coordinator_cmd(out, 20, extra=["-p", "run_timeout:=2.0",
+                                                             "-p", "service_timeout:=2.0"]),
+                             env=ros_env(domain), stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True)
+    lines = []
+    try:
+        for line in coord.stdout:
+            lines.append(line)
+            if line.startswith("iteration  2/"):
+                cell.procs["controller"].p.send_signal(signal.SIGKILL)
+                t_kill = time.monotonic()
+                break
+        rest = coord.communicate(timeout=30)[0]
+        t_exit = time.monotonic()
+    finally:
+        if coord.poll() is None:
+            coord.kill()
+        cell.stop()
+    assert coord.returncode == 1, "".join(lines) + rest
+    assert "controller" in rest and "[coordinator] error" in rest, rest
+    assert t_exit - t_kill < 2.0 + 8.0
+    bags = sorted((out / "bags").iterdir())
+    assert len(bags) >= 2
+    for bag in bags:
+        with Reader(bag) as r:
+            assert {c.topic: c.msgcount for c in r.connections}["/joint_states"] == N
