@@ -65,9 +65,10 @@ def experiment(tmp_path_factory):
     cell = Cell(domain, tmp / "logs")
     probe = Probe(domain)
     states, errors, graph = [], [], {}
-    probe.node.create_subscription(JointState, "/joint_states", states.append, DEEP_QOS)
+    sub = probe.node.create_subscription(JointState, "/joint_states", states.append, DEEP_QOS)
     probe.node.create_subscription(Float64MultiArray, "/iteration_errors", errors.append,
                                    EVENT_QOS)
+    probe.wait_for(lambda: sub.get_publisher_count() > 0, 60, "the plant's /joint_states")
     out = tmp / "run"
     coord = subprocess.Popen(coordinator_cmd(out, ITER), env=ros_env(domain),
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -80,8 +81,12 @@ def experiment(tmp_path_factory):
         if coord.poll() is None:
             coord.kill()
         text = coord.communicate(timeout=10)[0]
-        probe.wait_for(lambda: len(errors) >= ITER and len(states) >= ITER * N, 5.0,
-                       "the probe's last messages")
+        try:
+            probe.wait_for(lambda: len(errors) >= ITER and len(states) >= ITER * N, 5.0,
+                           "the probe's last messages")
+        except TimeoutError as exc:
+            raise TimeoutError(f"{exc}: {len(states)} states, {len(errors)} errors; "
+                               f"coordinator exit {coord.returncode}:\n{text}") from exc
     finally:
         probe.close()
         cell.stop()
@@ -176,7 +181,7 @@ def test_replay_reproduces_bag(experiment, tmp_path):
                        ("/joint_torque_cmd", Float64MultiArray)):
         probe.node.create_subscription(typ, topic, got[topic].append, qos, raw=True)
     rep = Proc([exe("scara_control", "replay"), "--ros-args", "-p", f"bag:={bag}",
-                "-p", "rate:=2.0", "-p", "wait_subscribers:=1"], ros_env(domain),
+                "-p", "rate:=2.0", "-p", "wait_subscribers:=3"], ros_env(domain),
                tmp_path / "replay.log")
     try:
         t0 = time.monotonic()
@@ -214,7 +219,10 @@ def _drive_iteration(probe, states, k: int) -> None:
     assert probe.call(SetParameters, "/plant/set_parameters",
                       SetParameters.Request(parameters=[p])).results[0].successful
     for srv in ("/controller/reset_iteration", "/trajectory/reset", "/plant/reset"):
-        assert probe.call(Trigger, srv).success, srv
+        end = time.monotonic() + 30  # plant and controller answer once they have the path
+        while not (res := probe.call(Trigger, srv)).success and time.monotonic() < end:
+            time.sleep(0.1)
+        assert res.success, (srv, res.message)
     states.clear()
     assert probe.call(Trigger, "/plant/start").success
 
@@ -234,12 +242,13 @@ def test_reset_mid_iteration_and_invalid_commands(tmp_path, batch):
     cell = Cell(domain, tmp_path)
     probe = Probe(domain)
     states: list = []
-    probe.node.create_subscription(JointState, "/joint_states", states.append, STREAM_QOS)
+    sub = probe.node.create_subscription(JointState, "/joint_states", states.append,
+                                         STREAM_QOS)
     bad = probe.node.create_publisher(Float64MultiArray, "/joint_torque_cmd", STREAM_QOS)
     try:
-        probe.wait_for(lambda: probe.node.count_publishers("/planned_path") > 0, 60,
-                       "the trajectory node")
-        time.sleep(1.0)
+        probe.wait_for(lambda: probe.node.count_publishers("/planned_path") > 0 and
+                       sub.get_publisher_count() > 0, 60, "the trajectory and plant nodes")
+        time.sleep(0.5)
         _drive_iteration(probe, states, 1)
         probe.wait_for(lambda: len(states) >= 100, 30, "100 samples")
         assert probe.call(Trigger, "/plant/reset").success  # mid-iteration
@@ -332,3 +341,35 @@ def test_killing_controller_stops_coordinator(tmp_path):
     for bag in bags:
         with Reader(bag) as r:
             assert {c.topic: c.msgcount for c in r.connections}["/joint_states"] == N
+
+
+def test_summary_reports_timing(experiment):
+    doc = json.loads((experiment["out"] / "summary.json").read_text())
+    assert doc["mode"] == "lockstep" and doc["sim_to_wall"] > 0
+    assert len(doc["timing"]) == ITER
+    for t in doc["timing"]:
+        c = t["controller"]
+        assert 0 < c["period_us"]["p50"] <= c["period_us"]["p99"] <= c["period_us"]["max"]
+        assert c["compute_us"]["p50"] > 0
+        assert t["plant"]["mode"] == "lockstep" and t["plant"]["refused"] == 0
+
+
+def test_realtime_mode_reports_late_steps(tmp_path):
+    """Free-running at 1 kHz: the run either completes or the plant aborts it; either way
+    the late steps are counted and reported (on this machine they make the loop diverge)."""
+    domain = new_domain()
+    cell = Cell(domain, tmp_path / "logs", extra={"plant": ["-p", "mode:=realtime"]})
+    out = tmp_path / "run"
+    try:
+        res = subprocess.run(coordinator_cmd(out, 1, extra=["-p", "mode:=realtime"]),
+                             env=ros_env(domain), capture_output=True, text=True, timeout=120)
+    finally:
+        cell.stop()
+    if res.returncode == 0:
+        t = json.loads((out / "summary.json").read_text())["timing"][0]["plant"]
+        assert t["mode"] == "realtime" and t["steps"] == N - 1
+        assert 0 <= t["late_steps"] <= N - 1 and "p99" in t["tick_lateness_us"]
+        assert "late steps" in res.stdout
+    else:
+        assert "the plant aborted the run" in res.stderr and "late steps" in res.stderr, \
+            res.stderr

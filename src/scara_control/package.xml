@@ -7,6 +7,10 @@
   <maintainer email="scara-cell@example.com">SCARA cell maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
   <exec_depend>scara_sim</exec_depend>
   <exec_depend>scara_traj</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -8,6 +8,7 @@ restarted cell resumes learning (the file is loaded at start when it exists).
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from pathlib import Path
@@ -29,6 +30,24 @@ from scara_sim.lumped import LumpedDynamics
 from scara_sim.params import RobotParams
 from scara_sim.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, init_context
 from scara_sim.ros_params import check_unknown, declare_config, declare_value
+
+
+def _pct(a: np.ndarray) -> dict[str, float]:
+    if a.size == 0:
+        return {"p50": 0.0, "p99": 0.0, "max": 0.0}
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
+            "max": float(a.max())}
+
+
+def timing_stats(arrivals: list[float], computes: list[float], dt: float) -> dict[str, Any]:
+    """Period between state arrivals and its jitter |period - dt|, control-law time (us);
+    `late_periods`: states that came more than 1.5 dt after the previous one."""
+    period = np.diff(np.array(arrivals)) * 1e6
+    mean = float(period.mean()) if period.size else 0.0
+    return {"period_us": {"mean": mean, **_pct(period)},
+            "jitter_us": _pct(np.abs(period - dt * 1e6)),
+            "compute_us": _pct(np.array(computes) * 1e6),
+            "late_periods": int(np.sum(period > 1.5 * dt * 1e6))}
 
 
 class ControllerNode:
@@ -62,6 +81,10 @@ class ControllerNode:
         node.create_service(Trigger, "~/reset_iteration", self._on_reset)
         node.create_service(Trigger, "~/learn", self._on_learn)
         node.create_service(Trigger, "~/save_memory", self._on_save)
+        node.create_service(Trigger, "~/timing", self._on_timing)
+        self.arrivals: list[float] = []
+        self.computes: list[float] = []
+        self.timing: dict[str, Any] = {}
         self.loop = LeanLoop(node)
         self.loop.add_hot(JointState, "/joint_states", self._on_state)
 
@@ -69,7 +92,7 @@ class ControllerNode:
         from scara_traj.ros_convert import reference_from_msg
         ref = reference_from_msg(msg)
         self.ctrl = make_controller(self.config, ref, LumpedDynamics(self.nominal), self.fuzzy)
-        self.samples = ref.n_samples
+        self.samples, self.dt = ref.n_samples, ref.dt
         log = self.node.get_logger()
         if self.memory_file and Path(self.memory_file).is_file():
             self.ctrl.memory = ILCMemory.load(self.memory_file, self.ctrl.name, self.samples)
@@ -86,7 +109,7 @@ class ControllerNode:
             return self._fail(res, "no planned path yet")
         self.ctrl.reset_iteration()
         self.n, self.armed, self.complete = 0, True, False
-        self.compute_s = 0.0
+        self.arrivals, self.computes = [], []
         res.success, res.message = True, f"armed for {self.samples} samples"
         return res
 
@@ -96,13 +119,18 @@ class ControllerNode:
                               "samples): nothing learnt")
         self.ctrl.end_iteration()
         self.complete = False
+        self.timing = timing_stats(self.arrivals, self.computes, self.dt)
         self.node.get_logger().info(
-            f"iteration learnt; control law {self.compute_s / max(self.n - 1, 1) * 1e6:.0f} us "
-            "per sample")
+            f"iteration learnt; control law {self.timing['compute_us']['p50']:.0f} us per "
+            f"sample (p50), period p99 {self.timing['period_us']['p99']:.0f} us")
         if self.memory_file:
             self.ctrl.memory.save(self.memory_file)
         res.success = True
         res.message = f"learnt: {self.ctrl.memory.iterations} iterations in memory"
+        return res
+
+    def _on_timing(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        res.success, res.message = True, json.dumps(self.timing)
         return res
 
     def _on_save(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
@@ -117,11 +145,12 @@ class ControllerNode:
             return
         q = np.array(msg.position, dtype=float)
         dq = np.array(msg.velocity, dtype=float)
+        t0 = time.perf_counter()
+        self.arrivals.append(t0)
         if self.n < self.samples - 1:
-            t0 = time.perf_counter()
             self.cmd.data = self.ctrl.command(self.n, q, dq).tolist()
-            self.compute_s += time.perf_counter() - t0
             self.pub.publish(self.cmd)
+            self.computes.append(time.perf_counter() - t0)
             self.n += 1
             return
         self.ctrl.observe(self.n, q, dq)

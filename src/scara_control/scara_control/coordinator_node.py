@@ -9,6 +9,7 @@ Exits 0 when done; 1 with a message naming the missing node when a run stalls.
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from pathlib import Path
@@ -73,6 +74,11 @@ class Coordinator:
         self.run_timeout = declare_value(node, "run_timeout", 10.0, "wait for the next sample "
                                          "of a run before giving up [s]", 0.1, 3600.0)
         self.record = declare_value(node, "record", True, "write one bag per iteration")
+        self.mode = declare_value(node, "mode", "lockstep", "the plant's mode (lockstep or "
+                                  "realtime), for the report")
+        if self.mode not in ("lockstep", "realtime"):
+            raise ParameterError(f"parameter 'mode' = {self.mode!r} is not one of: "
+                                 "lockstep, realtime")
         check_unknown(node, ("",))
         files = ParamFiles(*(self.params_dir / f"{n}.yaml" for n in
                              ("controller", "scenario", "plant", "robot", "trajectory")))
@@ -88,7 +94,8 @@ class Coordinator:
         self.pub_err = node.create_publisher(Float64MultiArray, ERRORS_TOPIC[0], EVENT_QOS)
         srv = {"plant_reset": "/plant/reset", "plant_start": "/plant/start",
                "traj_reset": "/trajectory/reset", "ctrl_reset": "/controller/reset_iteration",
-               "ctrl_learn": "/controller/learn"}
+               "ctrl_learn": "/controller/learn", "plant_report": "/plant/run_report",
+               "ctrl_timing": "/controller/timing"}
         self.clients = {k: node.create_client(Trigger, v) for k, v in srv.items()}
         self.set_params = node.create_client(SetParameters, "/plant/set_parameters")
 
@@ -135,10 +142,18 @@ class Coordinator:
                             f"{'received' if self.latched else 'not received'})")
         self.reference = reference_from_msg(
             deserialize_message(self.latched["/planned_path"], JointTrajectory))
-        # first calls carry the services' discovery delay: make them here, not in a run
+        # first calls carry the services' discovery delay: make them here, not in a run;
+        # plant and controller answer once they too have the planned path
         self._set_iteration(1)
-        for key in ("ctrl_reset", "traj_reset", "plant_reset"):
-            self._trigger(key)
+        for key in ("ctrl_reset", "traj_reset", "plant_reset", "plant_report", "ctrl_timing"):
+            while True:
+                try:
+                    self._trigger(key)
+                    break
+                except CellError:
+                    if time.monotonic() > end:
+                        raise
+                    self.loop.spin_once(timeout_ns=50_000_000)
 
     # -- one iteration ------------------------------------------------------------------
     def run_iteration(self, k: int) -> Any:
@@ -152,19 +167,27 @@ class Coordinator:
         self._trigger("plant_start")
         want = {"/joint_states": n_s, "/clock": n_s, "/reference": n_s,
                 "/joint_torque_cmd": n_s - 1}
-        last, seen = time.monotonic(), 0
+        last, seen, checked = time.monotonic(), 0, 0.0
         while any(len(self.buf[t]) < c for t, c in want.items()):
             got = self.loop.spin_once(timeout_ns=50_000_000)
             now = time.monotonic()
             if got:
                 last, seen = now, seen + got
-            elif now - last > self.run_timeout:
+            elif now - last > 0.5 and now - checked > 0.5:
+                checked = now  # quiet: did the plant abort the run?
+                report = json.loads(self._trigger("plant_report"))
+                if report.get("aborted"):
+                    raise CellError(f"iteration {k}: the plant aborted the run: "
+                                    f"{report['aborted']}")
+            if not got and now - last > self.run_timeout:
                 missing = self._missing_nodes()
                 counts = ", ".join(f"{t} {len(self.buf[t])}/{c}" for t, c in want.items())
                 raise CellError(
                     f"iteration {k}: run stalled for {self.run_timeout:g} s ({counts})"
                     + (f"; node gone: {', '.join(missing)}" if missing else ""))
         self._trigger("ctrl_learn")
+        self.timing.append({"plant": json.loads(self._trigger("plant_report")),
+                            "controller": json.loads(self._trigger("ctrl_timing"))})
         states = [deserialize_message(b, JointState) for b in self.buf["/joint_states"]]
         q = np.array([m.position for m in states])
         dq = np.array([m.velocity for m in states])
@@ -203,6 +226,16 @@ class Coordinator:
             for ts, _, topic, data in items:
                 bag.write(topic, ts, data)
 
+    def _timing_note(self) -> str:
+        t = self.timing[-1]
+        c = t["controller"]
+        note = (f"  law p50 {c['compute_us']['p50']:.0f} us, period p50/p99/max "
+                f"{c['period_us']['p50']:.0f}/{c['period_us']['p99']:.0f}/"
+                f"{c['period_us']['max']:.0f} us")
+        if t["plant"].get("mode") == "realtime":
+            note += f", late steps {t['plant']['late_steps']}"
+        return note
+
     def run(self) -> int:
         self.out.mkdir(parents=True, exist_ok=True)
         t_start = time.monotonic()
@@ -211,6 +244,7 @@ class Coordinator:
         print(f"[coordinator] cell up in {t_up - t_start:.2f} s; {self.iterations} "
               f"iterations of {self.reference.n_samples} samples -> {self.out}", flush=True)
         errors, first, last = [], None, None
+        self.timing: list[dict[str, Any]] = []
         for k in range(1, self.iterations + 1):
             t0 = time.monotonic()
             errs, e, de = self.run_iteration(k)
@@ -221,12 +255,12 @@ class Coordinator:
             print(f"iteration {k:2d}/{self.iterations}  E_max [deg] "
                   + f(f"{v:9.3e}" for v in errs.e_max_deg) + "  E_rms [deg] "
                   + f(f"{v:9.3e}" for v in errs.e_rms_deg)
-                  + f"  wall {time.monotonic() - t0:.3f} s", flush=True)
+                  + f"  wall {time.monotonic() - t0:.3f} s" + self._timing_note(), flush=True)
         wall = time.monotonic() - t_up
         sim = self.iterations * (self.reference.n_samples - 1) * self.reference.dt
-        extra = {"mode": "lockstep", "wall_seconds": wall, "sim_seconds": sim,
+        extra = {"mode": self.mode, "wall_seconds": wall, "sim_seconds": sim,
                  "sim_to_wall": sim / wall if wall > 0 else None,
-                 "seconds_per_iteration": wall / self.iterations}
+                 "seconds_per_iteration": wall / self.iterations, "timing": self.timing}
         cfg = self.experiment
         write_summary(self.out, cfg.controller.name, "ros", self.reference.dt,
                       self.reference.n_samples, scenario_dict(cfg), errors, extra)

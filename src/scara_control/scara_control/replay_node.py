@@ -41,8 +41,9 @@ class ReplayNode:
         self.bag = declare_value(node, "bag", "", "bag folder (metadata.yaml + .mcap)")
         self.rate = declare_value(node, "rate", 1.0, "replay speed factor", 1e-3, 1e3)
         self.loop = declare_value(node, "loop", False, "start again at the end")
-        self.wait = declare_value(node, "wait_subscribers", 0, "wait for this many "
-                                  "subscribers on each topic before starting", 0, 100)
+        self.wait = declare_value(node, "wait_subscribers", 0, "wait (at most 10 s) until "
+                                  "this many subscriptions, summed over the topics, are "
+                                  "matched", 0, 1000)
         check_unknown(node, ("",))
         if not self.bag:
             raise ParameterError("missing required parameter 'bag'")
@@ -54,8 +55,8 @@ class ReplayNode:
 
     def run(self) -> int:
         end = time.monotonic() + 10.0
-        while self.wait and time.monotonic() < end and any(
-                p.get_subscription_count() < self.wait for p in self.pubs.values()):
+        while self.wait and time.monotonic() < end and sum(
+                p.get_subscription_count() for p in self.pubs.values()) < self.wait:
             time.sleep(0.01)
         offsets = wall_offsets(self.content, self.rate)
         log = self.node.get_logger()

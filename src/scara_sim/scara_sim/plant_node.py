@@ -9,7 +9,10 @@ received on /planned_path. Services: ~/reset (back to the start state), ~/start 
 
 from __future__ import annotations
 
+import json
 import sys
+import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -31,6 +34,35 @@ from scara_sim.simulator import PlantSimulator
 JOINTS = ["joint1", "joint2", "joint3", "joint4"]
 
 
+@dataclass(frozen=True)
+class PathSamples:
+    """What the plant needs of the planned path: the sample grid and q_d, dq_d."""
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    dt: float
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.t.shape[0])
+
+    @classmethod
+    def from_msg(cls, msg: JointTrajectory) -> "PathSamples":
+        pts = msg.points
+        if len(pts) < 2:
+            raise ValueError(f"need at least 2 points, got {len(pts)}")
+        q = np.array([p.positions for p in pts], dtype=float)
+        dq = np.array([p.velocities for p in pts], dtype=float)
+        if q.shape != (len(pts), 4) or dq.shape != q.shape or not np.all(np.isfinite(q)):
+            raise ValueError("positions and velocities must be 4 finite values per point")
+        d = pts[1].time_from_start
+        dt = (d.sec * 1_000_000_000 + d.nanosec) / 1e9
+        if not dt > 0:
+            raise ValueError("points must be increasing in time")
+        return cls(np.arange(len(pts)) * dt, q, dq, dt)
+
+
 class PlantNode:
     def __init__(self, context: Any) -> None:
         self.node = node = Node("plant", context=context)
@@ -42,6 +74,12 @@ class PlantNode:
         self.reset_state = declare_value(
             node, "reset_state", [float("nan")] * 8, "state [theta(4), dtheta(4)] ~/reset "
             "puts the plant in; NaN entries mean the path's start state [rad, rad/s]")
+        self.mode = declare_value(node, "mode", "lockstep", "lockstep: step when the command "
+                                  "of the current sample arrived; realtime: free-running at "
+                                  "1/dt of wall time, holding the last command when late")
+        if self.mode not in ("lockstep", "realtime"):
+            raise ParameterError(f"parameter 'mode' = {self.mode!r} is not one of: "
+                                 "lockstep, realtime")
         check_unknown(node, ("",))
         self.plant = Plant(None, self.config, self.robot)
         self.sim: PlantSimulator | None = None
@@ -56,6 +94,10 @@ class PlantNode:
         node.create_subscription(JointTrajectory, "/planned_path", self._on_path, LATCHED_QOS)
         node.create_service(Trigger, "~/reset", self._on_reset)
         node.create_service(Trigger, "~/start", self._on_start)
+        node.create_service(Trigger, "~/run_report", self._on_report)
+        self.cmds: list[np.ndarray] = []
+        self.report: dict[str, Any] = {}
+        self.rt_pending = False
         self.loop = LeanLoop(node)
         self.loop.add_hot(Float64MultiArray, "/joint_torque_cmd", self._on_cmd)
         self.js = JointState(name=list(JOINTS))
@@ -63,8 +105,11 @@ class PlantNode:
 
     # -- path and reset ---------------------------------------------------------------
     def _on_path(self, msg: JointTrajectory) -> None:
-        from scara_traj.ros_convert import reference_from_msg  # path message -> reference
-        self.reference = ref = reference_from_msg(msg)
+        try:
+            self.reference = ref = PathSamples.from_msg(msg)
+        except ValueError as exc:
+            self.node.get_logger().error(f"planned path refused: {exc}")
+            return
         scen = self.scenario
         dist = (Disturbance(scen.disturbance, ref.t, ref.q, ref.dq, scen.seed)
                 if scen.disturbance.any_enabled else None)
@@ -90,6 +135,7 @@ class PlantNode:
         if self.running:
             self.node.get_logger().warn(f"reset during a run at sample {self.sim.n}: "
                                         "run aborted")
+            self.report["aborted"] = f"reset at sample {self.sim.n}"
         self._reset()
         res.success, res.message = True, f"reset (iteration {self.sim.iteration})"
         return res
@@ -102,8 +148,17 @@ class PlantNode:
             return res
         self.running = True
         self.run_start_ns = self.clock_ns
-        res.success, res.message = True, f"run of {self.reference.n_samples} samples"
-        self._publish()
+        self.cmds = []
+        res.success, res.message = True, f"{self.mode} run of {self.reference.n_samples} samples"
+        if self.mode == "realtime":
+            self.rt_pending = True  # the main loop runs it (this is a service callback)
+        else:
+            self.report = {"mode": "lockstep", "refused": self.refused}
+            self._publish()
+        return res
+
+    def _on_report(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        res.success, res.message = True, json.dumps(self.report)
         return res
 
     # -- lockstep ---------------------------------------------------------------------
@@ -134,13 +189,66 @@ class PlantNode:
         if not self.running:
             self.stray += 1
             return
+        if self.mode == "realtime":
+            self.cmds.append(tau)
+            return
         try:
             self.sim.step(tau)
         except ValueError as exc:
-            self.node.get_logger().error(f"plant step failed, run aborted: {exc}")
-            self.running = False
+            self._abort(f"plant step failed at sample {self.sim.n}: {exc}")
             return
         self._publish()
+
+    def _abort(self, reason: str) -> None:
+        self.node.get_logger().error(f"run aborted: {reason}")
+        self.running = False
+        self.report["aborted"] = reason
+
+
+    def run_realtime(self) -> None:
+        """Free-running run: tick n+1 integrates [t_n, t_n+1] with command n if it arrived
+        before the tick, else with the last command received (a late step)."""
+        self.rt_pending = False
+        sim, period = self.sim, self.dt_ns / 1e9
+        late, lateness, aborted = 0, [], ""
+        t0 = time.monotonic()
+        self._publish()
+        while self.running and self.node.context.ok():
+            n = sim.n
+            deadline = t0 + (n + 1) * period
+            while (now := time.monotonic()) < deadline and self.running:
+                self.loop.spin_once(timeout_ns=max(int((deadline - now) * 1e9), 0))
+            if not self.running:  # reset during the run
+                break
+            lateness.append(now - deadline)
+            if len(self.cmds) > n:
+                tau = self.cmds[n]
+            else:
+                late += 1
+                tau = self.cmds[-1] if self.cmds else np.zeros(4)
+            try:
+                sim.step(tau)
+            except ValueError as exc:
+                aborted = f"plant step failed at sample {sim.n} after {late} late steps: {exc}"
+                self.running = False
+                break
+            self._publish()
+        us = np.array(lateness) * 1e6 if lateness else np.zeros(1)
+        self.report = {"mode": "realtime", "steps": len(lateness), "late_steps": late,
+                       "tick_lateness_us": {"p50": float(np.percentile(us, 50)),
+                                            "p99": float(np.percentile(us, 99)),
+                                            "max": float(us.max())},
+                       "refused": self.refused}
+        if aborted:
+            self._abort(aborted)
+        self.node.get_logger().info(f"realtime run: {late} of {len(lateness)} steps late")
+
+    def spin(self) -> None:
+        while self.node.context.ok():
+            if self.rt_pending:
+                self.run_realtime()
+            else:
+                self.loop.spin_once()
 
 
 def main(args: list[str] | None = None) -> int:
@@ -152,7 +260,7 @@ def main(args: list[str] | None = None) -> int:
         ctx.try_shutdown()
         return 2
     try:
-        plant.loop.spin()
+        plant.spin()
     except KeyboardInterrupt:
         pass
     finally:
