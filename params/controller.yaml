@@ -16,18 +16,25 @@ controller:
         regressor: full        # Phi = Y(q, dq, ddq_d); "bias" = Y(q, dq, 0) has rank 3
         regressor_at: reference  # Phi at (q_d, dq_d); 'measured' is ~0.45 ms per step
         normalize: true        # Phi scaled so alpha is the peak gain on y (README)
-        current_iteration: true  # gamma_k(t) used in the step it is computed (Eq. 9-10)
+        current_iteration: false # Eq. 10 discretised for the ZOH: gamma_k(n) learns from
+                                 # y_k(n+1) at the iteration end (README)
       robust:
         enabled: true          # D sat(y), Eq. 9
         d: [2.0, 2.0, 2.0, 2.0]  # [N m] (paper gives no value)
         sat_width: 1.0         # boundary layer of sat(y) [rad/s] (paper gives no value)
       ilc:
-        shift: 1               # baselines learn u_k+1(n) from errors at n + 1
-        d_gamma_d: [120.0, 120.0, 120.0, 120.0]        # D-type gain [N m s/rad]
-        pd_gamma_p: [24000.0, 24000.0, 24000.0, 24000.0]  # PD-type gain on e [N m/rad]
-        pd_gamma_d: [120.0, 120.0, 120.0, 120.0]       # PD-type gain on de [N m s/rad]
+        # Learning gains: computed by `python -m scara_control.stability` from the nominal
+        # model's lifted loop (scale c minimising ||I - c Gamma G||_2; README), rounded.
+        shift: 1               # learn u_k+1(n) from errors at n + 1
+        d_gamma_d: [96.2, 96.2, 96.2, 96.2]            # 0.8015 Kd0 [N m s/rad]
+        pd_gamma_p: [6100.0, 6100.0, 6100.0, 6100.0]   # 0.2541 Kp0 [N m/rad]
+        pd_gamma_d: [30.5, 30.5, 30.5, 30.5]           # 0.2541 Kd0 [N m s/rad]
         ocl_alpha: 0.2         # Eq. 7b alpha (paper gives no value)
         ocl_beta: 0.2          # Eq. 7b beta (paper gives no value)
+        ocl_gain: 0.0340       # Eq. 7a scale c (computed)
+        backbone: true         # fuzzy adaptive ILC carries Eq. 6 (README)
+        backbone_gain: 0.2541  # Eq. 6-7a scale c of the backbone (= PD-type, computed)
+        q_cutoff: 26.6         # backbone Q filter [Hz]: nominal loop's lowest natural freq.
       stability:
         action: error          # unstable discrete loop: error | warn | ignore
         delay: 0               # extra samples of delay assumed by the check

@@ -7,8 +7,8 @@ plant:
       ee_inertia: 1.0e-5     # end-effector (screw shaft + tool) inertia about z [kg m^2]
                              # (assumed; reflected through the screw: x (2 pi / h)^2)
     friction:
-      viscous: 0.0           # viscous coefficient per joint [N m s/rad]
-      coulomb: 0.0           # Coulomb torque per joint [N m]
+      viscous: 0.05          # viscous coefficient per joint [N m s/rad] (assumed, modest)
+      coulomb: 0.25          # Coulomb torque per joint [N m] (assumed; peak path torque ~38)
       smoothing_velocity: 0.01  # tanh smoothing of the Coulomb term [rad/s]
     limits:
       torque: 0.0            # |tau_i| limit [N m]; 0 disables clipping

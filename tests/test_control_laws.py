@@ -102,7 +102,8 @@ def test_ilc_updates_use_shifted_errors(exp, ref, nominal, name):
     elif name == "pd_ilc":
         expect = np.array(ilc.pd_gamma_p) * e[1:] + np.array(ilc.pd_gamma_d) * de[1:]
     else:  # Eq. 7a: tau_fore = Kp e_k + Kd de_k
-        expect = np.array(exp.controller.kp0) * e[1:] + np.array(exp.controller.kd0) * de[1:]
+        expect = ilc.ocl_gain * (np.array(exp.controller.kp0) * e[1:]
+                                 + np.array(exp.controller.kd0) * de[1:])
     u = c.memory.get("u")
     np.testing.assert_allclose(u[:-1], expect, rtol=1e-8, atol=1e-9)
     assert np.all(u[-1] == 0.0) and c.memory.iterations == 1
@@ -116,7 +117,9 @@ def test_ilc_updates_use_shifted_errors(exp, ref, nominal, name):
 
 
 def test_fuzzy_adaptive_eq10_current_iteration(exp, ref, nominal):
-    c = ctrl_of(exp, ref, nominal, fuzzy_enabled=False)
+    c = ctrl_of(exp, ref, nominal, fuzzy_enabled=False,
+                adaptive=dataclasses.replace(exp.controller.adaptive, current_iteration=True),
+                ilc=dataclasses.replace(exp.controller.ilc, backbone=False))
     ad, rb = exp.controller.adaptive, exp.controller.robust
     rng = np.random.default_rng(2)
     e, de = rng.normal(size=(N, 4)) * 1e-4, rng.normal(size=(N, 4)) * 1e-3
@@ -198,3 +201,28 @@ def test_sensor_noise_and_quantization():
     assert not np.array_equal(noisy.measure(q, dq, 2, 57)[0], a[57])
     with pytest.raises(ValueError, match=r"sensor sample 5000 outside 0..4095"):
         noisy.measure(q, dq, 1, 5000)
+
+
+def test_backbone_learns_eq6_with_fuzzy_gains_and_q_filter(exp, ref, nominal):
+    from scara_control.controllers import q_filter
+    off = dataclasses.replace(exp.controller.adaptive, enabled=False)
+    rob = dataclasses.replace(exp.controller.robust, enabled=False)
+    c = ctrl_of(exp, ref, nominal, adaptive=off, robust=rob)
+    rng = np.random.default_rng(5)
+    e, de = rng.normal(size=(N, 4)) * 1e-4, rng.normal(size=(N, 4)) * 1e-3
+    _feed(c, ref, e, de)
+    ilc = exp.controller.ilc
+    raw = np.zeros((N, 4))  # Eq. 6-7a with the Eq. 8 gains recorded at each sample
+    raw[:-1] = ilc.backbone_gain * (c.kp_used[1:] * e[1:] + c.kd_used[1:] * de[1:])
+    np.testing.assert_allclose(c.memory.get("u"), q_filter(raw, ilc.q_cutoff, ref.dt),
+                               rtol=1e-9, atol=1e-12)
+    assert not np.allclose(c.kp_used, exp.controller.kp0)  # fuzzy-tuned gains were used
+
+
+def test_q_filter_passes_slow_and_removes_fast():
+    t = np.arange(251) * 1e-3
+    slow = np.column_stack([np.sin(2 * np.pi * 2 * t)] * 4)
+    fast = np.column_stack([np.sin(2 * np.pi * 200 * t)] * 4)
+    from scara_control.controllers import q_filter
+    assert np.max(np.abs(q_filter(slow, 26.6, 1e-3) - slow)[20:-20]) < 0.01
+    assert np.max(np.abs(q_filter(fast, 26.6, 1e-3))[20:-20]) < 0.02

@@ -58,3 +58,48 @@ def test_bad_arguments():
         closed_loop_matrix(np.eye(2), np.ones(3), KD, DT)
     with pytest.raises(ValueError, match="no stability boundary"):
         critical_inertia(KP, KD, DT, low=1.0, high=2.0)
+
+
+def _small_case(n=30):
+    from types import SimpleNamespace
+    from scara_control.config import load_experiment
+    from scara_sim.kinematics import Kinematics
+    from scara_sim.lumped import LumpedDynamics
+    from scara_sim.params import load_robot_params
+    from scara_traj.path import load_path_config, make_reference
+    full = make_reference(load_path_config(), Kinematics(load_robot_params()))
+    ref = SimpleNamespace(q=full.q[:n], dq=full.dq[:n], ddq=full.ddq[:n], dt=full.dt)
+    return ref, LumpedDynamics(load_experiment().nominal)
+
+
+def test_lifted_response_is_causal_and_starts_with_zoh_input_matrix():
+    from scipy.linalg import expm
+    from scara_control.stability import lifted_response
+    ref, nom = _small_case()
+    g = lifted_response(nom, ref.q, ref.dq, ref.ddq, KP, KD, DT)
+    s = ref.q.shape[0] - 1
+    assert g.shape == (8 * s, 4 * s)
+    assert np.all(g[:8 * 5, 4 * 5:] == 0.0)  # dx(1..5) does not see u(5..)
+    # first Markov parameter: the ZOH of M qdd = u over one sample (linear terms are O(dt^3))
+    minv = np.linalg.inv(nom.mass_matrix(ref.q[3]))
+    block = g[8 * 3:8 * 3 + 8, 4 * 3:4 * 3 + 4]
+    np.testing.assert_allclose(block[:4], 0.5 * DT**2 * minv, rtol=2e-2)
+    np.testing.assert_allclose(block[4:], DT * minv, rtol=2e-2)
+    with pytest.raises(ValueError, match="reference arrays must share shape"):
+        lifted_response(nom, ref.q[:1], ref.dq[:1], ref.ddq[:1], KP, KD, DT)
+
+
+def test_computed_scale_minimises_the_norm_and_converges():
+    from scara_control.stability import (best_scale, gain_direction, learning_report,
+                                         lifted_response)
+    ref, nom = _small_case()
+    g = lifted_response(nom, ref.q, ref.dq, ref.ddq, KP, KD, DT)
+    s = g.shape[1] // 4
+    gam = gain_direction(0.0, KD, s)
+    best = best_scale(g, gam)
+    assert best.norm < 1.0 and best.radius < 1.0  # monotone convergence (nominal model)
+    for c in (0.5 * best.gain, 1.5 * best.gain):
+        assert learning_report(g, gam, c).norm >= best.norm - 1e-6
+    assert learning_report(g, gam, 4.0).radius > 1.0  # too much gain diverges
+    with pytest.raises(ValueError, match="shift must be 0 or 1"):
+        learning_report(g, gam, 1.0, shift=2)

@@ -82,7 +82,8 @@ def test_resume_from_saved_memory_is_exact(ref, plant, tmp_path):
 
 def test_unstable_configuration_is_refused(ref, plant):
     s = setup_of(ref, plant, 1, **{"controller.fuzzy_enabled": False,
-                                   "controller.adaptive.normalize": False})
+                                   "controller.adaptive.normalize": False,
+                                   "controller.adaptive.current_iteration": True})
     with pytest.raises(UnstableLoopError, match="discrete PD loop unstable: spectral radius"):
         engine.run(s)
 
@@ -98,3 +99,10 @@ def test_divergence_is_a_clear_error(ref, plant):
                                    "controller.stability.divergence_limit": 1e-9})
     with pytest.raises(engine.DivergenceError, match=r"iteration 1, sample \d+: \|e\| = "):
         engine.run(s)
+
+
+def test_default_law_cuts_error_over_three_iterations(full_ref, plant):
+    # the default fuzzy adaptive ILC (Eq. 6 backbone, deferred Eq. 10) on the full path:
+    # iteration 2 at most 60 % of iteration 1 and iteration 3 at most 40 %, every joint
+    rms = np.array([it.e_rms_deg for it in engine.run(setup_of(full_ref, plant, 3)).errors])
+    assert np.all(rms[1] <= 0.60 * rms[0]) and np.all(rms[2] <= 0.40 * rms[0])

@@ -48,7 +48,7 @@ class AdaptiveConfig:
     normalize: bool = param(True, "scale Phi's columns to unit peak norm along the path, "
                             "then Phi so that max lambda_max(Phi Phi^T) = 1")
     current_iteration: bool = param(
-        True, "use gamma_k(t) = gamma_k-1(t) + alpha zeta^T y_k(t) in the same step (Eq. 9-10 "
+        False, "use gamma_k(t) = gamma_k-1(t) + alpha zeta^T y_k(t) in the same step (Eq. 9-10 "
         "literally); false: use gamma_k-1 and update at the iteration end")
 
 
@@ -66,12 +66,19 @@ class IlcConfig:
 
     shift: int = param(1, "learn u_k+1(n) from errors at sample n + shift (causal ZOH)", "",
                        0, 1)
-    d_gamma_d: list[float] = param([120.0] * 4, "D-type learning gain on de", "N m s/rad", 0.0)
-    pd_gamma_p: list[float] = param([2.4e4] * 4, "PD-type learning gain on e", "N m/rad", 0.0)
-    pd_gamma_d: list[float] = param([120.0] * 4, "PD-type learning gain on de", "N m s/rad",
+    d_gamma_d: list[float] = param([96.2] * 4, "D-type learning gain on de", "N m s/rad", 0.0)
+    pd_gamma_p: list[float] = param([6100.0] * 4, "PD-type learning gain on e", "N m/rad", 0.0)
+    pd_gamma_d: list[float] = param([30.5] * 4, "PD-type learning gain on de", "N m s/rad",
                                     0.0)
     ocl_alpha: float = param(0.2, "alpha of Eq. 7b: feedback (1 - alpha) Kp", "", 0.0, 1.0)
     ocl_beta: float = param(0.2, "beta of Eq. 7b: feedback (1 - beta) Kd", "", 0.0, 1.0)
+    ocl_gain: float = param(0.034, "scale c of Eq. 7a's learning gains: tau_fore = c (Kp e_k + "
+                            "Kd de_k)", "", 0.0)
+    backbone: bool = param(True, "fuzzy adaptive ILC also learns u_k+1 = u_k + c (Kp e_k + "
+                           "Kd de_k) (Eq. 6-7a) with the fuzzy-tuned Kp, Kd of Eq. 8")
+    q_cutoff: float = param(26.6, "zero-phase Butterworth Q filter on the learned torques "
+                            "(order 2, forward-backward); 0 = off", "Hz", 0.0)
+    backbone_gain: float = param(0.2541, "scale c of the backbone's learning gains", "", 0.0)
 
 
 @dataclass(frozen=True)
@@ -100,7 +107,8 @@ class ControllerConfig:
     def __post_init__(self) -> None:
         for name, v, n in (("kp0", self.kp0, 4), ("kd0", self.kd0, 4),
                            ("adaptive.alpha", self.adaptive.alpha, 5),
-                           ("robust.d", self.robust.d, 4), ("ilc.d_gamma_d", self.ilc.d_gamma_d, 4),
+                           ("robust.d", self.robust.d, 4),
+                           ("ilc.d_gamma_d", self.ilc.d_gamma_d, 4),
                            ("ilc.pd_gamma_p", self.ilc.pd_gamma_p, 4),
                            ("ilc.pd_gamma_d", self.ilc.pd_gamma_d, 4)):
             if len(v) != n:

@@ -37,6 +37,7 @@ class Controller:
         self.dq_d = np.asarray(reference.dq, dtype=float)
         self.ddq_d = np.asarray(reference.ddq, dtype=float)
         self.samples = self.q_d.shape[0]
+        self.dt = float(getattr(reference, "dt", 1e-3))
         if self.q_d.shape != (self.samples, 4) or self.dq_d.shape != self.q_d.shape:
             raise ControllerError(f"reference must have shape (N, 4), got {self.q_d.shape}")
         self.nominal = nominal
@@ -139,7 +140,8 @@ class PDTypeIlc(DTypeIlc):
 
 class OpenClosedPDIlc(DTypeIlc):
     """Eq. 6-7: tau_k+1 = u_k+1 + (1-alpha) Kp e_k+1 + (1-beta) Kd de_k+1 (tau_back), with
-    u_k+1 = u_k + Kp e_k + Kd de_k (tau_fore, previous iteration's errors, shifted)."""
+    u_k+1 = u_k + c (Kp e_k + Kd de_k) (tau_fore, previous iteration's errors, shifted;
+    c = ilc.ocl_gain)."""
 
     name = "ocl_pd_ilc"
 
@@ -151,7 +153,8 @@ class OpenClosedPDIlc(DTypeIlc):
     def _learn(self) -> None:
         tgt, e = self._shifted(self.e)
         _, de = self._shifted(self.de)
-        self.memory.get("u")[tgt] += self.kp0 * e + self.kd0 * de
+        c = self.config.ilc.ocl_gain  # learning-gain scale (README, 'Learning gains')
+        self.memory.get("u")[tgt] += c * (self.kp0 * e + self.kd0 * de)
 
     def loop_gains(self, n: int) -> tuple[Array, Array]:
         ilc = self.config.ilc
@@ -190,9 +193,11 @@ class FuzzyAdaptiveIlc(Controller):
         self._acc = acc
         self.gamma_new = np.zeros((self.samples, 5))
         self.zy = np.zeros((self.samples, 5))  # zeta^T y per sample (deferred update)
+        self.kp_used = np.tile(self.kp0, (self.samples, 1))  # fuzzy-tuned gains (Eq. 8)
+        self.kd_used = np.tile(self.kd0, (self.samples, 1))
 
     def _memory_shapes(self) -> dict[str, int]:
-        return {"gamma": 5}
+        return {"gamma": 5, "u": 4}
 
     def reset_iteration(self) -> None:
         super().reset_iteration()
@@ -211,7 +216,10 @@ class FuzzyAdaptiveIlc(Controller):
         if self.fuzzy is not None:  # Eq. 8
             corr = self.fuzzy.gains(e, de)
             kp, kd = kp + corr.d_kp, kd + corr.d_kd
+        self.kp_used[n], self.kd_used[n] = kp, kd
         tau = kp * e + kd * de
+        if cfg.ilc.backbone:  # Eq. 6: the learned torque tau_k of the previous iteration
+            tau = tau + self.memory.get("u")[n]
         y = de + self.lam * e
         sat = np.clip(y / self.width, -1.0, 1.0)
         if cfg.adaptive.enabled:
@@ -231,6 +239,16 @@ class FuzzyAdaptiveIlc(Controller):
         return tau
 
     def _learn(self) -> None:
+        ilc = self.config.ilc
+        if ilc.backbone:  # Eq. 6-7a: u_k+1(n) = u_k(n) + c (Kp e_k + Kd de_k)(n + shift)
+            tgt, e = self._shifted(self.e)
+            _, de = self._shifted(self.de)
+            s = ilc.shift
+            kp, kd = self.kp_used[s:], self.kd_used[s:]
+            u = self.memory.get("u")
+            u[tgt] += ilc.backbone_gain * (kp * e + kd * de)
+            if ilc.q_cutoff > 0.0:
+                u[:] = q_filter(u, ilc.q_cutoff, self.dt)
         if not self.config.adaptive.enabled:
             return
         gamma = self.memory.get("gamma")
@@ -270,6 +288,13 @@ class FuzzyAdaptiveIlc(Controller):
             return ((0.0, 0.0),)
         f = self.fuzzy.config
         return tuple((p, d) for p in (f.kp_min, f.kp_max) for d in (f.kd_min, f.kd_max))
+
+
+def q_filter(u: Array, cutoff: float, dt: float) -> Array:
+    """Zero-phase low-pass (2nd-order Butterworth, forward-backward) along time."""
+    from scipy.signal import butter, sosfiltfilt
+    sos = butter(2, cutoff, fs=1.0 / dt, output="sos")
+    return sosfiltfilt(sos, u, axis=0, padtype="odd")
 
 
 CONTROLLERS: dict[str, type[Controller]] = {

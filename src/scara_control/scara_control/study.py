@@ -373,34 +373,34 @@ Measured causes, not guesses (reproduce with `python -m scara_control.engine`):
    {lumped_eig}. The heaviest plant mode is the end-effector rotation driven through
    the lead screw (direction [-1, 1, -1, 1]; the ee inertia is reflected by (2 pi / h)^2),
    which Eq. 3a's diag[1, 1, 1, 0] leaves out. With Kp = 2.4e4, Kd = 120 that mode is
-   lightly damped, so the discrete loop's spectral radius along the path is
-   {radius:.3f}, not the 0.79 of a 0.08 kg m^2 joint.
-2. **PD-type and open-closed-loop PD-ILC diverge.** With learning gains equal to the
-   feedback gains (the paper gives none), the learning operator is 1 - T and the
-   sensitivity peak of the lightly damped mode exceeds 1, so the error grows from
-   iteration 3 (see the comparison table). D-type ILC converges, slowly. Smaller gains
-   or a Q filter would help; neither is in the paper, so neither is used here.
-3. **The fuzzy adaptive ILC can only learn inside the regressor's span.** zeta gamma
-   produces torques in the span of Phi's columns (the nominal model's four parameters)
-   plus sat(y). The heavy mode's direction is nearly orthogonal to Phi, and the learning
-   gain alpha Phi Phi^T is small in it. E_rms falls by about 20-25 % in the first
-   learning iteration and then more slowly; after 15 iterations it is still about
-   1e-3 deg (table above), a floor set by the model structure rather than by the
-   number of iterations.
-4. **A narrower sat(y) trades convergence for divergence.** With
-   `controller.robust.sat_width = 0.05` the sat(y) column carries the error's sign
-   pattern and E_rms falls 19-22 % in the first learning iteration and keeps falling,
-   but gamma_5 only grows (alpha sat(y)^T y >= 0). Its gain on y passes the discrete
-   loop's limit, and the run diverges at iteration 5-7 (the engine stops it with a
-   DivergenceError). The default 1.0 rad/s stays stable for 15 iterations.
-5. **The raw regressor is unstable at alpha = 82.** Unscaled, alpha lambda_max(Phi Phi^T)
-   is about 3.7e3 on y in the current-iteration law. That is a feedback gain the 1 ms
-   loop cannot carry (spectral radius 1.3; the engine refuses to run it). Hence the
+   lightly damped: the discrete loop's spectral radius along the path is {radius:.3f}.
+2. **No memoryless learning gain is monotone at every frequency.** The lifted operator
+   I - c Gamma G of the nominal loop has 2-norm {pd_norm:.4f} at its best PD-type scale
+   c = {pd_scale:.4f} and {d_norm:.4f} for D-type at c = {d_scale:.4f}: barely below 1,
+   because slow error components are learned slowly and components near the loop's
+   resonance not at all. With the plant's own G the PD-type norm is above 1 (model
+   mismatch), so the computed gains converge, but slowly. With learning gains equal to
+   the feedback gains (c = 1, the previous setting) PD-type ILC cut the error by 76 % in
+   one iteration and then diverged.
+3. **The fuzzy adaptive ILC's floor is the Q filter.** Its Eq. 6 backbone learns fast
+   below {q_cutoff:.1f} Hz; error content above the cutoff is not learned, and Eq. 10's
+   gamma adds little once the backbone has removed the slow error. Without the filter the
+   backbone's error stops falling after about 8 iterations and then grows; with the
+   literal same-sample Eq. 10 update gamma drifts and the run diverges near iteration 15
+   (both measured while choosing the readings; README).
+4. **PD-type can end below the fuzzy adaptive law.** PD-type ILC has no Q filter, so it
+   keeps learning above the cutoff, slowly; after 15 iterations its max error can be
+   lower although every earlier iteration is worse (comparison table). We did not
+   re-tune either law to restore the paper's ranking.
+5. **The raw regressor is unstable at alpha = 82 in the same-sample reading.** Unscaled,
+   alpha lambda_max(Phi Phi^T) is about 3.7e3 on y when gamma_k(n) acts in the step it is
+   computed: a feedback gain the 1 ms loop cannot carry (the engine refuses it). Hence the
    normalised regressor (README).
 6. The paper's 0.7e-4 deg final error belongs to a Simscape plant whose controller model
    matches it closely. Our default scenario keeps the mismatch honest: masses 12-15 %
-   off, bar and end-effector inertia, a lumped controller model. We did not retune the
-   plant or the mismatch to approach the paper's number.
+   off, bar and end-effector inertia, joint friction (viscous {viscous} N m s/rad,
+   Coulomb {coulomb} N m) and a lumped controller model. We did not retune the plant or
+   the mismatch to approach the paper's number.
 """
 
 
@@ -419,9 +419,37 @@ def _model_facts(runs_dir: Path) -> dict[str, Any]:
     plant = Plant(None, load_plant_config(cfg.files.plant), robot)
     fmt = lambda m: ", ".join(f"{v:.2f}" for v in np.linalg.eigvalsh(m))  # noqa: E731
     stab = read_summary(runs_dir / "fuzzy_adaptive").get("stability") or {}
-    return {"plant_eig": fmt(plant.model.mass_matrix(q)),
+    from scara_control.stability import compute_learning_gains
+    c = cfg.controller
+    lg = compute_learning_gains(LumpedDynamics(cfg.nominal), ref, c.kp0, c.kd0,
+                                c.ilc.ocl_alpha, c.ilc.ocl_beta)
+    fr = load_plant_config(cfg.files.plant).friction
+    return {"pd_norm": lg.reports["pd_ilc"].norm, "pd_scale": lg.pd_scale,
+            "d_norm": lg.reports["d_ilc"].norm, "d_scale": lg.d_scale,
+            "q_cutoff": c.ilc.q_cutoff, "viscous": fr.viscous, "coulomb": fr.coulomb,
+            "gains": lg,
+            "plant_eig": fmt(plant.model.mass_matrix(q)),
             "lumped_eig": fmt(LumpedDynamics(cfg.nominal).mass_matrix(q)),
             "radius": float(stab.get("radius_nominal", float("nan")))}
+
+
+def _gains_section(lg: Any, c: Any) -> str:
+    """Computed learning gains (python -m scara_control.stability) beside the yaml's."""
+    L = ["## Learning gains (computed from the nominal model)", "",
+         "Rule (README): scale c minimising ||I - c Gamma G||_2 of the nominal model's lifted "
+         "1 ms PD loop along the path; Q cutoff = lowest natural frequency "
+         "sqrt(Kp0 / lambda_max(M)) / 2 pi of the nominal loop.", "",
+         _row(["law", "computed c", "norm", "spectral radius", "params/controller.yaml"]),
+         _row(["---"] * 5)]
+    ilc = c.ilc
+    used = {"d_ilc": f"Gd = {ilc.d_gamma_d[0]:g} ({ilc.d_gamma_d[0] / c.kd0[0]:.4f} Kd0)",
+            "pd_ilc": f"Gp = {ilc.pd_gamma_p[0]:g}, Gd = {ilc.pd_gamma_d[0]:g}; backbone "
+                      f"c = {ilc.backbone_gain:g}",
+            "ocl_pd_ilc": f"c = {ilc.ocl_gain:g}"}
+    for k, r in lg.reports.items():
+        L.append(_row([k, f"{r.gain:.4f}", f"{r.norm:.4f}", f"{r.radius:.4f}", used[k]]))
+    L += ["", f"Q cutoff: computed {lg.q_cutoff:.2f} Hz, used {ilc.q_cutoff:g} Hz.", "", ""]
+    return "\n".join(L)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -437,7 +465,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         seconds = run_all(args.runs, args.iterations, args.only)
     figures(args.runs, args.docs / "figures")
     page = results_page(args.runs, "figures", seconds)
-    page = page.replace(NOTES_FILE_MARKER, NOTES.strip().format(**_model_facts(args.runs)))
+    facts = _model_facts(args.runs)
+    page = page.replace(NOTES_FILE_MARKER, NOTES.strip().format(**facts))
+    gains = _gains_section(facts["gains"], load_experiment(iterations=1).controller)
+    page = page.replace("## Why targets are missed", gains + "## Why targets are missed")
     (args.docs / "results.md").write_text(page)
     print(f"wrote {args.docs / 'results.md'} and {args.docs / 'figures'}")
     return 0
