@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -16,7 +17,7 @@ from scara_sim.dynamics import ClosedChainDynamics, ConstraintOracle, ModelConfi
 from scara_sim.kinematics import Kinematics
 from scara_sim.lumped import LumpedDynamics
 from scara_sim.params import REPO_ROOT, load_robot_params
-from scara_sim.plant import Plant, load_plant_config
+from scara_sim.plant import FrictionConfig, Plant, load_plant_config
 from scara_sim.render import HOME_POSE, render_robot
 
 DEFAULT_OUT = REPO_ROOT / "docs" / "figures" / "robot_home.png"
@@ -52,7 +53,8 @@ def self_check(seed: int = 0, n: int = 200) -> dict[str, float]:
         out["fwd_inv"] = max(out["fwd_inv"], _rel(real.forward(th, dth, tau), ddth))
         out["real_vs_lumped_M"] = max(out["real_vs_lumped_M"],
                                       _rel(real.mass_matrix(th), lumped.mass_matrix(th)))
-    plant = Plant(config=cfg, params=params)
+    # energy check: free motion without friction (the default plant has friction)
+    plant = Plant(config=dataclasses.replace(cfg, friction=FrictionConfig()), params=params)
     th = kin.inverse(HOME_POSE)
     tau0 = real.gravity(th)
     x = np.concatenate([th, [0.5, -0.3, 0.2, 0.4]])
