@@ -93,6 +93,7 @@ class ControllerNode:
         ref = reference_from_msg(msg)
         self.ctrl = make_controller(self.config, ref, LumpedDynamics(self.nominal), self.fuzzy)
         self.samples, self.dt = ref.n_samples, ref.dt
+        self.limit = self.config.stability.divergence_limit
         log = self.node.get_logger()
         if self.memory_file and Path(self.memory_file).is_file():
             self.ctrl.memory = ILCMemory.load(self.memory_file, self.ctrl.name, self.samples)
@@ -109,6 +110,7 @@ class ControllerNode:
             return self._fail(res, "no planned path yet")
         self.ctrl.reset_iteration()
         self.n, self.armed, self.complete = 0, True, False
+        self.diverged, self.timing = "", {}
         self.arrivals, self.computes = [], []
         res.success, res.message = True, f"armed for {self.samples} samples"
         return res
@@ -147,6 +149,14 @@ class ControllerNode:
         dq = np.array(msg.velocity, dtype=float)
         t0 = time.perf_counter()
         self.arrivals.append(t0)
+        err = float(np.max(np.abs(self.ctrl.q_d[self.n] - q)))
+        if err > self.limit:  # the batch engine's divergence guard, same message
+            self.armed = False
+            self.diverged = (f"sample {self.n}: |e| = {err:.3g} rad exceeds "
+                             f"controller.stability.divergence_limit = {self.limit:g}")
+            self.timing = {"diverged": self.diverged}
+            self.node.get_logger().error(f"run stopped: {self.diverged}")
+            return
         if self.n < self.samples - 1:
             self.cmd.data = self.ctrl.command(self.n, q, dq).tolist()
             self.pub.publish(self.cmd)

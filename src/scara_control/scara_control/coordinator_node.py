@@ -179,6 +179,10 @@ class Coordinator:
                 if report.get("aborted"):
                     raise CellError(f"iteration {k}: the plant aborted the run: "
                                     f"{report['aborted']}")
+                report = json.loads(self._trigger("ctrl_timing"))
+                if report.get("diverged"):
+                    raise CellError(f"iteration {k}: the controller stopped the run: "
+                                    f"{report['diverged']}")
             if not got and now - last > self.run_timeout:
                 missing = self._missing_nodes()
                 counts = ", ".join(f"{t} {len(self.buf[t])}/{c}" for t, c in want.items())

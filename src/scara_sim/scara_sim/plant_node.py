@@ -147,6 +147,7 @@ class PlantNode:
                            "already running" if self.running else "reset first")
             return res
         self.running = True
+        self.t_start = time.perf_counter()
         self.run_start_ns = self.clock_ns
         self.cmds = []
         res.success, res.message = True, f"{self.mode} run of {self.reference.n_samples} samples"
@@ -177,6 +178,7 @@ class PlantNode:
         self.pub_clock.publish(clk)
         if sim.n == self.reference.n_samples - 1:
             self.running = False
+            self.report["wall_s"] = time.perf_counter() - self.t_start
 
     def _on_cmd(self, msg: Float64MultiArray) -> None:
         tau = np.asarray(msg.data, dtype=float)
@@ -234,7 +236,8 @@ class PlantNode:
                 break
             self._publish()
         us = np.array(lateness) * 1e6 if lateness else np.zeros(1)
-        self.report = {"mode": "realtime", "steps": len(lateness), "late_steps": late,
+        self.report = {"mode": "realtime", "wall_s": time.perf_counter() - self.t_start,
+                       "steps": len(lateness), "late_steps": late,
                        "tick_lateness_us": {"p50": float(np.percentile(us, 50)),
                                             "p99": float(np.percentile(us, 99)),
                                             "max": float(us.max())},
