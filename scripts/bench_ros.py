@@ -98,6 +98,7 @@ def ros(iterations: int, controller: str | None, domain: int) -> dict:
 def main() -> int:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     domain = int(os.environ.get("BENCH_ROS_DOMAIN_ID", "97"))
+    subprocess.run([str(REPO / "scripts" / "build_ws.sh")], check=True)  # no-op if built
     load_before = os.getloadavg()[0]
     b = batch(ITERATIONS)
     r = ros(ITERATIONS, None, domain)

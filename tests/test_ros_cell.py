@@ -373,3 +373,25 @@ def test_realtime_mode_reports_late_steps(tmp_path):
     else:
         assert "the plant aborted the run" in res.stderr and "late steps" in res.stderr, \
             res.stderr
+
+
+def test_restarted_cell_resumes_learning(tmp_path, batch):
+    """2 iterations, stop everything, restart with the saved memory: the next iteration is
+    the batch engine's third."""
+    memory = tmp_path / "memory.npz"
+    extra = {"controller": ["-p", f"memory.file:={memory}"]}
+    for part, iterations in ((1, 2), (2, 1)):
+        domain = new_domain()
+        cell = Cell(domain, tmp_path / f"logs{part}", extra=extra)
+        out = tmp_path / f"run{part}"
+        try:
+            res = subprocess.run(coordinator_cmd(out, iterations), env=ros_env(domain),
+                                 capture_output=True, text=True, timeout=120)
+        finally:
+            cell.stop()
+        assert res.returncode == 0, res.stderr
+        assert memory.is_file()
+    assert "resumed ILC memory" in cell.procs["controller"].text()
+    it = json.loads((tmp_path / "run2" / "summary.json").read_text())["iterations"][0]
+    assert np.max(np.abs(np.array(it["e_max_deg"]) - batch[2].e_max_deg)) < 1e-9
+    assert np.max(np.abs(np.array(it["e_max_deg"]) - batch[0].e_max_deg)) > 1e-6
