@@ -72,7 +72,8 @@ import shutil, sys
 from pathlib import Path
 import yaml
 src, dst, items = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3:]
-files = {"controller": ("controller.yaml", "controller"), "fuzzy": ("controller.yaml", "controller"),
+files = {"controller": ("controller.yaml", "controller"),
+         "fuzzy": ("controller.yaml", "controller"),
          "nominal": ("controller.yaml", "controller"), "disturbance": ("scenario.yaml", "/**"),
          "sensor": ("scenario.yaml", "/**"), "seed": ("scenario.yaml", "/**"),
          "path": ("trajectory.yaml", "trajectory"), "robot": ("robot.yaml", "/**")}

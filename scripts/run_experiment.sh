@@ -52,7 +52,8 @@ echo "[run_experiment] ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-0}, $iterations iterations
 rc=0
 # shellcheck disable=SC2046
 $(node_cmd scara_control coordinator $(node_args coordinator "$p")) \
-  -p "iterations:=$iterations" -p "out_dir:=$out" -p "mode:=$mode" 2> >(tee "$out/logs/coordinator.log" >&2) \
+  -p "iterations:=$iterations" -p "out_dir:=$out" -p "mode:=$mode" \
+  2> >(tee "$out/logs/coordinator.log" >&2) \
   || rc=$?
 if [ "$rc" -ne 0 ]; then
   echo "[run_experiment] coordinator failed (exit $rc); node logs in $out/logs" >&2
