@@ -324,6 +324,7 @@ def test_killing_controller_stops_coordinator(tmp_path):
         for line in coord.stdout:
             lines.append(line)
             if line.startswith("iteration  2/"):
+                time.sleep(0.15)  # into iteration 3's run (~0.3-0.5 s here)
                 cell.procs["controller"].p.send_signal(signal.SIGKILL)
                 t_kill = time.monotonic()
                 break
@@ -395,3 +396,22 @@ def test_restarted_cell_resumes_learning(tmp_path, batch):
     it = json.loads((tmp_path / "run2" / "summary.json").read_text())["iterations"][0]
     assert np.max(np.abs(np.array(it["e_max_deg"]) - batch[2].e_max_deg)) < 1e-9
     assert np.max(np.abs(np.array(it["e_max_deg"]) - batch[0].e_max_deg)) > 1e-6
+
+
+def test_run_experiment_script(tmp_path):
+    """The user's entry point: params copy with overrides, four nodes, batch comparison,
+    clean-up of every process it started."""
+    out = tmp_path / "run"
+    res = subprocess.run([str(PARAMS.parent / "scripts" / "run_experiment.sh"), "--iterations",
+                          "1", "--out", str(out), "--periodic", "--batch"],
+                         env=ros_env(new_domain()), capture_output=True, text=True, timeout=180)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip().splitlines()[-1] == f"[run_experiment] run folder: {out}"
+    assert "max |difference| of the errors 0.00e+00 deg" in res.stdout
+    scen = (out / "params" / "scenario.yaml").read_text()
+    assert "enabled: true" in scen
+    assert json.loads((out / "summary.json").read_text())["engine"] == "ros"
+    for log in (out / "logs").glob("*.log"):
+        assert "Traceback" not in log.read_text(), log
+    ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
+    assert str(out) not in ps  # no node of this run left behind
