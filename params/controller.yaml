@@ -52,6 +52,9 @@ controller:
       mapping: linear
       outside: saturate
       output_points: 601
+      evaluation: surface      # precomputed surface, linear on kink-following triangles;
+                               # 'exact' = full inference per call (docs/fuzzy.md)
+      surface_resolution: 32   # grid intervals per unit of the fuzzy domain (even)
     nominal:                   # the controller's own robot model: geometry exact, every
       a_x: 0.286               # mass off by 10-15 % (the plant uses params/robot.yaml)
       a_y: 0.132

@@ -14,12 +14,13 @@ from scara_control.fuzzy import (
 from scara_sim.config import ParameterError, build
 
 MAPPINGS = ("linear", "zero_centred")
+EVALUATIONS = ("surface", "exact")
 
 
 @pytest.fixture(scope="module", params=MAPPINGS)
 def pair(request: pytest.FixtureRequest) -> tuple[FuzzyScheduler, object]:
     from scara_control.fuzzy_oracle import OracleScheduler
-    cfg = FuzzyConfig(mapping=request.param)
+    cfg = FuzzyConfig(mapping=request.param, evaluation="exact")
     return FuzzyScheduler(cfg), OracleScheduler(cfg)
 
 
@@ -64,9 +65,10 @@ def test_gains_matches_oracle_and_surface(pair) -> None:
             assert kd == pytest.approx(got.d_kd[j], abs=1e-9)
 
 
+@pytest.mark.parametrize("evaluation", EVALUATIONS)
 @pytest.mark.parametrize("mapping", MAPPINGS)
-def test_inputs_outside_saturate_at_the_edge(mapping: str) -> None:
-    cfg = FuzzyConfig(mapping=mapping)
+def test_inputs_outside_saturate_at_the_edge(mapping: str, evaluation: str) -> None:
+    cfg = FuzzyConfig(mapping=mapping, evaluation=evaluation)
     sched = FuzzyScheduler(cfg)
     lo_e, hi_e = np.array(cfg.e_min), np.array(cfg.e_max)
     lo_d, hi_d = np.array(cfg.de_min), np.array(cfg.de_max)
@@ -85,7 +87,7 @@ def test_inputs_outside_saturate_at_the_edge(mapping: str) -> None:
 
 def test_single_fired_set_centroids_match_closed_form() -> None:
     """Independent of scikit-fuzzy: one fully fired rule gives the set's own centroid."""
-    cfg = FuzzyConfig(output_points=6001)
+    cfg = FuzzyConfig(output_points=6001, evaluation="exact")
     sched = FuzzyScheduler(cfg)
     mid_e = 0.5 * (np.array(cfg.e_min) + cfg.e_max)
     mid_d = 0.5 * (np.array(cfg.de_min) + cfg.de_max)
@@ -102,21 +104,22 @@ def test_single_fired_set_centroids_match_closed_form() -> None:
     np.testing.assert_allclose(g.d_kd, kd_ref, atol=1e-4)
 
 
-def test_zero_centred_gives_no_correction_at_zero_error() -> None:
-    sched = FuzzyScheduler(FuzzyConfig(mapping="zero_centred"))
+@pytest.mark.parametrize("evaluation", EVALUATIONS)
+def test_zero_centred_gives_no_correction_at_zero_error(evaluation: str) -> None:
+    sched = FuzzyScheduler(FuzzyConfig(mapping="zero_centred", evaluation=evaluation))
     g = sched.gains(np.zeros(4), np.zeros(4))
     np.testing.assert_allclose(g.d_kp, 0.0, atol=1e-9)
     np.testing.assert_allclose(g.d_kd, 0.0, atol=1e-9)
-    lin = FuzzyScheduler().gains(np.zeros(4), np.zeros(4))  # de = 0 is NM in "linear"
+    lin = FuzzyScheduler(FuzzyConfig(evaluation=evaluation)).gains(np.zeros(4), np.zeros(4))
+    # de = 0 is NM in "linear"
     assert np.all(lin.d_kp > 1000.0) and np.all(lin.d_kd < 0.0)
 
 
 def test_output_universe_refinement_converges() -> None:
     rng = np.random.default_rng(7)
     e, de = rng.uniform(-0.05, 0.05, 4) * [1, 0.2, 1, 0.2], rng.uniform(-0.01, 0.05, 4)
-    coarse = FuzzyScheduler(FuzzyConfig(output_points=61)).gains(e, de)
-    mid = FuzzyScheduler(FuzzyConfig(output_points=601)).gains(e, de)
-    fine = FuzzyScheduler(FuzzyConfig(output_points=6001)).gains(e, de)
+    coarse, mid, fine = (FuzzyScheduler(FuzzyConfig(output_points=m, evaluation="exact"))
+                         .gains(e, de) for m in (61, 601, 6001))
     err_coarse = np.max(np.abs(coarse.d_kp - fine.d_kp))
     err_mid = np.max(np.abs(mid.d_kp - fine.d_kp))
     assert err_mid < 0.1 * err_coarse + 1e-9
@@ -163,15 +166,20 @@ def test_parse_table_errors() -> None:
         FuzzyScheduler(rules=RuleBase(kd=TABLE_KD_PRINTED))
 
 
-def test_input_errors() -> None:
-    sched = FuzzyScheduler()
+@pytest.mark.parametrize("evaluation", EVALUATIONS)
+def test_input_errors(evaluation: str) -> None:
+    sched = FuzzyScheduler(FuzzyConfig(evaluation=evaluation))
     with pytest.raises(FuzzyInputError, match=r"^e must have shape \(4,\), got \(3,\)$"):
         sched.gains(np.zeros(3), np.zeros(4))
     with pytest.raises(FuzzyInputError, match=r"^de must be finite, got \[0.0, nan, 0.0, 0.0\]$"):
         sched.gains(np.zeros(4), np.array([0.0, np.nan, 0.0, 0.0]))
     with pytest.raises(FuzzyInputError, match=r"^joint must be 0..3, got 4$"):
         sched.surface(4, 0.0, 0.0)
-    strict = FuzzyScheduler(FuzzyConfig(outside="raise"))
+    with pytest.raises(FuzzyInputError, match=r"^e must be finite, got \[inf, 0.0, 0.0, 0.0\]$"):
+        sched.gains(np.array([np.inf, 0.0, 0.0, 0.0]), np.array([0.0, np.nan, 0.0, 0.0]))
+    with pytest.raises(FuzzyInputError, match=r"^de must have shape \(4,\), got \(2, 4\)$"):
+        sched.gains(np.zeros(4), np.zeros((2, 4)))
+    strict = FuzzyScheduler(FuzzyConfig(outside="raise", evaluation=evaluation))
     strict.gains(np.array(strict.config.e_max), np.array(strict.config.de_min))  # edges ok
     with pytest.raises(FuzzyInputError, match=r"^e outside its physical domain: \[0.06, "):
         strict.gains(np.array([0.06, 0.0, 0.0, 0.0]), np.zeros(4))
@@ -192,6 +200,10 @@ def test_input_errors() -> None:
     ({"output_points": 600}, r"^output_points = 600 must be at least 13 with "
                              r"\(output_points - 1\) a multiple of 6"),
     ({"output_points": 7}, r"^output_points = 7 must be at least 13"),
+    ({"evaluation": "table"}, r"^evaluation = 'table' is not one of: surface, exact$"),
+    ({"surface_resolution": 15}, r"^surface_resolution = 15 must be even and at least 2, "
+                                 r"so the grid contains the lines where the surface has kinks$"),
+    ({"surface_resolution": 0}, r"^surface_resolution = 0 must be even and at least 2"),
 ])
 def test_config_errors(kwargs: dict, message: str) -> None:
     with pytest.raises(FuzzyConfigError, match=message):
@@ -214,3 +226,74 @@ def test_config_defaults_are_the_paper_values_and_build_from_params() -> None:
         build(FuzzyConfig, {"fuzzy.mapping": "x"}, "fuzzy.")
     with pytest.raises(ParameterError, match=r"^e_min\[2\] = 0.1 must be below e_max\[2\]"):
         build(FuzzyConfig, {"fuzzy.e_min": [-0.05, -0.01, 0.1, -0.01]}, "fuzzy.")
+
+
+# -- precomputed surface (evaluation 'surface', the 1 kHz path) ------------------------------
+SURFACE_BOUND = 1e-3  # max |surface - exact| as a fraction of the output range (docs/fuzzy.md)
+
+
+def _off_grid_inputs(cfg: FuzzyConfig, joint: int, n: int, seed: int) -> tuple:
+    """n random (e, de) over the domain widened by 10 % each side, plus points a hair off
+    the lines where the surface has kinks (set centres, quarter points, diagonals)."""
+    rng = np.random.default_rng(seed)
+    lo = np.array([cfg.e_min[joint], cfg.de_min[joint]])
+    hi = np.array([cfg.e_max[joint], cfg.de_max[joint]])
+    span = hi - lo
+    pts = rng.uniform(lo - 0.1 * span, hi + 0.1 * span, size=(n, 2))
+    t = rng.uniform(0.0, 1.0, n // 2)  # on the diagonal of a random unit cell, jittered
+    cell = rng.integers(0, 6, size=(n // 2, 2))
+    diag = (cell + t[:, None] + rng.normal(0.0, 1e-3, (n // 2, 2))) / 6.0
+    pts = np.concatenate([pts, lo + span * np.clip(diag, 0.0, 1.0)])
+    return pts[:, 0], pts[:, 1]
+
+
+@pytest.mark.parametrize("mapping", MAPPINGS)
+def test_surface_stays_within_its_bound_of_the_exact_scheduler(mapping: str) -> None:
+    fast = FuzzyScheduler(FuzzyConfig(mapping=mapping))
+    exact = FuzzyScheduler(FuzzyConfig(mapping=mapping, evaluation="exact"))
+    cfg = fast.config
+    worst = []
+    for joint in (0, 1):
+        e, de = _off_grid_inputs(cfg, joint, 3000, seed=11 + joint)
+        kp, kd = fast.surface(joint, e, de)
+        kp_x, kd_x = exact.surface(joint, e, de)
+        worst.append((np.max(np.abs(kp - kp_x)) / (cfg.kp_max - cfg.kp_min),
+                      np.max(np.abs(kd - kd_x)) / (cfg.kd_max - cfg.kd_min)))
+        assert np.ptp(kp_x) > 0.5 * (cfg.kp_max - cfg.kp_min)  # the set spans the surface
+    assert max(max(w) for w in worst) < SURFACE_BOUND
+    assert max(max(w) for w in worst) > 1e-6  # off-grid: really an interpolation
+
+
+@pytest.mark.parametrize("mapping", MAPPINGS)
+def test_surface_gains_equal_the_vectorised_surface_and_the_exact_at_nodes(mapping) -> None:
+    fast = FuzzyScheduler(FuzzyConfig(mapping=mapping))
+    exact = FuzzyScheduler(FuzzyConfig(mapping=mapping, evaluation="exact"))
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        e, de = rng.uniform(-0.06, 0.06, 4), rng.uniform(-0.02, 0.06, 4)
+        got = fast.gains(e, de)
+        for j in range(4):  # the plain-float path against the numpy one
+            kp, kd = fast.surface(j, e[j], de[j])
+            assert kp == pytest.approx(got.d_kp[j], abs=1e-9)
+            assert kd == pytest.approx(got.d_kd[j], abs=1e-9)
+        ref = exact.gains(e, de)
+        assert np.max(np.abs(got.d_kp - ref.d_kp)) < SURFACE_BOUND * 2500.0
+    # at grid nodes (fuzzy u, v multiples of 1 / resolution) the surface is the exact value
+    cfg = fast.config
+    nodes = -3.0 + np.arange(0, 193, 7) / cfg.surface_resolution
+    u, v = (g.ravel() for g in np.meshgrid(nodes, nodes))
+    e = from_fuzzy(u, cfg.e_min[0], cfg.e_max[0], fast.mapping)
+    de = from_fuzzy(v, cfg.de_min[0], cfg.de_max[0], fast.mapping)
+    for a, b in zip(fast.surface(0, e, de), exact.surface(0, e, de)):
+        np.testing.assert_allclose(a, b, rtol=0.0, atol=1e-8)
+
+
+def test_surface_error_shrinks_with_resolution() -> None:
+    exact = FuzzyScheduler(FuzzyConfig(evaluation="exact"))
+    cfg = exact.config
+    e, de = _off_grid_inputs(cfg, 0, 2000, seed=3)
+    kp_x, _ = exact.surface(0, e, de)
+    err = {r: np.max(np.abs(FuzzyScheduler(FuzzyConfig(surface_resolution=r))
+                            .surface(0, e, de)[0] - kp_x)) for r in (8, 16)}
+    assert err[16] < 0.5 * err[8]  # second order away from the kinks: about 1/4
+    assert FuzzyScheduler(FuzzyConfig(surface_resolution=16)).evaluation.value == "surface"

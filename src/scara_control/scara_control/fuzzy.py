@@ -13,12 +13,18 @@ clipped set meets its clipping level, and its centroid is integrated exactly for
 piecewise-linear function. This is the discretisation scikit-fuzzy's ControlSystem uses,
 so the test oracle (`fuzzy_oracle`) agrees to rounding; it converges to the continuous
 centroid as `output_points` grows.
+
+Evaluation (`FuzzyConfig.evaluation`): 'exact' runs the inference above on every call;
+'surface' (default, the 1 kHz path) precomputes it once on a grid of the fuzzy input domain
+and interpolates linearly on triangles whose edges follow the surface's kinks (docs/fuzzy.md).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import Enum
+from math import isfinite
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -92,6 +98,13 @@ class OutsidePolicy(Enum):
 
     SATURATE = "saturate"  # clip to the domain edge (the outer set keeps membership 1)
     RAISE = "raise"  # FuzzyInputError
+
+
+class Evaluation(Enum):
+    """How `FuzzyScheduler.gains` evaluates the rule base."""
+
+    EXACT = "exact"  # Mamdani inference and centroid on every call
+    SURFACE = "surface"  # interpolation of the exact surface precomputed on a grid
 
 
 def parse_table(rows: tuple[str, ...]) -> NDArray[np.int64]:
@@ -193,6 +206,12 @@ class FuzzyConfig:
     output_points: int = param(
         601, "samples of the output universe [-3, 3]; (output_points - 1) % 6 == 0", "",
         13, 100001)
+    evaluation: str = param(
+        "surface", "'surface': interpolate the exact surface precomputed on a grid (fast); "
+        "'exact': full Mamdani inference on every call", "", choices=("surface", "exact"))
+    surface_resolution: int = param(
+        32, "grid intervals per unit of the fuzzy domain [-3, 3] for evaluation 'surface'; "
+        "even", "", 2, 256)
 
     def __post_init__(self) -> None:
         for lo_name, hi_name in (("e_min", "e_max"), ("de_min", "de_max")):
@@ -226,6 +245,13 @@ class FuzzyConfig:
             raise FuzzyConfigError(
                 f"output_points = {self.output_points} must be at least 13 with "
                 "(output_points - 1) a multiple of 6, so every set breakpoint is a sample")
+        if self.evaluation not in ("surface", "exact"):
+            raise FuzzyConfigError(
+                f"evaluation = {self.evaluation!r} is not one of: surface, exact")
+        if self.surface_resolution < 2 or self.surface_resolution % 2 != 0:
+            raise FuzzyConfigError(
+                f"surface_resolution = {self.surface_resolution} must be even and at least 2,"
+                " so the grid contains the lines where the surface has kinks")
 
 
 def to_fuzzy(x: Array, lo: Array, hi: Array, mapping: DomainMapping) -> Array:
@@ -291,10 +317,18 @@ class FuzzyScheduler:
         self._w_moment = np.zeros_like(x)
         self._w_moment[:-1] += dx * (2.0 * x[:-1] + x[1:]) / 6.0
         self._w_moment[1:] += dx * (x[:-1] + 2.0 * x[1:]) / 6.0
+        self.evaluation = Evaluation(cfg.evaluation)
+        self._setup_surface()
 
     # -- public API -----------------------------------------------------------------------
     def gains(self, e: Array, de: Array) -> GainCorrection:
         """dKp, dKd (4,) for joint errors e, de (4,) (rad, rad/s), Eq. 8."""
+        if self.evaluation is Evaluation.SURFACE:
+            return self._surface_gains(e, de)
+        return self.exact_gains(e, de)
+
+    def exact_gains(self, e: Array, de: Array) -> GainCorrection:
+        """`gains` by full inference, whatever `evaluation` says."""
         e = self._check(e, "e")
         de = self._check(de, "de")
         u = self._fuzzify(e, self._e_lo, self._e_hi, "e")
@@ -319,9 +353,101 @@ class FuzzyScheduler:
         res = []
         for t, (lo, hi) in enumerate(((self.config.kp_min, self.config.kp_max),
                                       (self.config.kd_min, self.config.kd_max))):
-            y = self._evaluate(u, v, np.full(n, t))
+            if self.evaluation is Evaluation.SURFACE:
+                y = self._surface_fuzzy(u, v)[:, t]
+            else:  # in chunks: _evaluate's temporaries are (R, 4, output_points)
+                y = np.concatenate([self._evaluate(u[c:c + 2048], v[c:c + 2048],
+                                                   np.full(u[c:c + 2048].size, t))
+                                    for c in range(0, max(n, 1), 2048)])
             res.append(from_fuzzy(y, lo, hi, self.mapping).reshape(shape))
         return res[0], res[1]
+
+    # -- surface evaluation ---------------------------------------------------------------
+    def _setup_surface(self) -> None:
+        """Per-joint affine maps physical input -> grid units and the triangle planes."""
+        cfg = self.config
+        res = cfg.surface_resolution
+        self._res = res
+        self._cells = int(2 * HALF_WIDTH) * res  # grid intervals per axis
+        lo = np.concatenate((self._e_lo, self._de_lo))
+        hi = np.concatenate((self._e_hi, self._de_hi))
+        if self.mapping is DomainMapping.LINEAR:  # grid units g = (to_fuzzy(x) + 3) res
+            self._in_neg = self._in_pos = 2.0 * HALF_WIDTH * res / (hi - lo)
+            self._in_off = -lo * self._in_neg
+        else:
+            self._in_neg = HALF_WIDTH * res / -lo
+            self._in_pos = HALF_WIDTH * res / hi
+            self._in_off = np.full(2 * N_JOINTS, HALF_WIDTH * res)
+        out_lo = np.array([[cfg.kp_min, cfg.kd_min]] * N_JOINTS)
+        out_hi = np.array([[cfg.kp_max, cfg.kd_max]] * N_JOINTS)
+        if self.mapping is DomainMapping.LINEAR:  # from_fuzzy as out = y s + c
+            self._out_neg = self._out_pos = (out_hi - out_lo) / (2.0 * HALF_WIDTH)
+            self._out_off = 0.5 * (out_lo + out_hi)
+        else:
+            self._out_neg = -out_lo / HALF_WIDTH
+            self._out_pos = out_hi / HALF_WIDTH
+            self._out_off = np.zeros_like(out_lo)
+        self._planes: Array | None = None
+        self._main: NDArray[np.bool_] | None = None
+        self._py_maps = (self._in_neg.tolist(), self._in_pos.tolist(), self._in_off.tolist(),
+                         tuple(float(a[0, t]) for a in (self._out_neg, self._out_pos,
+                                                         self._out_off) for t in (0, 1)))
+        if self.evaluation is Evaluation.SURFACE:
+            self._planes, self._main = _surface_planes(self)
+            self._py_tables = (memoryview(self._planes.ravel()), memoryview(self._main))
+
+    def _surface_fuzzy(self, u: Array, v: Array) -> Array:
+        """Interpolated fuzzy-domain outputs (R, 2) (dKp, dKd) at fuzzy inputs u, v (R,)."""
+        gu = (np.asarray(u) + HALF_WIDTH) * self._res
+        gv = (np.asarray(v) + HALF_WIDTH) * self._res
+        return self._planes_at(gu, gv)
+
+    def _planes_at(self, gu: Array, gv: Array) -> Array:
+        """Outputs (R, 2) at grid coordinates gu, gv (R,) in [0, cells]."""
+        top = self._cells - 1
+        iu = np.minimum(gu.astype(np.int64), top)
+        iv = np.minimum(gv.astype(np.int64), top)
+        a, b = gu - iu, gv - iv
+        cell = iu * self._cells + iv
+        upper = np.where(self._main[cell], b > a, a + b > 1.0)  # type: ignore[index]
+        p = self._planes[2 * cell + upper]  # type: ignore[index]  # (R, 6)
+        return p[:, 0:2] + a[:, None] * p[:, 2:4] + b[:, None] * p[:, 4:6]
+
+    def _surface_gains(self, e: Array, de: Array) -> GainCorrection:
+        """`gains` by the surface, in plain floats: four joints are too few for numpy's
+        per-call overhead (same interpolation as `_planes_at`; tests compare the two)."""
+        xe = np.asarray(e, dtype=np.float64)
+        xd = np.asarray(de, dtype=np.float64)
+        if xe.shape != (N_JOINTS,) or xd.shape != (N_JOINTS,):
+            self._check(e, "e")
+            self._check(de, "de")
+        le, ld = xe.tolist(), xd.tolist()
+        if not all(map(isfinite, le + ld)):
+            self._check(e, "e")
+            self._check(de, "de")
+        if self.outside is OutsidePolicy.RAISE:
+            self._fuzzify(xe, self._e_lo, self._e_hi, "e")
+            self._fuzzify(xd, self._de_lo, self._de_hi, "de")
+        neg, pos, off, (on_p, on_d, op_p, op_d, oo_p, oo_d) = self._py_maps
+        planes, main = self._py_tables
+        cells = float(self._cells)
+        top = self._cells - 1
+        kp, kd = [0.0] * N_JOINTS, [0.0] * N_JOINTS
+        for j in range(N_JOINTS):
+            x, w = le[j], ld[j]
+            gu = x * (neg[j] if x < 0.0 else pos[j]) + off[j]
+            gv = w * (neg[j + 4] if w < 0.0 else pos[j + 4]) + off[j + 4]
+            gu = 0.0 if gu < 0.0 else (cells if gu > cells else gu)  # saturate
+            gv = 0.0 if gv < 0.0 else (cells if gv > cells else gv)
+            iu, iv = min(int(gu), top), min(int(gv), top)
+            a, b = gu - iu, gv - iv
+            c = iu * self._cells + iv
+            k = 6 * (2 * c + ((b > a) if main[c] else (a + b > 1.0)))
+            yp = planes[k] + a * planes[k + 2] + b * planes[k + 4]
+            yd = planes[k + 1] + a * planes[k + 3] + b * planes[k + 5]
+            kp[j] = yp * (on_p if yp < 0.0 else op_p) + oo_p
+            kd[j] = yd * (on_d if yd < 0.0 else op_d) + oo_d
+        return GainCorrection(d_kp=np.array(kp), d_kd=np.array(kd))
 
     # -- internals ------------------------------------------------------------------------
     @staticmethod
@@ -389,6 +515,53 @@ class FuzzyScheduler:
         area = area + np.sum(d_area + last * t_area - first * b_area, axis=1)
         moment = moment + np.sum(d_moment + last * t_moment - first * b_moment, axis=1)
         return moment / np.maximum(area, np.finfo(float).eps)
+
+
+_SURFACES: dict[tuple[Any, ...], tuple[Array, NDArray[np.bool_]]] = {}
+
+
+def _surface_planes(sched: FuzzyScheduler) -> tuple[Array, NDArray[np.bool_]]:
+    """Triangle planes of the exact fuzzy-domain surface of `sched` (cached per process).
+
+    Nodes: u, v = -3 + i / res. Each grid cell is cut along the diagonal that follows the
+    surface's kinks (lines tu = tv in the unit cell's lower-left and upper-right quarters,
+    tu + tv = 1 in the others, tu, tv = fractional parts), so the interpolation is linear
+    on the pieces where the surface is smooth. Rows 2 c + t (cell c, triangle t) hold
+    [c0 (2), ca (2), cb (2)] with y = c0 + ca a + cb b, (a, b) the position in the cell.
+    """
+    cfg = sched.config
+    key = (sched.rules, sched.sets, cfg.output_points, cfg.surface_resolution)
+    hit = _SURFACES.get(key)
+    if hit is not None:
+        return hit
+    res = cfg.surface_resolution
+    cells = int(2 * HALF_WIDTH) * res
+    nodes = np.linspace(-HALF_WIDTH, HALF_WIDTH, cells + 1)
+    uu, vv = (g.ravel() for g in np.meshgrid(nodes, nodes, indexing="ij"))
+    f = np.empty((uu.size, 2))
+    chunk = 2048  # bounds the (R, 4, output_points) temporaries of _evaluate
+    for t in range(2):
+        for c in range(0, uu.size, chunk):
+            s = slice(c, c + chunk)
+            f[s, t] = sched._evaluate(uu[s], vv[s], np.full(uu[s].size, t))
+    f = f.reshape(cells + 1, cells + 1, 2)
+    f00, f10, f01, f11 = f[:-1, :-1], f[1:, :-1], f[:-1, 1:], f[1:, 1:]
+    idx = np.arange(cells)
+    low = (idx % res) < res // 2
+    main = (low[:, None] == low[None, :])  # (cells, cells): cut along a = b
+    planes = np.empty((cells, cells, 2, 3, 2))
+    # main cut: lower triangle a >= b, upper a < b
+    m0 = (f00, f10 - f00, f11 - f10)
+    m1 = (f00, f11 - f01, f01 - f00)
+    # anti cut: lower triangle a + b <= 1, upper a + b > 1
+    a0 = (f00, f10 - f00, f01 - f00)
+    a1 = (f01 + f10 - f11, f11 - f01, f11 - f10)
+    for t, (pm, pa) in enumerate(((m0, a0), (m1, a1))):
+        for c in range(3):
+            planes[:, :, t, c] = np.where(main[:, :, None], pm[c], pa[c])
+    out = (planes.reshape(2 * cells * cells, 6), main.ravel())
+    _SURFACES[key] = out
+    return out
 
 
 def _trapezoid(x1: Array, y1: Array, x2: Array, y2: Array) -> tuple[Array, Array]:
