@@ -191,6 +191,8 @@ class FuzzyAdaptiveIlc(Controller):
                 np.einsum("nij,nkj->nik", unit, unit))))
         self.phi = phi_ref / self.scale
         self._acc = acc
+        self._zeta = np.zeros((self.samples, 4, 5))  # zeta = [Phi sat(y)] per sample;
+        self._zeta[:, :, :4] = self.phi  # the command fills the sat(y) column in place
         self.gamma_new = np.zeros((self.samples, 5))
         self.zy = np.zeros((self.samples, 5))  # zeta^T y per sample (deferred update)
         self.kp_used = np.tile(self.kp0, (self.samples, 1))  # fuzzy-tuned gains (Eq. 8)
@@ -212,19 +214,21 @@ class FuzzyAdaptiveIlc(Controller):
 
     def _law(self, n: int, e: Array, de: Array) -> Array:
         cfg = self.config
-        kp, kd = self.kp0, self.kd0
         if self.fuzzy is not None:  # Eq. 8
             corr = self.fuzzy.gains(e, de)
-            kp, kd = kp + corr.d_kp, kd + corr.d_kd
-        self.kp_used[n], self.kd_used[n] = kp, kd
+            kp, kd = self.kp0 + corr.d_kp, self.kd0 + corr.d_kd
+            self.kp_used[n], self.kd_used[n] = kp, kd
+        else:  # kp_used, kd_used keep Kp0, Kd0 from construction
+            kp, kd = self.kp0, self.kd0
         tau = kp * e + kd * de
         if cfg.ilc.backbone:  # Eq. 6: the learned torque tau_k of the previous iteration
-            tau = tau + self.memory.get("u")[n]
+            tau += self.memory.get("u")[n]
         y = de + self.lam * e
-        sat = np.clip(y / self.width, -1.0, 1.0)
+        sat = np.minimum(np.maximum(y / self.width, -1.0), 1.0)
         if cfg.adaptive.enabled:
-            zeta = np.empty((4, 5))
-            zeta[:, :4] = self._phi(n, e, de)
+            zeta = self._zeta[n]
+            if cfg.adaptive.regressor_at != "reference":
+                zeta[:, :4] = self._phi(n, e, de)
             zeta[:, 4] = sat
             zy = zeta.T @ y
             if cfg.adaptive.current_iteration:  # Eq. 10 in the same step
@@ -233,9 +237,9 @@ class FuzzyAdaptiveIlc(Controller):
             else:
                 g = self.memory.get("gamma")[n]
                 self.zy[n] = zy
-            tau = tau + zeta @ g
+            tau += zeta @ g
         if cfg.robust.enabled:
-            tau = tau + self.d * sat
+            tau += self.d * sat
         return tau
 
     def _learn(self) -> None:
@@ -260,15 +264,15 @@ class FuzzyAdaptiveIlc(Controller):
         s = self.config.ilc.shift
         y = self.de + self.lam * self.e
         tgt, y_s = self._shifted(y)
-        zeta_y = np.empty((self.samples - s, 5))
-        commanded = self.observed[:self.samples - s]
-        for i in range(self.samples - s):
-            if not commanded[i]:
-                zeta_y[i] = 0.0
-                continue
-            sat = np.clip((self.de[i] + self.lam * self.e[i]) / self.width, -1.0, 1.0)
-            zeta = np.column_stack([self._phi(i, self.e[i], self.de[i]), sat])
-            zeta_y[i] = zeta.T @ y_s[i]
+        m = self.samples - s
+        commanded = self.observed[:m]
+        zeta = self._zeta[:m].copy()
+        zeta[:, :, 4] = np.minimum(np.maximum(y[:m] / self.width, -1.0), 1.0)
+        if self.config.adaptive.regressor_at != "reference":
+            for i in np.flatnonzero(commanded):
+                zeta[i, :, :4] = self._phi(i, self.e[i], self.de[i])
+        zeta_y = np.where(commanded[:, None],
+                          np.matmul(zeta.transpose(0, 2, 1), y_s[:, :, None])[:, :, 0], 0.0)
         gamma[tgt] += self.alpha * zeta_y
 
     def loop_gains(self, n: int) -> tuple[Array, Array]:
