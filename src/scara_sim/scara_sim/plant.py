@@ -148,7 +148,7 @@ class Plant:
         self.oracle: ConstraintOracle | None = None
         if integ.method == "tree" and isinstance(model, ClosedChainDynamics):
             self.oracle = ConstraintOracle(model.params, model.config, integ.stabilization)
-        self._cache: tuple[Array, Array, Array] | None = None  # (x, q, v) of the last step
+        self._cache: tuple[list[float], Array, Array] | None = None  # x, q, v of last step
 
     def applied_torque(self, tau: Array) -> Array:
         """The motor torque that acts (after clipping)  [N m]."""
@@ -186,7 +186,7 @@ class Plant:
     def _step_tree(self, x: Array, tau: Array, h: float, n: int) -> Array:
         oracle = cast(ConstraintOracle, self.oracle)
         cache = self._cache
-        if cache is not None and np.array_equal(cache[0], x):
+        if cache is not None and cache[0] == x.tolist():  # lists: cheaper than array_equal
             q, v = cache[1], cache[2]
         else:
             q, v = oracle.tree(x[:4], x[4:])
@@ -194,13 +194,18 @@ class Plant:
         fric = self.config.friction
         it = oracle.i_theta
         acc = oracle.tree_acceleration
+        visc, coul, v_s = fric.viscous, fric.coulomb, fric.smoothing_velocity
 
-        if fric.viscous == 0.0 and fric.coulomb == 0.0:
+        if visc == 0.0 and coul == 0.0:
             def f(vv: Array, qq: Array) -> Array:
                 return acc(qq, vv, tau)
-        else:
+        elif coul == 0.0:
             def f(vv: Array, qq: Array) -> Array:
-                return acc(qq, vv, tau - friction_torque(vv[it], fric))
+                return acc(qq, vv, tau - visc * vv[it])
+        else:  # friction_torque inlined (same operations, no per-stage call)
+            def f(vv: Array, qq: Array) -> Array:
+                w = vv[it]
+                return acc(qq, vv, tau - (visc * w + coul * np.tanh(w / v_s)))
 
         h2, h6, hh6 = 0.5 * h, h / 6.0, h * h / 6.0
         for _ in range(n):
@@ -216,5 +221,5 @@ class Plant:
             v = v + h6 * (a1 + a4 + 2.0 * s23)
         oracle.check(q)
         out = np.concatenate([q[it], v[it]])
-        self._cache = (out.copy(), q, v)
+        self._cache = (out.tolist(), q, v)
         return out
