@@ -49,6 +49,7 @@ def main() -> None:
     for name in CONTROLLER_NAMES:
         variants = [(name, {"controller.name": name})]
         if name == "fuzzy_adaptive_ilc":
+            variants.append((name + "/exact_fuzzy", {"fuzzy.evaluation": "exact"}))
             variants.append((name + "/no_fuzzy", {"controller.fuzzy_enabled": False}))
         for label, over in variants:
             s = engine.build_setup(load_experiment(iterations=1, overrides=over), ref, plant)
@@ -76,9 +77,9 @@ def main() -> None:
            "plant_us_per_step": 1e6 * t_plant / (n_s - 1), "goal_ms_per_iteration": GOAL_MS,
            "paper_s_per_iteration": [0.3, 0.5], "controllers": rows}
     print(f"plant only: {1e3 * t_plant:.1f} ms per iteration ({n_s - 1} steps)")
-    print(f"{'controller':28s} {'ms/iter':>9s} {'us/step':>9s} {'x plant':>8s} {'x goal':>8s}")
+    print(f"{'controller':32s} {'ms/iter':>9s} {'us/step':>9s} {'x plant':>8s} {'x goal':>8s}")
     for label, r in rows.items():
-        print(f"{label:28s} {r['ms_per_iteration']:9.1f} {r['us_per_controller_step']:9.1f} "
+        print(f"{label:32s} {r['ms_per_iteration']:9.1f} {r['us_per_controller_step']:9.1f} "
               f"{r['ratio_to_plant_only_iteration']:8.2f} {r['ratio_to_goal_20ms']:8.2f}")
     (ROOT / "bench").mkdir(exist_ok=True)
     (ROOT / "bench" / "results_control.json").write_text(json.dumps(out, indent=2) + "\n")

@@ -2,10 +2,11 @@
 """Benchmark of the fuzzy gain scheduler against scikit-fuzzy (same run, same inputs).
 
 Reports microseconds per scheduler call (all four joints, dKp and dKd) for
-`FuzzyScheduler.gains` and for scikit-fuzzy's ControlSystemSimulation (one compute() per
-joint, cache off), their ratio, and the largest difference between the two on the
-benchmark inputs. Writes bench/results_fuzzy.json; `--figure PATH` also draws the
-control surfaces (the paper's Figure 4) to PATH.
+`FuzzyScheduler.gains` with evaluation 'surface' (the 1 kHz default) and 'exact', and for
+scikit-fuzzy's ControlSystemSimulation (one compute() per joint, cache off), their ratios,
+the largest difference exact - scikit-fuzzy and surface - exact on the benchmark inputs,
+and the one-off build time of the surface. Writes bench/results_fuzzy.json; `--figure PATH`
+also draws the control surfaces (the paper's Figure 4) to PATH.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import skfuzzy
 
+from scara_control import fuzzy
 from scara_control.fuzzy import FuzzyConfig, FuzzyScheduler
 from scara_control.fuzzy_oracle import OracleScheduler
 from scara_sim.config import to_dict
@@ -49,29 +51,46 @@ def _time_per_call(fn, e: np.ndarray, de: np.ndarray, repeats: int) -> float:
 
 
 def bench(n_fast: int, n_sk: int, mapping: str) -> dict:
-    cfg = FuzzyConfig(mapping=mapping)
+    cfg = FuzzyConfig(mapping=mapping, evaluation="exact")
     fast = FuzzyScheduler(cfg)
+    fuzzy._SURFACES.clear()  # time the surface's one-off build
+    t0 = time.perf_counter()
+    surf = FuzzyScheduler(FuzzyConfig(mapping=mapping, evaluation="surface"))
+    t_build = time.perf_counter() - t0
     oracle = OracleScheduler(cfg, cache=False)
     e, de = _inputs(cfg, n_fast, seed=1)
     fast.gains(e[0], de[0])  # warm-up
+    surf.gains(e[0], de[0])
     oracle.gains(e[0], de[0])
     t_fast = _time_per_call(fast.gains, e, de, repeats=3)
+    t_surf = _time_per_call(surf.gains, e, de, repeats=3)
     t_sk = _time_per_call(oracle.gains, e[:n_sk], de[:n_sk], repeats=1)
+    s_kp = s_kd = 0.0
+    for i in range(n_fast):
+        a, b = surf.gains(e[i], de[i]), fast.gains(e[i], de[i])
+        s_kp = max(s_kp, float(np.max(np.abs(a.d_kp - b.d_kp))))
+        s_kd = max(s_kd, float(np.max(np.abs(a.d_kd - b.d_kd))))
     d_kp = d_kd = 0.0
     for i in range(n_sk):
         a, b = fast.gains(e[i], de[i]), oracle.gains(e[i], de[i])
         d_kp = max(d_kp, float(np.max(np.abs(a.d_kp - b.d_kp))))
         d_kd = max(d_kd, float(np.max(np.abs(a.d_kd - b.d_kd))))
-    fine = FuzzyScheduler(FuzzyConfig(mapping=mapping, output_points=6001))
+    fine = FuzzyScheduler(FuzzyConfig(mapping=mapping, output_points=6001, evaluation="exact"))
     disc = max(float(np.max(np.abs(fast.gains(e[i], de[i]).d_kp - fine.gains(e[i], de[i]).d_kp)))
                for i in range(200))
     return {
         "mapping": mapping,
         "us_per_call_fuzzy_scheduler": t_fast * 1e6,
+        "us_per_call_surface": t_surf * 1e6,
         "us_per_call_skfuzzy": t_sk * 1e6,
         "ratio_skfuzzy_over_scheduler": t_sk / t_fast,
+        "ratio_exact_over_surface": t_fast / t_surf,
+        "surface_build_s": t_build,
         "calls_timed_scheduler": n_fast, "calls_timed_skfuzzy": n_sk,
         "max_abs_diff_d_kp": d_kp, "max_abs_diff_d_kd": d_kd,
+        "surface_max_abs_diff_d_kp": s_kp, "surface_max_abs_diff_d_kd": s_kd,
+        "surface_max_diff_fraction_of_range": max(s_kp / (cfg.kp_max - cfg.kp_min),
+                                                  s_kd / (cfg.kd_max - cfg.kd_min)),
         "d_kp_change_601_to_6001_output_points": disc,
     }
 
@@ -111,12 +130,16 @@ def main() -> None:
            "results": results, "config_default": to_dict(FuzzyConfig()),
            "python": platform.python_version(), "numpy": np.__version__,
            "skfuzzy": skfuzzy.__version__}
-    print(f"{'mapping':<14}{'scheduler us':>14}{'skfuzzy us':>14}{'ratio':>10}"
-          f"{'max |diff| dKp':>16}{'dKd':>10}")
+    print(f"{'mapping':<14}{'exact us':>10}{'skfuzzy us':>12}{'ratio':>7}"
+          f"{'max |diff| dKp':>16}{'dKd':>10}{'surface us':>12}{'x faster':>9}"
+          f"{'surf-exact dKp':>16}{'dKd':>8}{'build s':>9}")
     for r in results:
-        print(f"{r['mapping']:<14}{r['us_per_call_fuzzy_scheduler']:>14.1f}"
-              f"{r['us_per_call_skfuzzy']:>14.0f}{r['ratio_skfuzzy_over_scheduler']:>10.0f}"
-              f"{r['max_abs_diff_d_kp']:>16.2e}{r['max_abs_diff_d_kd']:>10.2e}")
+        print(f"{r['mapping']:<14}{r['us_per_call_fuzzy_scheduler']:>10.1f}"
+              f"{r['us_per_call_skfuzzy']:>12.0f}{r['ratio_skfuzzy_over_scheduler']:>7.0f}"
+              f"{r['max_abs_diff_d_kp']:>16.2e}{r['max_abs_diff_d_kd']:>10.2e}"
+              f"{r['us_per_call_surface']:>12.1f}{r['ratio_exact_over_surface']:>9.1f}"
+              f"{r['surface_max_abs_diff_d_kp']:>16.3f}{r['surface_max_abs_diff_d_kd']:>8.3f}"
+              f"{r['surface_build_s']:>9.2f}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=2) + "\n")
     print(f"wrote {args.out}")

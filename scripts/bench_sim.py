@@ -98,7 +98,12 @@ def main() -> int:
         def run(plant: Plant = plant, state: dict = state) -> None:
             state["x"] = plant.step(state["x"], tau, 1e-3)
         times[f"plant_step_{method}"] = best_us(run, 100 if method == "tree" else 20, 5)
-    drift = {k: energy_drift(p) for k, p in plants.items()}
+    drift = {}  # the energy check needs a conservative plant: friction off
+    for method in plants:
+        pc = PlantConfig(model=cfg.model, limits=cfg.limits,
+                         integrator=IntegratorConfig(method=method,
+                                                     stabilization=cfg.integrator.stabilization))
+        drift[method] = energy_drift(Plant(config=pc, params=params))
     diffs = model_differences(params)
 
     print(f"{'quantity':34s} {'us':>10s} {'x aba':>8s}")
