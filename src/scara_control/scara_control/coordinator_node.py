@@ -57,6 +57,8 @@ class CellError(RuntimeError):
     """The cell did not answer in time (a node missing, a run stalled)."""
 
 
+BATCH_PERIOD = 0.02  # [s] the recorder's wake-up period during a run
+
 class Coordinator:
     def __init__(self, context: Any) -> None:
         self.node = node = Node("coordinator", context=context)
@@ -83,7 +85,7 @@ class Coordinator:
         files = ParamFiles(*(self.params_dir / f"{n}.yaml" for n in
                              ("controller", "scenario", "plant", "robot", "trajectory")))
         self.experiment = load_experiment(files, self.iterations)
-        self.loop = LeanLoop(node, batch_period=0.02)
+        self.loop = LeanLoop(node, batch_period=BATCH_PERIOD)
         self.buf: dict[str, list[bytes]] = {t: [] for t in STREAMS}
         for topic, (typ, _) in STREAMS.items():
             self.loop.add_hot(typ, topic, self.buf[topic].append, raw=True)
@@ -169,6 +171,10 @@ class Coordinator:
                 "/joint_torque_cmd": n_s - 1}
         last, seen, checked = time.monotonic(), 0, 0.0
         while any(len(self.buf[t]) < c for t, c in want.items()):
+            # batched wake-ups during the run, every message near its end (no idle tail)
+            left = n_s - len(self.buf["/joint_states"])
+            self.loop.batch_period = (BATCH_PERIOD if left * self.reference.dt > 2 * BATCH_PERIOD
+                                      else 0.0)
             got = self.loop.spin_once(timeout_ns=50_000_000)
             now = time.monotonic()
             if got:
