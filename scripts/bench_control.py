@@ -44,7 +44,7 @@ def main() -> None:
             sim.measure()
             sim.step(tau0[n])
 
-    t_plant = best_of(plant_only, 3)
+    t_plant = best_of(plant_only, 7)
     rows = {}
     for name in CONTROLLER_NAMES:
         variants = [(name, {"controller.name": name})]
@@ -59,7 +59,7 @@ def main() -> None:
                 k[0] += 1
                 engine.run_iteration(s.controller, s.simulator, ref, k[0])
 
-            t_it = best_of(one_iteration, 3)
+            t_it = best_of(one_iteration, 7)
             c = s.controller
             c.reset_iteration()
             q, dq = ref.q[:n_s - 1] + 1e-5, ref.dq[:n_s - 1] - 1e-4
@@ -68,7 +68,7 @@ def main() -> None:
                 for n in range(n_s - 1):
                     c.command(n, q[n], dq[n])
 
-            t_ctrl = best_of(steps, 3) / (n_s - 1)
+            t_ctrl = best_of(steps, 7) / (n_s - 1)
             rows[label] = {"ms_per_iteration": 1e3 * t_it, "us_per_controller_step": 1e6 * t_ctrl,
                            "ratio_to_plant_only_iteration": t_it / t_plant,
                            "ratio_to_goal_20ms": 1e3 * t_it / GOAL_MS,
