@@ -387,8 +387,8 @@ class FuzzyScheduler:
             self._out_neg = -out_lo / HALF_WIDTH
             self._out_pos = out_hi / HALF_WIDTH
             self._out_off = np.zeros_like(out_lo)
-        self._planes: Array | None = None
-        self._main: NDArray[np.bool_] | None = None
+        self._planes: Array = np.zeros((0, 6))  # filled for evaluation 'surface'
+        self._main: NDArray[np.bool_] = np.zeros(0, dtype=bool)
         self._py_maps = (self._in_neg.tolist(), self._in_pos.tolist(), self._in_off.tolist(),
                          tuple(float(a[0, t]) for a in (self._out_neg, self._out_pos,
                                                          self._out_off) for t in (0, 1)))
@@ -409,8 +409,8 @@ class FuzzyScheduler:
         iv = np.minimum(gv.astype(np.int64), top)
         a, b = gu - iu, gv - iv
         cell = iu * self._cells + iv
-        upper = np.where(self._main[cell], b > a, a + b > 1.0)  # type: ignore[index]
-        p = self._planes[2 * cell + upper]  # type: ignore[index]  # (R, 6)
+        upper = np.where(self._main[cell], b > a, a + b > 1.0)
+        p = self._planes[2 * cell + upper]  # (R, 6)
         return p[:, 0:2] + a[:, None] * p[:, 2:4] + b[:, None] * p[:, 4:6]
 
     def _surface_gains(self, e: Array, de: Array) -> GainCorrection:
