@@ -9,7 +9,6 @@ restarted cell resumes learning (the file is loaded at start when it exists).
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -28,7 +27,7 @@ from scara_control.memory import ILCMemory
 from scara_sim.config import ParameterError, field_names
 from scara_sim.lumped import LumpedDynamics
 from scara_sim.params import RobotParams
-from scara_sim.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, init_context
+from scara_sim.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, run_node
 from scara_sim.ros_params import check_unknown, declare_config, declare_value
 
 
@@ -169,18 +168,4 @@ class ControllerNode:
 
 
 def main(args: list[str] | None = None) -> int:
-    ctx = init_context(args if args is not None else sys.argv)
-    try:
-        node = ControllerNode(ctx)
-    except (ParameterError, TypeError, ValueError) as exc:
-        print(f"[controller] parameter error: {exc}", file=sys.stderr)
-        ctx.try_shutdown()
-        return 2
-    try:
-        node.loop.spin()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        node.node.destroy_node()
-        ctx.try_shutdown()
-    return 0
+    return run_node("controller", args, ControllerNode, lambda ctrl: ctrl.loop.spin())

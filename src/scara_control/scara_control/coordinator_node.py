@@ -33,7 +33,7 @@ from scara_control.config import ParamFiles, load_experiment
 from scara_control.engine import format_table, scenario_dict
 from scara_control.metrics import iteration_errors, write_errors, write_summary
 from scara_sim.config import ParameterError
-from scara_sim.ros_io import EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop, init_context
+from scara_sim.ros_io import EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop, run_node
 from scara_sim.ros_params import check_unknown, declare_value
 from scara_traj.ros_convert import reference_from_msg, time_to_ns
 
@@ -282,21 +282,13 @@ class Coordinator:
         return 0
 
 
-def main(args: list[str] | None = None) -> int:
-    ctx = init_context(args if args is not None else sys.argv)
-    try:
-        coord = Coordinator(ctx)
-    except (ParameterError, TypeError, ValueError) as exc:
-        print(f"[coordinator] parameter error: {exc}", file=sys.stderr)
-        ctx.try_shutdown()
-        return 2
+def _run(coord: Coordinator) -> int:
     try:
         return coord.run()
     except CellError as exc:
         print(f"[coordinator] error: {exc}", file=sys.stderr, flush=True)
         return 1
-    except KeyboardInterrupt:
-        return 130
-    finally:
-        coord.node.destroy_node()
-        ctx.try_shutdown()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node("coordinator", args, Coordinator, _run, interrupted_rc=130)

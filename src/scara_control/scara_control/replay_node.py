@@ -7,7 +7,6 @@ republished as recorded, so sim-time subscribers see the recorded time line.
 from __future__ import annotations
 
 import importlib
-import sys
 import time
 from typing import Any
 
@@ -16,7 +15,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from scara_control.replay import ReplayError, read_bag, wall_offsets
 from scara_sim.config import ParameterError
-from scara_sim.ros_io import init_context
+from scara_sim.ros_io import run_node
 from scara_sim.ros_params import check_unknown, declare_value
 
 
@@ -76,17 +75,5 @@ class ReplayNode:
 
 
 def main(args: list[str] | None = None) -> int:
-    ctx = init_context(args if args is not None else sys.argv)
-    try:
-        node = ReplayNode(ctx)
-    except (ParameterError, ReplayError, TypeError, ValueError) as exc:
-        print(f"[replay] error: {exc}", file=sys.stderr)
-        ctx.try_shutdown()
-        return 2
-    try:
-        return node.run()
-    except KeyboardInterrupt:
-        return 130
-    finally:
-        node.node.destroy_node()
-        ctx.try_shutdown()
+    return run_node("replay", args, ReplayNode, lambda node: node.run(), interrupted_rc=130,
+                    start_errors=(ReplayError, TypeError, ValueError))

@@ -10,7 +10,6 @@ received on /planned_path. Services: ~/reset (back to the start state), ~/start 
 from __future__ import annotations
 
 import json
-import sys
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -27,7 +26,7 @@ from scara_sim.config import ParameterError
 from scara_sim.disturbance import Disturbance, ScenarioConfig, Sensor
 from scara_sim.params import RobotParams
 from scara_sim.plant import Plant, PlantConfig
-from scara_sim.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, init_context
+from scara_sim.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, run_node
 from scara_sim.ros_params import check_unknown, declare_config, declare_value
 from scara_sim.simulator import PlantSimulator
 
@@ -255,18 +254,4 @@ class PlantNode:
 
 
 def main(args: list[str] | None = None) -> int:
-    ctx = init_context(args if args is not None else sys.argv)
-    try:
-        plant = PlantNode(ctx)
-    except (ParameterError, TypeError, ValueError) as exc:
-        print(f"[plant] parameter error: {exc}", file=sys.stderr)
-        ctx.try_shutdown()
-        return 2
-    try:
-        plant.spin()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        plant.node.destroy_node()
-        ctx.try_shutdown()
-    return 0
+    return run_node("plant", args, PlantNode, lambda plant: plant.spin())

@@ -133,3 +133,30 @@ def init_context(args: list[str] | None) -> Any:
     ctx = rclpy.Context()
     rclpy.init(args=args, context=ctx)
     return ctx
+
+
+def run_node(tag: str, args: list[str] | None, build: Callable[[Any], Any],
+             spin: Callable[[Any], int | None], interrupted_rc: int = 0,
+             start_errors: tuple[type[BaseException], ...] = (TypeError, ValueError)) -> int:
+    """The nodes' common main(): build the adapter (a start-up error such as a bad parameter
+    is printed with `tag` and exits 2), spin it, and always shut the context down.
+
+    `build(context)` returns an object with a `.node`; `spin(obj)` returns the exit code
+    (None for 0). Ctrl-C exits with `interrupted_rc`.
+    """
+    import sys
+
+    ctx = init_context(args if args is not None else sys.argv)
+    try:
+        obj = build(ctx)
+    except start_errors as exc:
+        print(f"[{tag}] parameter error: {exc}", file=sys.stderr)
+        ctx.try_shutdown()
+        return 2
+    try:
+        return spin(obj) or 0
+    except KeyboardInterrupt:
+        return interrupted_rc
+    finally:
+        obj.node.destroy_node()
+        ctx.try_shutdown()

@@ -8,7 +8,6 @@ per sample) and /planned_path_cartesian (nav_msgs/Path); then streams sample n o
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 
 from nav_msgs.msg import Path
@@ -17,10 +16,9 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from scara_sim.config import ParameterError
 from scara_sim.kinematics import Kinematics
 from scara_sim.params import RobotParams
-from scara_sim.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, init_context
+from scara_sim.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, run_node
 from scara_sim.ros_params import check_unknown, declare_config
 from scara_traj.path import PathConfig, make_reference
 from scara_traj.ros_convert import cartesian_path, planned_path, sample_msg
@@ -61,18 +59,4 @@ class TrajectoryNode:
 
 
 def main(args: list[str] | None = None) -> int:
-    ctx = init_context(args if args is not None else sys.argv)
-    try:
-        traj = TrajectoryNode(ctx)
-    except (ParameterError, TypeError, ValueError) as exc:
-        print(f"[trajectory] parameter error: {exc}", file=sys.stderr)
-        ctx.try_shutdown()
-        return 2
-    try:
-        traj.loop.spin()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        traj.node.destroy_node()
-        ctx.try_shutdown()
-    return 0
+    return run_node("trajectory", args, TrajectoryNode, lambda traj: traj.loop.spin())
