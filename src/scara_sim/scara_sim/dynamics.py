@@ -106,11 +106,11 @@ def _point_mass(m: float) -> pin.Inertia:
     return pin.Inertia(m, np.zeros(3), np.zeros((3, 3)))
 
 
-def build_tree(p: RobotParams, config: ModelConfig) -> tuple[pin.Model, dict[str, object]]:
-    """Primary tree: limbs + lower platform (translation) + end-effector RZ + upper PZ mimic."""
-    kin = Kinematics(p)
+def _limbs_platform_effector(p: RobotParams, kin: Kinematics, config: ModelConfig, name: str
+                             ) -> tuple[pin.Model, list[int], list[int], int, int]:
+    """The part both trees share: limbs, lower platform (translation), end-effector RZ."""
     model = pin.Model()
-    model.name = "parallel_scara"
+    model.name = name
     model.gravity = pin.Motion(np.array([0.0, 0.0, -p.g, 0.0, 0.0, 0.0]))
     links, bars = _add_limbs(model, p, kin, config)
     plat = model.addJoint(0, pin.JointModelTranslation(), pin.SE3.Identity(), "platform")
@@ -118,6 +118,13 @@ def build_tree(p: RobotParams, config: ModelConfig) -> tuple[pin.Model, dict[str
     ee = model.addJoint(plat, pin.JointModelRZ(), pin.SE3.Identity(), "end_effector")
     model.appendBodyToJoint(ee, pin.Inertia(0.0, np.zeros(3), np.diag([0, 0, config.ee_inertia])),
                             pin.SE3.Identity())
+    return model, links, bars, plat, ee
+
+
+def build_tree(p: RobotParams, config: ModelConfig) -> tuple[pin.Model, dict[str, object]]:
+    """Primary tree: limbs + lower platform (translation) + end-effector RZ + upper PZ mimic."""
+    kin = Kinematics(p)
+    model, links, bars, plat, ee = _limbs_platform_effector(p, kin, config, "parallel_scara")
     up = model.addJoint(plat, pin.JointModelPZ(),
                         pin.SE3(np.eye(3), np.array([0.0, 0.0, p.platform_gap])), "upper")
     model.appendBodyToJoint(up, _point_mass(p.m_1), pin.SE3.Identity())
@@ -358,15 +365,8 @@ def build_oracle_tree(p: RobotParams, config: ModelConfig
     4 CONTACT_3D constraints close the limbs.
     """
     kin = Kinematics(p)
-    model = pin.Model()
-    model.name = "parallel_scara_oracle"
-    model.gravity = pin.Motion(np.array([0.0, 0.0, -p.g, 0.0, 0.0, 0.0]))
-    links, bars = _add_limbs(model, p, kin, config)
-    plat = model.addJoint(0, pin.JointModelTranslation(), pin.SE3.Identity(), "platform")
-    model.appendBodyToJoint(plat, _point_mass(p.m_2), pin.SE3.Identity())
-    ee = model.addJoint(plat, pin.JointModelRZ(), pin.SE3.Identity(), "end_effector")
-    model.appendBodyToJoint(ee, pin.Inertia(0.0, np.zeros(3), np.diag([0, 0, config.ee_inertia])),
-                            pin.SE3.Identity())
+    model, links, bars, plat, ee = _limbs_platform_effector(p, kin, config,
+                                                            "parallel_scara_oracle")
     gap = pin.SE3(np.eye(3), np.array([0.0, 0.0, p.platform_gap]))
     nut = model.addJoint(ee, pin.JointModelHZ(kin.screw), gap, "nut")
     # the weld keeps the nut from turning (psi + phi = 0), so its inertia about z never
