@@ -108,19 +108,12 @@ def figures(runs_dir: Path, fig_dir: Path) -> list[Path]:
     its = fa["iterations"]
     first, last = its[0].iteration, its[-1].iteration
 
-    fig, axes = plt.subplots(2, 2, figsize=(9, 6), sharex=True)  # Figure 9
-    for j, ax in enumerate(axes.flat):
-        for k, style in ((first, "-"), (last, "--")):
-            t, e, _ = fa_err[k]
-            ax.plot(t, np.degrees(e[:, j]), style, label=f"iteration {k}")
-        ax.set_title(f"joint {j + 1}")
-        ax.set_ylabel("e [deg]")
-        ax.grid(True, alpha=0.3)
-    for ax in axes[1]:
-        ax.set_xlabel("t [s]")
-    axes[0, 0].legend()
-    fig.suptitle("Figure 9: joint errors, first and last iteration (fuzzy adaptive ILC)")
-    out.append(_save(fig, fig_dir / "fig09_errors_first_last.png"))
+    t, e_first, _ = fa_err[first]
+    t, e_last, de_last = fa_err[last]
+    out.append(_joint_grid(
+        [(f"iteration {first}", "-", t, e_first), (f"iteration {last}", "--", t, e_last)],
+        "e [deg]", "Figure 9: joint errors, first and last iteration (fuzzy adaptive ILC)",
+        fig_dir / "fig09_errors_first_last.png"))
 
     fig, ax = plt.subplots(figsize=(7, 4.5))  # Figure 10
     rms = np.array([it.e_rms_deg for it in its])
@@ -134,33 +127,16 @@ def figures(runs_dir: Path, fig_dir: Path) -> list[Path]:
     out.append(_save(fig, fig_dir / "fig10_erms_iterations.png"))
 
     dist_err = read_errors(runs_dir / "fuzzy_adaptive_dist")
-    fig, axes = plt.subplots(2, 2, figsize=(9, 6), sharex=True)  # Figure 11
-    k_d = max(dist_err)
-    for j, ax in enumerate(axes.flat):
-        t, e, _ = fa_err[last]
-        ax.plot(t, np.degrees(e[:, j]), "-", label="without disturbance")
-        t, e, _ = dist_err[k_d]
-        ax.plot(t, np.degrees(e[:, j]), "--", label="with both disturbances")
-        ax.set_title(f"joint {j + 1}")
-        ax.set_ylabel("e [deg]")
-        ax.grid(True, alpha=0.3)
-    for ax in axes[1]:
-        ax.set_xlabel("t [s]")
-    axes[0, 0].legend()
-    fig.suptitle(f"Figure 11: errors in the last iteration ({last}) with/without disturbance")
-    out.append(_save(fig, fig_dir / "fig11_disturbance.png"))
+    t_d, e_d, _ = dist_err[max(dist_err)]
+    out.append(_joint_grid(
+        [("without disturbance", "-", t, e_last), ("with both disturbances", "--", t_d, e_d)],
+        "e [deg]", f"Figure 11: errors in the last iteration ({last}) with/without disturbance",
+        fig_dir / "fig11_disturbance.png"))
 
-    fig, axes = plt.subplots(2, 2, figsize=(9, 6), sharex=True)  # Figure 12
-    for j, ax in enumerate(axes.flat):
-        t, _, de = fa_err[last]
-        ax.plot(t, np.degrees(de[:, j]))
-        ax.set_title(f"joint {j + 1}")
-        ax.set_ylabel("de [deg/s]")
-        ax.grid(True, alpha=0.3)
-    for ax in axes[1]:
-        ax.set_xlabel("t [s]")
-    fig.suptitle(f"Figure 12: velocity errors in the last iteration ({last})")
-    out.append(_save(fig, fig_dir / "fig12_velocity_errors.png"))
+    out.append(_joint_grid(
+        [("", "-", t, de_last)], "de [deg/s]",
+        f"Figure 12: velocity errors in the last iteration ({last})",
+        fig_dir / "fig12_velocity_errors.png"))
 
     fig, ax = plt.subplots(figsize=(7, 4.5))  # Figure 13
     keys = ["d_ilc", "pd_ilc", "fuzzy_adaptive"]
@@ -191,6 +167,24 @@ def figures(runs_dir: Path, fig_dir: Path) -> list[Path]:
     ax.set_title("Ablation of the fuzzy adaptive ILC")
     out.append(_save(fig, fig_dir / "ablation.png"))
     return out
+
+
+def _joint_grid(curves: list[tuple[str, str, np.ndarray, np.ndarray]], ylabel: str,
+                title: str, path: Path) -> Path:
+    """One panel per joint; each curve is (label, style, t [s], values (N, 4) in rad[/s])."""
+    fig, axes = _plt().subplots(2, 2, figsize=(9, 6), sharex=True)
+    for j, ax in enumerate(axes.flat):
+        for label, style, t, values in curves:
+            ax.plot(t, np.degrees(values[:, j]), style, label=label or None)
+        ax.set_title(f"joint {j + 1}")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("t [s]")
+    if len(curves) > 1:
+        axes[0, 0].legend()
+    fig.suptitle(title)
+    return _save(fig, path)
 
 
 def _save(fig: Any, path: Path) -> Path:
