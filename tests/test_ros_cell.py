@@ -356,8 +356,9 @@ def test_summary_reports_timing(experiment):
 
 
 def test_realtime_mode_reports_late_steps(tmp_path):
-    """Free-running at 1 kHz: the run either completes or the plant aborts it; either way
-    the late steps are counted and reported (on this machine they make the loop diverge)."""
+    """Free-running at 1 kHz: the run completes with its late steps counted, or the late
+    steps make the loop diverge and the plant (step failure) or the controller (error limit)
+    stops it with a reason (on this machine they make the loop diverge)."""
     domain = new_domain()
     cell = Cell(domain, tmp_path / "logs", extra={"plant": ["-p", "mode:=realtime"]})
     out = tmp_path / "run"
@@ -371,6 +372,9 @@ def test_realtime_mode_reports_late_steps(tmp_path):
         assert t["mode"] == "realtime" and t["steps"] == N - 1
         assert 0 <= t["late_steps"] <= N - 1 and "p99" in t["tick_lateness_us"]
         assert "late steps" in res.stdout
+    elif "the controller stopped the run" in res.stderr:
+        # the controller's divergence guard can stop the run before the plant fails
+        assert "exceeds controller.stability.divergence_limit" in res.stderr, res.stderr
     else:
         assert "the plant aborted the run" in res.stderr and "late steps" in res.stderr, \
             res.stderr
