@@ -19,7 +19,8 @@ import pinocchio as pin
 from scara_sim.dynamics import ClosedChainDynamics, ConstraintOracle, ModelConfig
 from scara_sim.lumped import LumpedDynamics
 from scara_sim.params import REPO_ROOT, load_robot_params
-from scara_sim.plant import IntegratorConfig, Plant, PlantConfig, load_plant_config
+from scara_sim.plant import (IntegratorConfig, Plant, PlantConfig, free_motion,
+                             load_plant_config)
 
 POSE = np.array([0.02, -0.03, -0.55, 0.3])
 DTH = np.array([0.5, -0.3, 0.2, 0.4])
@@ -32,17 +33,8 @@ def best_us(fn, number: int, repeat: int = 7) -> float:  # noqa: ANN001
 
 def energy_drift(plant: Plant, steps: int = 1000) -> float:
     """|E(1 s) - E(0)| / |E(0)| under constant tau = G(theta_0), no friction."""
-    model = plant.model
-    th = model.kin.inverse(POSE)
-    tau0 = model.gravity(th)
-    x = np.concatenate([th, DTH])
-
-    def total(x: np.ndarray) -> float:
-        return model.energy(x[:4], x[4:]).total - float(tau0 @ x[:4])
-    e0 = total(x)
-    for _ in range(steps):
-        x = plant.step(x, tau0, 1e-3)
-    return abs(total(x) - e0) / abs(e0)
+    x0 = np.concatenate([plant.model.kin.inverse(POSE), DTH])
+    return free_motion(plant, x0, steps).drift
 
 
 def model_differences(params) -> dict[str, float]:  # noqa: ANN001

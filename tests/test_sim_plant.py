@@ -8,7 +8,7 @@ from scara_sim.lumped import LumpedDynamics
 from scara_sim.model_api import StateError
 from scara_sim.params import load_robot_params
 from scara_sim.plant import (FrictionConfig, IntegratorConfig, LimitsConfig, Plant,
-                             PlantConfig, dynamics, friction_torque)
+                             PlantConfig, dynamics, free_motion, friction_torque)
 
 POSE = np.array([0.02, -0.03, -0.55, 0.3])
 DTH0 = np.array([0.5, -0.3, 0.2, 0.4])
@@ -25,19 +25,8 @@ def _plant(params, method: str = "tree", **kw) -> Plant:  # noqa: ANN001
 
 
 def _free_motion(plant: Plant, steps: int) -> tuple[np.ndarray, float]:
-    """Constant torque = G(theta_0): conservative, so T + V - tau0 . theta is constant."""
-    model = plant.model
-    th = model.kin.inverse(POSE)
-    tau0 = model.gravity(th)
-    x = np.concatenate([th, DTH0])
-
-    def total(x: np.ndarray) -> float:
-        return model.energy(x[:4], x[4:]).total - float(tau0 @ x[:4])
-    e0, xs = total(x), [x]
-    for _ in range(steps):
-        x = plant.step(x, tau0, 1e-3)
-        xs.append(x)
-    return np.array(xs), abs(total(x) - e0) / abs(e0)
+    res = free_motion(plant, np.concatenate([plant.model.kin.inverse(POSE), DTH0]), steps)
+    return res.states, res.drift
 
 
 @pytest.mark.parametrize("method", ["tree", "reduced"])

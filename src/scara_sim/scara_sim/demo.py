@@ -17,7 +17,7 @@ from scara_sim.dynamics import ClosedChainDynamics, ConstraintOracle, ModelConfi
 from scara_sim.kinematics import Kinematics
 from scara_sim.lumped import LumpedDynamics
 from scara_sim.params import REPO_ROOT, load_robot_params
-from scara_sim.plant import FrictionConfig, Plant, load_plant_config
+from scara_sim.plant import FrictionConfig, Plant, free_motion, load_plant_config
 from scara_sim.render import HOME_POSE, render_robot
 
 DEFAULT_OUT = REPO_ROOT / "docs" / "figures" / "robot_home.png"
@@ -55,18 +55,11 @@ def self_check(seed: int = 0, n: int = 200) -> dict[str, float]:
                                       _rel(real.mass_matrix(th), lumped.mass_matrix(th)))
     # energy check: free motion without friction (the default plant has friction)
     plant = Plant(config=dataclasses.replace(cfg, friction=FrictionConfig()), params=params)
-    th = kin.inverse(HOME_POSE)
-    tau0 = real.gravity(th)
-    x = np.concatenate([th, [0.5, -0.3, 0.2, 0.4]])
-
-    def total(x: np.ndarray) -> float:
-        return real.energy(x[:4], x[4:]).total - float(tau0 @ x[:4])
-    e0 = total(x)
+    x0 = np.concatenate([kin.inverse(HOME_POSE), [0.5, -0.3, 0.2, 0.4]])
     t0 = time.perf_counter()
-    for _ in range(1000):
-        x = plant.step(x, tau0, 1e-3)
+    motion = free_motion(plant, x0, 1000)
     out["step_us"] = (time.perf_counter() - t0) * 1e3
-    out["energy_drift_1s"] = abs(total(x) - e0) / abs(e0)
+    out["energy_drift_1s"] = motion.drift
     return out
 
 

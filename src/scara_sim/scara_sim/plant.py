@@ -223,3 +223,28 @@ class Plant:
         out = np.concatenate([q[it], v[it]])
         self._cache = (out.tolist(), q, v)
         return out
+
+
+@dataclass(frozen=True)
+class FreeMotion:
+    """Result of `free_motion`: the visited states and the relative energy drift."""
+
+    states: Array  # (steps + 1, 8): x_0 .. x_steps  [rad, rad/s]
+    drift: float  # |E(end) - E(0)| / |E(0)| with E = T + V - tau0 . theta  [-]
+
+
+def free_motion(plant: Plant, x0: Array, steps: int, dt: float = 1e-3) -> FreeMotion:
+    """Integrate under the constant torque tau0 = G(theta_0), a conservative load, so that
+    T + V - tau0 . theta is a constant of the motion (the energy check of the plant)."""
+    model = plant.model
+    x = np.array(x0, dtype=float)
+    tau0 = model.gravity(x[:4])
+
+    def total(x: Array) -> float:
+        return model.energy(x[:4], x[4:]).total - float(tau0 @ x[:4])
+
+    e0, xs = total(x), [x]
+    for _ in range(steps):
+        x = plant.step(x, tau0, dt)
+        xs.append(x)
+    return FreeMotion(np.array(xs), abs(total(x) - e0) / abs(e0))
