@@ -19,3 +19,13 @@ def random_poses(n: int, seed: int = 0) -> np.ndarray:
 def pick_reference(kin: Kinematics):  # noqa: ANN201 (scara_traj type)
     from scara_traj.path import load_path_config, make_reference
     return make_reference(load_path_config(), kin)
+
+
+def short_reference(n: int):  # noqa: ANN201 (a JointReference-like namespace)
+    """The default pick path's first `n` samples, for quick controller and engine tests."""
+    from types import SimpleNamespace
+
+    from scara_sim.params import load_robot_params
+    full = pick_reference(Kinematics(load_robot_params()))
+    return SimpleNamespace(t=full.t[:n], q=full.q[:n], dq=full.dq[:n], ddq=full.ddq[:n],
+                           dt=full.dt, n_samples=n)

@@ -1,10 +1,10 @@
 """Control laws, controller configuration, disturbances and the sensor model."""
 
 import dataclasses
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from _sim_helpers import short_reference
 
 from scara_control.config import (CONTROLLER_NAMES, UnknownControllerError,
                                   build_controller_config, load_experiment)
@@ -12,10 +12,8 @@ from scara_control.controllers import CONTROLLERS, ControllerError, make_control
 from scara_sim.config import ParameterError
 from scara_sim.disturbance import (Disturbance, DisturbanceConfig, NonPeriodicConfig,
                                    PeriodicConfig, RandomPhaseConfig, Sensor, SensorConfig)
-from scara_sim.kinematics import Kinematics
 from scara_sim.lumped import LumpedDynamics
 from scara_sim.params import load_robot_params
-from scara_traj.path import load_path_config, make_reference
 
 N = 40
 
@@ -27,9 +25,7 @@ def exp():
 
 @pytest.fixture(scope="module")
 def ref():
-    full = make_reference(load_path_config(), Kinematics(load_robot_params()))
-    return SimpleNamespace(t=full.t[:N], q=full.q[:N], dq=full.dq[:N], ddq=full.ddq[:N],
-                           dt=full.dt, n_samples=N)
+    return short_reference(N)
 
 
 @pytest.fixture(scope="module")

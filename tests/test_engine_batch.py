@@ -2,10 +2,10 @@
 
 import dataclasses
 import json
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from _sim_helpers import short_reference
 
 from scara_control import engine
 from scara_control.config import load_experiment
@@ -21,9 +21,7 @@ N = 60
 
 @pytest.fixture(scope="module")
 def ref():
-    full = make_reference(load_path_config(), Kinematics(load_robot_params()))
-    return SimpleNamespace(t=full.t[:N], q=full.q[:N], dq=full.dq[:N], ddq=full.ddq[:N],
-                           dt=full.dt, n_samples=N)
+    return short_reference(N)
 
 
 @pytest.fixture(scope="module")
