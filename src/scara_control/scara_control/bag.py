@@ -15,7 +15,7 @@ import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import yaml
 from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
@@ -247,14 +247,3 @@ class BagWriter:
     def __exit__(self, *exc: Any) -> None:
         if not self._closed:
             self.close()
-
-
-def write_bag(folder: str | Path, topics: Mapping[str, tuple[str, QosInfo]],
-              messages: Sequence[tuple[str, int, bytes]]) -> BagSummary:
-    """Write a whole bag at once: topics {name: (type, qos)}, messages (topic, ns, cdr)."""
-    with BagWriter(folder) as w:
-        for name, (typ, qos) in topics.items():
-            w.add_topic(name, typ, qos)
-        for topic, ns, data in messages:
-            w.write(topic, ns, data)
-        return w.close()

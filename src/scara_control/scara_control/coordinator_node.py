@@ -31,7 +31,7 @@ from trajectory_msgs.msg import JointTrajectory
 from scara_control.bag import BagWriter, QosInfo
 from scara_control.config import ParamFiles, load_experiment
 from scara_control.engine import format_table, scenario_dict
-from scara_control.metrics import iteration_errors, write_errors, write_summary
+from scara_control.metrics import iteration_errors, tracking_errors, write_errors, write_summary
 from scara_sim.config import ParameterError
 from scara_sim.ros_io import EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop, run_node
 from scara_sim.ros_params import check_unknown, declare_value
@@ -201,7 +201,7 @@ class Coordinator:
         states = [deserialize_message(b, JointState) for b in self.buf["/joint_states"]]
         q = np.array([m.position for m in states])
         dq = np.array([m.velocity for m in states])
-        e, de = self.reference.q - q, self.reference.dq - dq
+        e, de = tracking_errors(self.reference.q, self.reference.dq, q, dq)
         errs = iteration_errors(k, e, de)
         msg = Float64MultiArray(data=[float(k), *errs.e_max_deg, *errs.e_rms_deg])
         self.pub_err.publish(msg)

@@ -23,8 +23,8 @@ from numpy.typing import NDArray
 from scara_control.config import (CONTROLLER_NAMES, ExperimentConfig, ParamFiles,
                                   load_experiment)
 from scara_control.controllers import Controller, make_controller
-from scara_control.metrics import (IterationErrors, iteration_errors, write_errors,
-                                   write_summary)
+from scara_control.metrics import (IterationErrors, iteration_errors, tracking_errors,
+                                   write_errors, write_summary)
 from scara_control.stability import StabilityReport, check_controller, enforce
 from scara_sim.config import to_dict
 from scara_sim.disturbance import Disturbance, Sensor
@@ -135,7 +135,7 @@ def run_iteration(ctrl: Controller, sim: PlantSimulator, reference: Any, iterati
     q_meas[-1], dq_meas[-1] = q, dq
     ctrl.observe(n_s - 1, q, dq)
     ctrl.end_iteration()
-    e, de = reference.q - q_meas, reference.dq - dq_meas
+    e, de = tracking_errors(reference.q, reference.dq, q_meas, dq_meas)
     return IterationRecord(iteration_errors(iteration, e, de), e, de, taus)
 
 

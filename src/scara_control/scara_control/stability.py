@@ -270,16 +270,6 @@ def learning_report(g: Array, gamma: Array, gain: float = 1.0, shift: int = 1
                           float(np.max(np.abs(np.linalg.eigvals(t)))))
 
 
-def q_matrix(samples: int, cutoff: float, dt: float) -> Array:
-    """Lifted form (4 S, 4 S) of the zero-phase Q filter applied to S samples x 4 joints
-    (`scara_control.controllers.q_filter`); identity when cutoff <= 0."""
-    if cutoff <= 0.0:
-        return np.eye(4 * samples)
-    from scara_control.controllers import q_filter
-    q1 = q_filter(np.eye(samples), cutoff, dt)  # column j: response to a unit at sample j
-    return np.kron(q1, np.eye(4))
-
-
 @dataclass(frozen=True)
 class LearningGains:
     """Learning gains computed from the nominal model's lifted operator (README)."""

@@ -72,14 +72,6 @@ def load_ros_params(path: str | Path, node_name: str) -> dict[str, Any]:
     return out
 
 
-def load_params_files(paths: typing.Iterable[str | Path], node_name: str) -> dict[str, Any]:
-    """Merge the flat parameters of `node_name` from several files, later files winning."""
-    out: dict[str, Any] = {}
-    for p in paths:
-        out.update(load_ros_params(p, node_name))
-    return out
-
-
 def _coerce(name: str, value: Any, typ: Any) -> Any:
     origin = typing.get_origin(typ)
     if typ is bool:

@@ -114,20 +114,6 @@ class LeanLoop:
         self.stopped = True
 
 
-def wait_matched(pub: Any, subs: int = 1, timeout: float = 10.0, loop: LeanLoop | None = None
-                 ) -> bool:
-    """Wait until `pub` has `subs` matched subscriptions (True) or the timeout passes."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pub.get_subscription_count() >= subs:
-            return True
-        if loop is not None:
-            loop.spin_once(timeout_ns=5_000_000)
-        else:
-            time.sleep(0.005)
-    return False
-
-
 def init_context(args: list[str] | None) -> Any:
     """rclpy.init with the process's ROS arguments; returns the context."""
     ctx = rclpy.Context()
