@@ -23,7 +23,7 @@ import skfuzzy
 from scara_control import fuzzy
 from scara_control.fuzzy import FuzzyConfig, FuzzyScheduler
 from scara_control.fuzzy_oracle import OracleScheduler
-from scara_sim.config import to_dict
+from scara_common.config import to_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 

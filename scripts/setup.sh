@@ -17,7 +17,7 @@ if [ ! -x .venv/bin/python ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; th
 fi
 # The ROS-free cores import straight from src/ (no copy to go stale).
 site="$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
-printf '%s\n' "$root/src/scara_sim" "$root/src/scara_traj" "$root/src/scara_control" \
+printf '%s\n' "$root/src/scara_common" "$root/src/scara_sim" "$root/src/scara_traj" "$root/src/scara_control" \
   > "$site/scara_src.pth"
 # The colcon workspace: installed executables for ros2 run and the integration tests.
 if [ -x scripts/build_ws.sh ]; then scripts/build_ws.sh; fi

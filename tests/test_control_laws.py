@@ -9,7 +9,7 @@ from _sim_helpers import short_reference
 from scara_control.config import (CONTROLLER_NAMES, UnknownControllerError,
                                   build_controller_config, load_experiment)
 from scara_control.controllers import CONTROLLERS, ControllerError, make_controller
-from scara_sim.config import ParameterError
+from scara_common.config import ParameterError
 from scara_sim.disturbance import (Disturbance, DisturbanceConfig, NonPeriodicConfig,
                                    PeriodicConfig, RandomPhaseConfig, Sensor, SensorConfig)
 from scara_sim.lumped import LumpedDynamics
@@ -53,7 +53,8 @@ def test_config_messages():
         build_controller_config({"controller.adaptive.alpha": [82.0] * 4})
     with pytest.raises(ParameterError, match="unknown parameter 'controller.gain'"):
         build_controller_config({"controller.gain": 1.0})
-    with pytest.raises(ParameterError, match="unknown override 'plant.x'"):
+    with pytest.raises(ParameterError, match=r"unknown parameter 'plant.x' \(no node of the "
+                       r"cell has 'plant' parameters\)"):
         load_experiment(overrides={"plant.x": 1})
 
 

@@ -11,7 +11,7 @@ from scara_control.fuzzy import (
     LABELS, TABLE_KD, TABLE_KD_PRINTED, TABLE_KP, FuzzyConfig, FuzzyConfigError,
     FuzzyError, FuzzyInputError, FuzzyScheduler, GainCorrection, RuleBase, from_fuzzy,
     parse_table, to_fuzzy, DomainMapping)
-from scara_sim.config import ParameterError, build
+from scara_common.config import ParameterError, build
 
 MAPPINGS = ("linear", "zero_centred")
 EVALUATIONS = ("surface", "exact")

@@ -58,7 +58,7 @@ def experiment(tmp_path_factory):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from scara_sim.ros_io import EVENT_QOS
+    from scara_common.ros_io import EVENT_QOS
 
     tmp = tmp_path_factory.mktemp("experiment")
     domain = new_domain()
@@ -232,7 +232,7 @@ def test_reset_mid_iteration_and_invalid_commands(tmp_path, batch):
     from std_msgs.msg import Float64MultiArray
     from std_srvs.srv import Trigger
 
-    from scara_sim.ros_io import STREAM_QOS
+    from scara_common.ros_io import STREAM_QOS
     from scara_traj.path import load_path_config, make_reference
     from scara_sim.kinematics import Kinematics
     from scara_sim.params import load_robot_params

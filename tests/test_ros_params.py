@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import pytest
 
-from scara_sim.config import ParameterError, param
+from scara_common.config import ParameterError, param
 
 
 @dataclass(frozen=True)
@@ -47,7 +47,7 @@ def make_node():
 
 
 def test_declares_with_descriptors_and_reads_back(make_node):
-    from scara_sim.ros_params import declare_config
+    from scara_common.ros_params import declare_config
 
     node = make_node(rate=2.5, inner__gain=[3.0, 4.0])
     cfg = declare_config(node, Demo)
@@ -63,7 +63,7 @@ def test_declares_with_descriptors_and_reads_back(make_node):
 
 
 def test_integer_yaml_values_widen_to_double(make_node):
-    from scara_sim.ros_params import declare_config
+    from scara_common.ros_params import declare_config
 
     cfg = declare_config(make_node(rate=3, inner__gain=[1, 2]), Demo)
     assert cfg.rate == 3.0 and isinstance(cfg.rate, float) and cfg.inner.gain == [1.0, 2.0]
@@ -72,7 +72,7 @@ def test_integer_yaml_values_widen_to_double(make_node):
 def test_ros_enforces_the_range_on_set(make_node):
     from rclpy.parameter import Parameter
 
-    from scara_sim.ros_params import declare_config
+    from scara_common.ros_params import declare_config
 
     node = make_node()
     declare_config(node, Demo)
@@ -88,14 +88,14 @@ def test_ros_enforces_the_range_on_set(make_node):
     ({"inner__gain": [-1.0, 1.0]}, "parameter 'inner.gain' = -1.0 is below its minimum 0.0"),
 ])
 def test_bad_values_raise_parameter_error(make_node, overrides, message):
-    from scara_sim.ros_params import declare_config
+    from scara_common.ros_params import declare_config
 
     with pytest.raises(ParameterError, match=message.replace("(", r"\(").replace(")", r"\)")):
         declare_config(make_node(**overrides), Demo)
 
 
 def test_unknown_parameter_is_named(make_node):
-    from scara_sim.ros_params import check_unknown, declare_config
+    from scara_common.ros_params import check_unknown, declare_config
 
     node = make_node(raet=1.0)
     declare_config(node, Demo)
@@ -104,7 +104,7 @@ def test_unknown_parameter_is_named(make_node):
 
 
 def test_declare_value_range(make_node):
-    from scara_sim.ros_params import declare_value
+    from scara_common.ros_params import declare_value
 
     node = make_node(timeout=-1.0)
     with pytest.raises(ParameterError, match="parameter 'timeout'"):

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from scara_sim.config import ParameterError
+from scara_common.config import ParameterError
 from scara_sim.params import RobotParams, load_robot_params
 from scara_sim.plant import PlantConfig, load_plant_config
 

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from scara_sim.config import ParameterError, build
+from scara_common.config import ParameterError, build
 from scara_traj.path import PathConfig, load_path_config
 
 

@@ -1,55 +1,45 @@
-"""rosbag2-compliant MCAP bags written from serialized (CDR) messages; ROS-free.
+"""rosbag2 MCAP bags written from serialized (CDR) messages with rosbags' writer; ROS-free.
 
 A bag is a folder with `metadata.yaml` (rosbag2 bagfile information, version 9) and one
-`<name>_0.mcap` file: profile "ros2", schemas `pkg/msg/Type` in "ros2msg" encoding (the .msg
-text plus its dependencies, as rosbag2 writes them), channels with message encoding "cdr" and
-metadata `offered_qos_profiles` (YAML) and `topic_type_hash`, chunk indexes, summary and
-statistics records. Message definitions and type hashes come from the installed interface
-packages (`share/<pkg>/msg/<Type>.msg` and `.json`).
+`.mcap` file: profile "ros2", schemas `pkg/msg/Type` in "ros2msg" encoding, channels with
+message encoding "cdr" and metadata `offered_qos_profiles`, chunk indexes, summary and
+statistics. Message definitions and RIHS01 type hashes come from rosbags' Jazzy typestore.
+
+A bag is written under `<parent>/.partial/<name>` and renamed to `<parent>/<name>` only
+once its file and metadata are complete: a bag under its final name is always whole, and an
+interrupted or failed write (Ctrl-C, a full disk) leaves no bag under that name.
 """
 
 from __future__ import annotations
 
-import json
 import os
-import sys
+import shutil
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-import yaml
-from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
-from mcap.writer import CompressionType, Writer
+from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                QosReliability, QosTime)
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.errors import WriterError
+from rosbags.typesys import Stores, get_typestore
 
-PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16",
-              "uint16", "int32", "uint32", "int64", "uint64", "string", "wstring"}
-SEPARATOR = "=" * 80
-DURATION_INFINITE = {"sec": 9223372036, "nsec": 854775807}
-DURATION_ZERO = {"sec": 0, "nsec": 0}
+PARTIAL = ".partial"
+_INFINITE = QosTime(sec=9223372036, nsec=854775807)
 
 
 class BagError(ValueError):
-    """A bag could not be written (unknown type, bad topic, use after close)."""
+    """A bag could not be written (unknown type, bad topic, existing folder, use after
+    close)."""
 
 
-def share_dirs() -> list[Path]:
-    """Where installed interface packages keep share/<pkg>/msg (AMENT_PREFIX_PATH, venv)."""
-    out = [Path(p) / "share" for p in os.environ.get("AMENT_PREFIX_PATH", "").split(":") if p]
-    out.append(Path(sys.prefix) / "share")
-    return out
+@lru_cache(maxsize=1)
+def typestore() -> Any:
+    return get_typestore(Stores.ROS2_JAZZY)
 
 
-def _interface_file(type_name: str, suffix: str) -> Path:
-    pkg, _, name = type_name.split("/")
-    for d in share_dirs():
-        p = d / pkg / "msg" / f"{name}{suffix}"
-        if p.is_file():
-            return p
-    raise BagError(f"message definition of '{type_name}' not found (looked for "
-                   f"share/{pkg}/msg/{name}{suffix})")
-
-
-def _normalize(type_name: str) -> str:
+def normalize_type(type_name: str) -> str:
     parts = type_name.split("/")
     if len(parts) == 2:
         return f"{parts[0]}/msg/{parts[1]}"
@@ -58,56 +48,12 @@ def _normalize(type_name: str) -> str:
     raise BagError(f"message type must be 'pkg/msg/Type', got '{type_name}'")
 
 
-def _field_types(text: str, pkg: str) -> list[str]:
-    """Nested message types used by a .msg text (as pkg/msg/Type)."""
-    out: list[str] = []
-    for line in text.splitlines():
-        line = line.split("#", 1)[0].strip()
-        if not line:
-            continue
-        typ = line.split()[0]
-        if "=" in line[len(typ):]:
-            continue  # constant
-        base = typ.split("[", 1)[0].split("<=", 1)[0]
-        if base in PRIMITIVES:
-            continue
-        if "/" in base:
-            dep = _normalize(base)
-        elif base == "Header":
-            dep = "std_msgs/msg/Header"
-        else:
-            dep = f"{pkg}/msg/{base}"
-        out.append(dep)
-    return out
-
-
-def message_definition(type_name: str) -> str:
-    """The ros2msg schema text of `type_name`: its .msg, then each dependency once."""
-    type_name = _normalize(type_name)
-    main = _interface_file(type_name, ".msg").read_text()
-    seen: list[str] = []
-    todo = _field_types(main, type_name.split("/")[0])
-    parts = [main.rstrip("\n")]
-    while todo:
-        dep = todo.pop(0)
-        if dep in seen or dep == type_name:
-            continue
-        seen.append(dep)
-        text = _interface_file(dep, ".msg").read_text()
-        pkg, _, name = dep.split("/")
-        parts.append(f"{SEPARATOR}\nMSG: {pkg}/{name}\n{text.rstrip(chr(10))}")
-        todo += _field_types(text, pkg)
-    return "\n".join(parts) + "\n"
-
-
 def type_hash(type_name: str) -> str:
-    """RIHS01 type description hash of `type_name` from its installed .json."""
-    type_name = _normalize(type_name)
-    doc = json.loads(_interface_file(type_name, ".json").read_text())
-    for item in doc.get("type_hashes", []):
-        if item.get("type_name") == type_name:
-            return str(item["hash_string"])
-    raise BagError(f"no type hash for '{type_name}'")
+    """RIHS01 type description hash of `type_name` (rosbags' typestore)."""
+    name = normalize_type(type_name)
+    if name not in typestore().fielddefs:
+        raise BagError(f"message type '{name}' is not in the Jazzy typestore")
+    return str(typestore().hash_rihs01(name))
 
 
 @dataclass(frozen=True)
@@ -119,27 +65,17 @@ class QosInfo:
     reliability: str = "reliable"  # reliable | best_effort
     durability: str = "volatile"  # volatile | transient_local
 
-    def as_dict(self) -> dict[str, Any]:
-        return {"history": self.history, "depth": self.depth,
-                "reliability": self.reliability, "durability": self.durability,
-                "deadline": dict(DURATION_INFINITE), "lifespan": dict(DURATION_INFINITE),
-                "liveliness": "automatic",
-                "liveliness_lease_duration": dict(DURATION_INFINITE),
-                "avoid_ros_namespace_conventions": False}
-
-
-@dataclass
-class _Topic:
-    name: str
-    type_name: str
-    qos: QosInfo
-    channel_id: int
-    count: int = 0
+    def to_rosbags(self) -> Qos:
+        return Qos(history=QosHistory[self.history.upper()], depth=self.depth,
+                   reliability=QosReliability[self.reliability.upper()],
+                   durability=QosDurability[self.durability.upper()], deadline=_INFINITE,
+                   lifespan=_INFINITE, liveliness=QosLiveliness.AUTOMATIC,
+                   liveliness_lease_duration=_INFINITE, avoid_ros_namespace_conventions=False)
 
 
 @dataclass
 class BagSummary:
-    """What a closed bag holds (also written to metadata.yaml)."""
+    """What a closed bag holds."""
 
     path: Path
     counts: dict[str, int] = field(default_factory=dict)
@@ -152,22 +88,25 @@ class BagSummary:
 
 
 class BagWriter:
-    """Write one rosbag2 MCAP bag: add_topic(...) then write(topic, stamp_ns, cdr_bytes)."""
+    """Write one bag: add_topic(...) then write(topic, stamp_ns, cdr_bytes), then close()
+    (or use as a context manager: an exception inside aborts and removes the partial bag)."""
 
-    def __init__(self, folder: str | Path, distro: str = "jazzy") -> None:
+    def __init__(self, folder: str | Path, custom_data: dict[str, str] | None = None) -> None:
         self.folder = Path(folder)
-        if self.folder.exists() and any(self.folder.iterdir()):
+        if self.folder.exists() and (not self.folder.is_dir() or any(self.folder.iterdir())):
             raise BagError(f"bag folder {self.folder} exists and is not empty")
-        self.folder.mkdir(parents=True, exist_ok=True)
-        self.file_name = f"{self.folder.name}_0.mcap"
-        self._stream = open(self.folder / self.file_name, "wb")
-        self._writer = Writer(self._stream, compression=CompressionType.NONE)
-        self._writer.start(profile=Profile.ROS2, library="scara_control.bag")
-        self._topics: dict[str, _Topic] = {}
-        self._schemas: dict[str, int] = {}
+        self.tmp = self.folder.parent / PARTIAL / self.folder.name
+        if self.tmp.exists():  # left by a crash: never a bag of ours
+            shutil.rmtree(self.tmp)
+        self.tmp.parent.mkdir(parents=True, exist_ok=True)
+        self._writer = Writer(self.tmp, version=9, storage_plugin=StoragePlugin.MCAP)
+        for key, value in (custom_data or {}).items():
+            self._writer.set_custom_data(key, value)
+        self._writer.open()
+        self._conns: dict[str, Any] = {}
+        self._counts: dict[str, int] = {}
         self._start = 2 ** 63 - 1
         self._end = 0
-        self._distro = distro
         self._closed = False
 
     def add_topic(self, name: str, type_name: str, qos: QosInfo | None = None) -> None:
@@ -175,75 +114,70 @@ class BagWriter:
             raise BagError("bag is closed")
         if not name.startswith("/"):
             raise BagError(f"topic name must be absolute, got '{name}'")
-        if name in self._topics:
+        if name in self._conns:
             return
-        type_name = _normalize(type_name)
-        qos = qos or QosInfo()
-        if type_name not in self._schemas:
-            self._schemas[type_name] = self._writer.register_schema(
-                type_name, SchemaEncoding.ROS2, message_definition(type_name).encode())
-        meta = {"offered_qos_profiles": yaml.safe_dump([qos.as_dict()], sort_keys=False),
-                "topic_type_hash": type_hash(type_name)}
-        cid = self._writer.register_channel(name, MessageEncoding.CDR,
-                                            self._schemas[type_name], meta)
-        self._topics[name] = _Topic(name, type_name, qos, cid)
+        type_name = normalize_type(type_name)
+        type_hash(type_name)  # a clear error for an unknown type
+        self._conns[name] = self._writer.add_connection(
+            name, type_name, typestore=typestore(),
+            offered_qos_profiles=[(qos or QosInfo()).to_rosbags()])
+        self._counts[name] = 0
 
-    def write(self, topic: str, stamp_ns: int, data: bytes, publish_ns: int | None = None
-              ) -> None:
+    def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
         """Append one CDR-serialized message received at `stamp_ns` (log time)."""
         if self._closed:
             raise BagError("bag is closed")
-        t = self._topics.get(topic)
-        if t is None:
+        conn = self._conns.get(topic)
+        if conn is None:
             raise BagError(f"topic '{topic}' was not added to the bag")
-        self._writer.add_message(t.channel_id, int(stamp_ns), bytes(data),
-                                 int(stamp_ns if publish_ns is None else publish_ns),
-                                 sequence=t.count)
-        t.count += 1
+        self._writer.write(conn, int(stamp_ns), bytes(data))
+        self._counts[topic] += 1
         self._start = min(self._start, int(stamp_ns))
         self._end = max(self._end, int(stamp_ns))
 
     def close(self) -> BagSummary:
-        """Finish the MCAP (summary, statistics, indexes) and write metadata.yaml."""
+        """Finish the MCAP and metadata.yaml, flush them to disk, move the bag in place."""
         if self._closed:
             raise BagError("bag is closed")
-        self._writer.finish()
-        self._stream.close()
         self._closed = True
-        counts = {t.name: t.count for t in self._topics.values()}
-        total = sum(counts.values())
-        start = self._start if total else 0
-        duration = max(0, self._end - start) if total else 0
-        info = {
-            "version": 9,
-            "storage_identifier": "mcap",
-            "duration": {"nanoseconds": duration},
-            "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": total,
-            "topics_with_message_count": [
-                {"topic_metadata": {"name": t.name, "type": t.type_name,
-                                    "serialization_format": "cdr",
-                                    "offered_qos_profiles": [t.qos.as_dict()],
-                                    "type_description_hash": type_hash(t.type_name)},
-                 "message_count": t.count}
-                for t in self._topics.values()],
-            "compression_format": "",
-            "compression_mode": "",
-            "relative_file_paths": [self.file_name],
-            "files": [{"path": self.file_name,
-                       "starting_time": {"nanoseconds_since_epoch": start},
-                       "duration": {"nanoseconds": duration},
-                       "message_count": total}],
-            "custom_data": None,
-            "ros_distro": self._distro,
-        }
-        text = yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False)
-        (self.folder / "metadata.yaml").write_text(text)
-        return BagSummary(self.folder, counts, start, self._end)
+        try:
+            self._writer.close()
+            for f in self.tmp.iterdir():
+                with open(f, "rb") as fh:
+                    os.fsync(fh.fileno())
+            if self.folder.exists():
+                self.folder.rmdir()  # empty (checked at construction)
+            self.tmp.rename(self.folder)
+        except BaseException:
+            self._remove_partial()
+            raise
+        self._remove_partial()
+        total = sum(self._counts.values())
+        return BagSummary(self.folder, dict(self._counts), self._start if total else 0,
+                          self._end)
+
+    def abort(self) -> None:
+        """Drop the partial bag; nothing is left under the final name."""
+        if not self._closed:
+            self._closed = True
+            try:
+                self._writer.abort()
+            except (WriterError, OSError):
+                pass
+        self._remove_partial()
+
+    def _remove_partial(self) -> None:
+        shutil.rmtree(self.tmp, ignore_errors=True)
+        try:
+            self.tmp.parent.rmdir()
+        except OSError:
+            pass  # not empty, or gone
 
     def __enter__(self) -> "BagWriter":
         return self
 
-    def __exit__(self, *exc: Any) -> None:
-        if not self._closed:
+    def __exit__(self, exc_type: Any, *exc: Any) -> None:
+        if exc_type is not None:
+            self.abort()
+        elif not self._closed:
             self.close()

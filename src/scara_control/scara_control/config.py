@@ -9,11 +9,11 @@ One place builds everything from the params files, so the batch engine and the R
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping
 
-from scara_sim.config import ParameterError, build, load_ros_params, param
+from scara_common.config import ParameterError, build, load_ros_params, param
 from scara_sim.disturbance import ScenarioConfig
 from scara_sim.params import PARAMS_DIR, RobotParams
 
@@ -144,36 +144,58 @@ class ExperimentConfig:
     scenario: ScenarioConfig
     iterations: int = 15
     files: ParamFiles = field(default_factory=ParamFiles)
+    robot: RobotParams = field(default_factory=RobotParams)  # the true robot (plant)
+    plant: Any = None  # scara_sim.plant.PlantConfig
+    path: Any = None  # scara_traj.path.PathConfig
+    overrides: Mapping[str, Any] = field(default_factory=dict)
 
-    def with_controller(self, **changes: Any) -> "ExperimentConfig":
-        return replace(self, controller=replace(self.controller, **changes))
+
+def _only(flat: Mapping[str, Any], heads: set[str], where: str) -> dict[str, Any]:
+    """The names of `flat` under `heads`; ParameterError naming any other."""
+    other = sorted(k for k in flat if k.split(".")[0] not in heads)
+    if other:
+        raise ParameterError(f"unknown parameter '{other[0]}' for {where}")
+    return dict(flat)
 
 
 def load_experiment(files: ParamFiles | None = None, iterations: int = 15,
-                    overrides: Mapping[str, Any] | None = None) -> ExperimentConfig:
-    """Build the experiment from the params files; `overrides` are flat names such as
-    'controller.name', 'fuzzy.kp_max', 'disturbance.periodic.enabled', 'seed'."""
+                    overrides: Mapping[str, Any] | None = None,
+                    params_dir: str | Path | None = None) -> ExperimentConfig:
+    """Build the experiment from a params folder (default: the installed params) plus
+    `overrides`, flat names of any node's parameters ('controller.name', 'friction.viscous',
+    'path.duration', 'seed', ...), layered as the ROS nodes get them (scara_control.overrides).
+    """
     from scara_control.fuzzy import FuzzyConfig  # the fuzzy engineer's module
+    from scara_control.overrides import node_params
+    from scara_sim.plant import PlantConfig
+    from scara_traj.path import PathConfig
 
-    files = files or ParamFiles()
     if iterations < 1:
         raise ParameterError(f"iterations must be at least 1, got {iterations}")
-    ctrl_flat = load_ros_params(files.controller, "controller")
-    scen_flat = load_ros_params(files.scenario, "scenario")
-    for key, value in (overrides or {}).items():
-        if key.split(".")[0] in ("controller", "fuzzy", "nominal"):
-            ctrl_flat[key] = value
-        elif key.split(".")[0] in ("disturbance", "sensor", "seed"):
-            scen_flat[key] = value
-        else:
-            raise ParameterError(f"unknown override '{key}'")
-    controller = build_controller_config(ctrl_flat)
-    fuzzy = build(FuzzyConfig, ctrl_flat, "fuzzy.")
-    nominal = build(RobotParams, ctrl_flat, "nominal.", require_all=True)
-    scen = {k: v for k, v in scen_flat.items()
-            if k.split(".")[0] in ("disturbance", "sensor", "seed")}
-    scenario = build(ScenarioConfig, scen, "")
-    unknown = sorted(set(scen_flat) - set(scen))
-    if unknown:
-        raise ParameterError(f"unknown parameter '{unknown[0]}' in {files.scenario}")
-    return ExperimentConfig(controller, fuzzy, nominal, scenario, iterations, files)
+    folder = Path(params_dir) if params_dir is not None else (
+        files.controller.parent if files is not None else PARAMS_DIR)
+    files = ParamFiles(*(folder / f"{n}.yaml" for n in
+                         ("controller", "scenario", "plant", "robot", "trajectory")))
+    overrides = dict(overrides or {})
+    ctrl = node_params(folder, "controller", overrides)
+    if "controller.name" in ctrl:
+        check_controller_name(str(ctrl["controller.name"]))
+    plant = node_params(folder, "plant", overrides)
+    traj = node_params(folder, "trajectory", overrides)
+    _only(ctrl, {"controller", "fuzzy", "nominal", "memory"}, "the controller")
+    controller = build_controller_config(ctrl)
+    fuzzy = build(FuzzyConfig, ctrl, "fuzzy.")
+    nominal = build(RobotParams, ctrl, "nominal.", require_all=True)
+    scen_heads = {f.name for f in fields(ScenarioConfig)}
+    plant_heads = {f.name for f in fields(PlantConfig)}
+    extra = {"mode", "idle_rate", "reset_state"}
+    _only(plant, scen_heads | plant_heads | {"robot"} | extra, "the plant")
+    scenario = build(ScenarioConfig, {k: v for k, v in plant.items()
+                                      if k.split(".")[0] in scen_heads}, "")
+    plant_cfg = build(PlantConfig, {k: v for k, v in plant.items()
+                                    if k.split(".")[0] in plant_heads}, "", require_all=True)
+    robot = build(RobotParams, plant, "robot.", require_all=True)
+    _only(traj, {"robot", "path"}, "the trajectory")
+    path = build(PathConfig, traj, "path.")
+    return ExperimentConfig(controller, fuzzy, nominal, scenario, iterations, files, robot,
+                            plant_cfg, path, overrides)

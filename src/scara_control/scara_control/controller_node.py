@@ -1,22 +1,27 @@
 """Controller node: the chosen control law, one command per plant sample (lockstep).
 
-After ~/reset_iteration it answers the n-th /joint_states sample (n = 0 .. N-2) with
-tau = command(n, q, dq) on /joint_torque_cmd and records sample N-1 (observe); ~/learn runs
-the learning update (end_iteration), and saves the memory to `memory.file` when set, so a
+After ~/reset_iteration it answers the n-th /joint_states sample of the run (n = 0 .. N-2)
+with tau = command(n, q, dq) on /joint_torque_cmd (sensor_msgs/JointState: effort = tau,
+header = the sample's stamp and run id) and records sample N-1 (observe); ~/learn runs the
+learning update (end_iteration), and saves the memory to `memory.file` when set, so a
 restarted cell resumes learning (the file is loaded at start when it exists).
+
+It answers only samples of the run it was armed for (`run_id`, set by the coordinator before
+~/reset_iteration, in header.frame_id) with consecutive stamps; a sample of another run, a
+duplicate or a gap stops the run (reported by ~/timing). Held-state samples between runs
+(frame_id '') are ignored.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -24,11 +29,25 @@ from scara_control.config import ControllerConfig, check_controller_name
 from scara_control.controllers import make_controller
 from scara_control.fuzzy import FuzzyConfig
 from scara_control.memory import ILCMemory
-from scara_sim.config import ParameterError, field_names
+from scara_common.config import ParameterError, field_names
+from scara_common.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, run_node, stamp_ns
+from scara_common.ros_params import make_node
 from scara_sim.lumped import LumpedDynamics
 from scara_sim.params import RobotParams
-from scara_sim.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, run_node
-from scara_sim.ros_params import check_unknown, declare_config, declare_value
+
+JOINTS = ["joint1", "joint2", "joint3", "joint4"]
+
+
+def check_memory_file(path: str) -> None:
+    """ParameterError unless `path` can be written (its folder exists or can be made)."""
+    if not path:
+        return
+    p = Path(path)
+    folder = p.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if p.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+        raise ParameterError(f"parameter 'memory.file' = {path!r}: cannot write there")
 
 
 def _pct(a: np.ndarray) -> dict[str, float]:
@@ -51,32 +70,37 @@ def timing_stats(arrivals: list[float], computes: list[float], dt: float) -> dic
 
 class ControllerNode:
     def __init__(self, context: Any) -> None:
-        self.node = node = Node("controller", context=context)
-        overrides = node._parameter_overrides
-        if "controller.name" in overrides:
+        node, p = make_node("controller", context)
+        self.node = node
+        if p.value("controller.name") is not None:
             try:
-                check_controller_name(str(overrides["controller.name"].value))
+                check_controller_name(str(p.value("controller.name")))
             except ParameterError as exc:
                 raise ParameterError(f"parameter 'controller.name': {exc}") from exc
         missing = [f"nominal.{n}" for n in field_names(RobotParams)
-                   if f"nominal.{n}" not in overrides]
+                   if p.value(f"nominal.{n}") is None]
         if missing:
             raise ParameterError(f"missing required parameter '{missing[0]}'")
-        self.config = declare_config(node, ControllerConfig, "controller.")
-        self.fuzzy = declare_config(node, FuzzyConfig, "fuzzy.")
-        self.nominal = declare_config(node, RobotParams, "nominal.")
-        self.memory_file = declare_value(node, "memory.file", "", "ILC memory file (.npz) "
-                                         "loaded at start if present, saved after ~/learn")
-        check_unknown(node, ("",))
+        self.config = p.declare_config(ControllerConfig, "controller.")
+        self.fuzzy = p.declare_config(FuzzyConfig, "fuzzy.")
+        self.nominal = p.declare_config(RobotParams, "nominal.")
+        self.memory_file = p.declare_value("memory.file", "", "ILC memory file (.npz) "
+                                           "loaded at start if present, saved after ~/learn")
+        check_memory_file(self.memory_file)
+        p.declare_value("run_id", "", "run whose samples to answer (header.frame_id; the "
+                        "coordinator sets it)", live="at the next ~/reset_iteration")
+        p.check_unknown()
         self.ctrl: Any = None
         self.n = 0
         self.armed = False
         self.complete = False
         self.ignored = 0
-        self.cmd = Float64MultiArray()
-        self.cmd.layout.dim = [MultiArrayDimension(label="joint", size=4, stride=4)]
-        self.pub = node.create_publisher(Float64MultiArray, "/joint_torque_cmd", STREAM_QOS)
-        node.create_subscription(JointTrajectory, "/planned_path", self._on_path, LATCHED_QOS)
+        self.run_id = ""
+        self.next_ns = -1
+        self.diverged = ""
+        self.cmd = JointState(name=list(JOINTS))
+        self.pub = node.create_publisher(JointState, "joint_torque_cmd", STREAM_QOS)
+        node.create_subscription(JointTrajectory, "planned_path", self._on_path, LATCHED_QOS)
         node.create_service(Trigger, "~/reset_iteration", self._on_reset)
         node.create_service(Trigger, "~/learn", self._on_learn)
         node.create_service(Trigger, "~/save_memory", self._on_save)
@@ -85,7 +109,7 @@ class ControllerNode:
         self.computes: list[float] = []
         self.timing: dict[str, Any] = {}
         self.loop = LeanLoop(node)
-        self.loop.add_hot(JointState, "/joint_states", self._on_state)
+        self.loop.add_hot(JointState, "joint_states", self._on_state)
 
     def _on_path(self, msg: JointTrajectory) -> None:
         from scara_traj.ros_convert import reference_from_msg
@@ -108,6 +132,8 @@ class ControllerNode:
         if self.ctrl is None:
             return self._fail(res, "no planned path yet")
         self.ctrl.reset_iteration()
+        self.run_id = str(self.node.get_parameter("run_id").value)
+        self.next_ns = -1
         self.n, self.armed, self.complete = 0, True, False
         self.diverged, self.timing = "", {}
         self.arrivals, self.computes = [], []
@@ -125,7 +151,10 @@ class ControllerNode:
             f"iteration learnt; control law {self.timing['compute_us']['p50']:.0f} us per "
             f"sample (p50), period p99 {self.timing['period_us']['p99']:.0f} us")
         if self.memory_file:
-            self.ctrl.memory.save(self.memory_file)
+            try:
+                self.ctrl.memory.save(self.memory_file)
+            except OSError as exc:
+                return self._fail(res, f"learnt, but memory.file not saved: {exc}")
         res.success = True
         res.message = f"learnt: {self.ctrl.memory.iterations} iterations in memory"
         return res
@@ -137,28 +166,46 @@ class ControllerNode:
     def _on_save(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         if self.ctrl is None or not self.memory_file:
             return self._fail(res, "no controller or memory.file not set")
-        res.success, res.message = True, str(self.ctrl.memory.save(self.memory_file))
+        try:
+            res.success, res.message = True, str(self.ctrl.memory.save(self.memory_file))
+        except OSError as exc:
+            return self._fail(res, f"memory.file not saved: {exc}")
         return res
 
+    def _stop(self, why: str) -> None:
+        self.armed = False
+        self.diverged = why
+        self.timing = {"diverged": why}
+        self.node.get_logger().error(f"run stopped: {why}")
+
     def _on_state(self, msg: JointState) -> None:
-        if not self.armed:
-            self.ignored += 1
+        if not self.armed or not msg.header.frame_id:
+            self.ignored += 1  # between runs, or the plant's held state
             return
+        stamp = stamp_ns(msg.header.stamp)
+        if msg.header.frame_id != self.run_id:
+            self._stop(f"sample {self.n}: /joint_states of run '{msg.header.frame_id}' "
+                       f"(this run is '{self.run_id}'): another plant on the domain?")
+            return
+        if self.next_ns >= 0 and stamp != self.next_ns:
+            self._stop(f"sample {self.n}: /joint_states stamped {stamp} ns, expected "
+                       f"{self.next_ns} ns (a duplicate or a lost sample)")
+            return
+        self.next_ns = stamp + int(round(self.dt * 1e9))
         q = np.array(msg.position, dtype=float)
         dq = np.array(msg.velocity, dtype=float)
         t0 = time.perf_counter()
         self.arrivals.append(t0)
         err = float(np.max(np.abs(self.ctrl.q_d[self.n] - q)))
-        if err > self.limit:  # the batch engine's divergence guard, same message
-            self.armed = False
-            self.diverged = (f"sample {self.n}: |e| = {err:.3g} rad exceeds "
-                             f"controller.stability.divergence_limit = {self.limit:g}")
-            self.timing = {"diverged": self.diverged}
-            self.node.get_logger().error(f"run stopped: {self.diverged}")
+        if not err <= self.limit:  # the batch engine's divergence guard, same message
+            self._stop(f"sample {self.n}: |e| = {err:.3g} rad exceeds "
+                       f"controller.stability.divergence_limit = {self.limit:g}")
             return
         if self.n < self.samples - 1:
-            self.cmd.data = self.ctrl.command(self.n, q, dq).tolist()
-            self.pub.publish(self.cmd)
+            cmd = self.cmd
+            cmd.header = msg.header  # the sample's stamp and run id
+            cmd.effort = self.ctrl.command(self.n, q, dq).tolist()
+            self.pub.publish(cmd)
             self.computes.append(time.perf_counter() - t0)
             self.n += 1
             return

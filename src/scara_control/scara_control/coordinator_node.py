@@ -1,15 +1,26 @@
 """Iteration coordinator: runs N iterations of the cell, records them, writes summary.json.
 
-Per iteration k: set the plant's `iteration`, reset controller, trajectory and plant, start
-the run, wait for its N samples (lockstep), have the controller learn, compute the errors
-from the recorded /joint_states (e = q_d - q, as the batch engine), publish them on
-/iteration_errors, write the iteration's rosbag2 MCAP bag, print one progress line.
-Exits 0 when done; 1 with a message naming the missing node when a run stalls.
+Before the first run and at every reset it checks the graph: exactly one plant, trajectory
+and controller (and no other coordinator) on the domain, and one publisher, the right node,
+on each stream topic. Per iteration k: give the run a fresh id (plant and controller
+`run_id`), set the plant's `iteration`, reset controller, trajectory and plant, start the
+run, collect its samples (lockstep; `recording.RunRecord` refuses anything that is not the
+run's own), have the controller learn, compute the errors from the recorded /joint_states
+(e = q_d - q, as the batch engine), publish them on /iteration_errors, write the iteration's
+rosbag2 MCAP bag and then summary.json and errors.csv (both atomically, `complete: false`
+until the last iteration), print one progress line.
+
+Exit codes: 0 done; 1 the cell failed (the reason in summary.json's `failed`); 2 a
+parameter error; 128 + signal number when stopped by SIGINT / SIGTERM (`interrupted`).
 """
 
 from __future__ import annotations
 
+import errno
 import json
+import os
+import secrets
+import signal
 import sys
 import time
 from pathlib import Path
@@ -20,7 +31,6 @@ from nav_msgs.msg import Path as PathMsg
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -28,24 +38,28 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from scara_common.config import ParameterError
+from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop, cdr_header,
+                                 cdr_time, publisher_names, run_node)
+from scara_common.ros_params import make_node
 from scara_control.bag import BagWriter, QosInfo
-from scara_control.config import ParamFiles, load_experiment
+from scara_control.config import load_experiment
 from scara_control.engine import format_table, scenario_dict
 from scara_control.metrics import iteration_errors, tracking_errors, write_errors, write_summary
-from scara_sim.config import ParameterError
-from scara_sim.ros_io import EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop, run_node
-from scara_sim.ros_params import check_unknown, declare_value
-from scara_traj.ros_convert import reference_from_msg, time_to_ns
+from scara_control.recording import ForeignMessageError, RunRecord
+from scara_traj.ros_convert import reference_from_msg
 
-REPO = Path(__file__).resolve().parents[3]
-STREAMS = {"/clock": (Clock, "rosgraph_msgs/msg/Clock"),
-           "/joint_states": (JointState, "sensor_msgs/msg/JointState"),
-           "/reference": (JointTrajectory, "trajectory_msgs/msg/JointTrajectory"),
-           "/joint_torque_cmd": (Float64MultiArray, "std_msgs/msg/Float64MultiArray")}
+# topic -> (type, type name, the node that alone may publish it)
+STREAMS = {"/clock": (Clock, "rosgraph_msgs/msg/Clock", "plant"),
+           "/joint_states": (JointState, "sensor_msgs/msg/JointState", "plant"),
+           "/reference": (JointTrajectory, "trajectory_msgs/msg/JointTrajectory", "trajectory"),
+           "/joint_torque_cmd": (JointState, "sensor_msgs/msg/JointState", "controller")}
 LATCHED = {"/planned_path": (JointTrajectory, "trajectory_msgs/msg/JointTrajectory"),
            "/planned_path_cartesian": (PathMsg, "nav_msgs/msg/Path")}
 ERRORS_TOPIC = ("/iteration_errors", "std_msgs/msg/Float64MultiArray")
 NODES = ("plant", "trajectory", "controller")
+BATCH_PERIOD = 0.02  # [s] the recorder's wake-up period during a run
+UNKNOWN = "_NODE_NAME_UNKNOWN_"  # rmw's name of a publisher whose node is not known yet
 
 
 def _qos_info(q: Any) -> QosInfo:
@@ -54,57 +68,111 @@ def _qos_info(q: Any) -> QosInfo:
 
 
 class CellError(RuntimeError):
-    """The cell did not answer in time (a node missing, a run stalled)."""
+    """The cell did not answer in time, refused a request, or is not alone on the domain."""
 
 
-BATCH_PERIOD = 0.02  # [s] the recorder's wake-up period during a run
+def _header_of(topic: str, data: bytes) -> tuple[int, str]:
+    """(stamp ns, frame_id) of a stream message, read from its CDR bytes."""
+    if topic == "/clock":
+        return cdr_time(data), ""
+    return cdr_header(data)
+
 
 class Coordinator:
     def __init__(self, context: Any) -> None:
-        self.node = node = Node("coordinator", context=context)
-        self.iterations = declare_value(node, "iterations", 15, "iterations to run", 1,
-                                        100_000)
-        out = declare_value(node, "out_dir", "", "run folder ('' = runs/ros_<time>)")
-        self.out = Path(out) if out else REPO / "runs" / time.strftime("ros_%Y%m%d_%H%M%S")
-        self.params_dir = Path(declare_value(
-            node, "params_dir", str(REPO / "params"), "folder of the experiment's params "
-            "files (for summary.json's scenario block)"))
-        self.startup_timeout = declare_value(node, "startup_timeout", 60.0, "wait for the "
-                                             "other nodes at start [s]", 0.1, 3600.0)
-        self.service_timeout = declare_value(node, "service_timeout", 10.0, "wait for one "
-                                             "service answer [s]", 0.1, 3600.0)
-        self.run_timeout = declare_value(node, "run_timeout", 10.0, "wait for the next sample "
-                                         "of a run before giving up [s]", 0.1, 3600.0)
-        self.record = declare_value(node, "record", True, "write one bag per iteration")
-        self.mode = declare_value(node, "mode", "lockstep", "the plant's mode (lockstep or "
-                                  "realtime), for the report")
+        node, p = make_node("coordinator", context)
+        self.node = node
+        self.iterations = p.declare_value("iterations", 15, "iterations to run", 1, 100_000)
+        out = p.declare_value("out_dir", "", "run folder ('' = runs/ros_<time>_<pid> in the "
+                              "working directory)")
+        self.out = Path(out) if out else Path.cwd() / "runs" / time.strftime(
+            f"ros_%Y%m%d_%H%M%S_{os.getpid()}")
+        self.params_dir = Path(p.declare_value(
+            "params_dir", "", "folder of the experiment's params files (for summary.json's "
+            "scenario block; '' = the installed defaults)"))
+        self.startup_timeout = p.declare_value("startup_timeout", 60.0, "wait for the other "
+                                               "nodes at start [s]", 0.1, 3600.0)
+        self.service_timeout = p.declare_value("service_timeout", 10.0, "wait for one service "
+                                               "answer [s]", 0.1, 3600.0)
+        self.run_timeout = p.declare_value("run_timeout", 10.0, "wait for the next sample of "
+                                           "a run before giving up [s]", 0.1, 3600.0)
+        self.record = p.declare_value("record", True, "write one bag per iteration")
+        self.mode = p.declare_value("mode", "lockstep", "the plant's mode (lockstep or "
+                                    "realtime), for the report")
         if self.mode not in ("lockstep", "realtime"):
             raise ParameterError(f"parameter 'mode' = {self.mode!r} is not one of: "
                                  "lockstep, realtime")
-        check_unknown(node, ("",))
-        files = ParamFiles(*(self.params_dir / f"{n}.yaml" for n in
-                             ("controller", "scenario", "plant", "robot", "trajectory")))
-        self.experiment = load_experiment(files, self.iterations)
+        p.check_unknown()
+        folder = None if str(self.params_dir) in ("", ".") else self.params_dir
+        self.experiment = load_experiment(None, self.iterations, params_dir=folder)
         self.loop = LeanLoop(node, batch_period=BATCH_PERIOD)
-        self.buf: dict[str, list[bytes]] = {t: [] for t in STREAMS}
-        for topic, (typ, _) in STREAMS.items():
-            self.loop.add_hot(typ, topic, self.buf[topic].append, raw=True)
+        self.run: RunRecord | None = None
+        for topic, (typ, _, _) in STREAMS.items():
+            self.loop.add_hot(typ, topic[1:], lambda b, t=topic: self._on_stream(t, b),
+                              raw=True)
         self.latched: dict[str, bytes] = {}
         for topic, (typ, _) in LATCHED.items():
-            node.create_subscription(typ, topic, lambda b, t=topic: self.latched.__setitem__(
+            node.create_subscription(typ, topic[1:], lambda b, t=topic: self.latched.__setitem__(
                 t, b), LATCHED_QOS, raw=True)
-        self.pub_err = node.create_publisher(Float64MultiArray, ERRORS_TOPIC[0], EVENT_QOS)
-        srv = {"plant_reset": "/plant/reset", "plant_start": "/plant/start",
-               "traj_reset": "/trajectory/reset", "ctrl_reset": "/controller/reset_iteration",
-               "ctrl_learn": "/controller/learn", "plant_report": "/plant/run_report",
-               "ctrl_timing": "/controller/timing"}
+        self.pub_err = node.create_publisher(Float64MultiArray, ERRORS_TOPIC[0][1:], EVENT_QOS)
+        srv = {"plant_reset": "plant/reset", "plant_start": "plant/start",
+               "traj_reset": "trajectory/reset", "ctrl_reset": "controller/reset_iteration",
+               "ctrl_learn": "controller/learn", "plant_report": "plant/run_report",
+               "ctrl_timing": "controller/timing"}
         self.clients = {k: node.create_client(Trigger, v) for k, v in srv.items()}
-        self.set_params = node.create_client(SetParameters, "/plant/set_parameters")
+        self.set_params = {n: node.create_client(SetParameters, f"{n}/set_parameters")
+                           for n in ("plant", "controller")}
+        self.errors: list[Any] = []
+        self.first: Any = None
+        self.last: Any = None
+        self.timing: list[dict[str, Any]] = []
+        self.k = 0
+        self.t_up = time.monotonic()
+        self.session = secrets.token_hex(4)
+        self.reference: Any = None
 
     # -- plumbing -----------------------------------------------------------------------
+    def _on_stream(self, topic: str, data: bytes) -> None:
+        if self.run is None:
+            return  # between runs: held-state samples, late duplicates
+        stamp, frame = _header_of(topic, data)
+        self.run.add(topic, stamp, frame, data)
+
+    def _fq(self, name: str) -> str:
+        ns = self.node.get_namespace().rstrip("/")
+        return f"{ns}/{name}"
+
+    def _domain(self) -> int:
+        return int(self.node.context.get_domain_id())
+
     def _missing_nodes(self) -> list[str]:
-        names = set(self.node.get_node_names())
-        return [n for n in NODES if n not in names]
+        names = {self._fq(n) for n in self._node_list()}
+        return [n for n in NODES if self._fq(n) not in names]
+
+    def _node_list(self) -> list[str]:
+        return [n for n, ns in self.node.get_node_names_and_namespaces()
+                if ns.rstrip("/") == self.node.get_namespace().rstrip("/")]
+
+    def check_graph(self) -> None:
+        """CellError naming every duplicate node and foreign publisher on the domain.
+
+        A publisher whose node is not known yet (graph information lags endpoint
+        discovery) is waited for, up to a second; then it counts by number alone."""
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end and any(
+                UNKNOWN in p for t in STREAMS for p in publisher_names(self.node, t[1:])):
+            self.loop.spin_once(timeout_ns=20_000_000)
+        names = self._node_list()
+        problems = [f"{names.count(n)} nodes {self._fq(n)}" for n in (*NODES, "coordinator")
+                    if names.count(n) > 1]
+        for topic, (_, _, owner) in STREAMS.items():
+            pubs = publisher_names(self.node, topic[1:])
+            if any(p != self._fq(owner) and UNKNOWN not in p for p in pubs) or len(pubs) > 1:
+                problems.append(f"{topic} published by {', '.join(pubs)}")
+        if problems:
+            raise CellError(f"ROS_DOMAIN_ID={self._domain()} is not this cell's alone: "
+                            f"{'; '.join(problems)}. Stop the other cell or publisher "
+                            "(scripts/stop_cell.sh), or use another ROS_DOMAIN_ID")
 
     def _wait_future(self, fut: Any, what: str) -> Any:
         self.loop.executor.spin_until_future_complete(fut, timeout_sec=self.service_timeout)
@@ -115,23 +183,29 @@ class Coordinator:
         return fut.result()
 
     def _trigger(self, key: str) -> str:
-        res = self._wait_future(self.clients[key].call_async(Trigger.Request()),
-                                self.clients[key].srv_name)
+        client = self.clients[key]
+        res = self._wait_future(client.call_async(Trigger.Request()), client.srv_name)
         if not res.success:
-            raise CellError(f"{self.clients[key].srv_name} refused: {res.message}")
+            raise CellError(f"{client.srv_name} refused: {res.message}")
         return res.message
 
-    def _set_iteration(self, k: int) -> None:
-        p = ParameterMsg(name="iteration", value=ParameterValue(
-            type=ParameterType.PARAMETER_INTEGER, integer_value=k))
-        res = self._wait_future(self.set_params.call_async(SetParameters.Request(
-            parameters=[p])), "/plant/set_parameters")
-        if not res.results[0].successful:
-            raise CellError(f"plant refused iteration = {k}: {res.results[0].reason}")
+    def _set(self, node: str, **values: Any) -> None:
+        params = []
+        for name, v in values.items():
+            pv = (ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=v)
+                  if isinstance(v, int) else
+                  ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=v))
+            params.append(ParameterMsg(name=name, value=pv))
+        client = self.set_params[node]
+        res = self._wait_future(client.call_async(SetParameters.Request(parameters=params)),
+                                client.srv_name)
+        for name, r in zip(values, res.results):
+            if not r.successful:
+                raise CellError(f"{node} refused {name} = {values[name]!r}: {r.reason}")
 
     def wait_for_cell(self) -> None:
         end = time.monotonic() + self.startup_timeout
-        clients = list(self.clients.values()) + [self.set_params]
+        clients = list(self.clients.values()) + list(self.set_params.values())
         while time.monotonic() < end:
             ready = all(c.service_is_ready() for c in clients) and len(self.latched) == 2
             matched = all(sub.get_publisher_count() > 0 for sub, _ in self.loop.hot)
@@ -142,11 +216,12 @@ class Coordinator:
             raise CellError(f"cell not up after {self.startup_timeout:g} s (missing nodes: "
                             f"{', '.join(self._missing_nodes()) or 'none'}; planned path "
                             f"{'received' if self.latched else 'not received'})")
+        self.check_graph()
         self.reference = reference_from_msg(
             deserialize_message(self.latched["/planned_path"], JointTrajectory))
         # first calls carry the services' discovery delay: make them here, not in a run;
         # plant and controller answer once they too have the planned path
-        self._set_iteration(1)
+        self._set("plant", iteration=1)
         for key in ("ctrl_reset", "traj_reset", "plant_reset", "plant_report", "ctrl_timing"):
             while True:
                 try:
@@ -160,81 +235,136 @@ class Coordinator:
     # -- one iteration ------------------------------------------------------------------
     def run_iteration(self, k: int) -> Any:
         n_s = self.reference.n_samples
-        self._set_iteration(k)
+        self.check_graph()
+        run_id = f"{self.session}-{k}"
+        self._set("plant", iteration=k, run_id=run_id)
+        self._set("controller", run_id=run_id)
         self._trigger("ctrl_reset")
         self._trigger("traj_reset")
-        self._trigger("plant_reset")
-        for b in self.buf.values():
-            b.clear()
+        reset = json.loads(self._trigger("plant_reset"))
+        run = RunRecord(run_id, int(reset["start_ns"]), int(reset["dt_ns"]), n_s)
+        self.run = run
         self._trigger("plant_start")
-        want = {"/joint_states": n_s, "/clock": n_s, "/reference": n_s,
-                "/joint_torque_cmd": n_s - 1}
-        last, seen, checked = time.monotonic(), 0, 0.0
-        while any(len(self.buf[t]) < c for t, c in want.items()):
-            # batched wake-ups during the run, every message near its end (no idle tail)
-            left = n_s - len(self.buf["/joint_states"])
-            self.loop.batch_period = (BATCH_PERIOD if left * self.reference.dt > 2 * BATCH_PERIOD
-                                      else 0.0)
-            got = self.loop.spin_once(timeout_ns=50_000_000)
-            now = time.monotonic()
-            if got:
-                last, seen = now, seen + got
-            elif now - last > 0.5 and now - checked > 0.5:
-                checked = now  # quiet: did the plant abort the run?
-                report = json.loads(self._trigger("plant_report"))
-                if report.get("aborted"):
-                    raise CellError(f"iteration {k}: the plant aborted the run: "
-                                    f"{report['aborted']}")
-                report = json.loads(self._trigger("ctrl_timing"))
-                if report.get("diverged"):
-                    raise CellError(f"iteration {k}: the controller stopped the run: "
-                                    f"{report['diverged']}")
-            if not got and now - last > self.run_timeout:
-                missing = self._missing_nodes()
-                counts = ", ".join(f"{t} {len(self.buf[t])}/{c}" for t, c in want.items())
-                raise CellError(
-                    f"iteration {k}: run stalled for {self.run_timeout:g} s ({counts})"
-                    + (f"; node gone: {', '.join(missing)}" if missing else ""))
+        last, checked = time.monotonic(), 0.0
+        seen = 0
+        try:
+            while not run.complete():
+                # batched wake-ups during the run, every message near its end (no idle tail)
+                left = n_s - len(run.messages["/joint_states"])
+                self.loop.batch_period = (BATCH_PERIOD if left * self.reference.dt >
+                                          2 * BATCH_PERIOD else 0.0)
+                self.loop.spin_once(timeout_ns=50_000_000)
+                now = time.monotonic()
+                total = sum(len(m) for m in run.messages.values())
+                if total > seen:
+                    last, seen = now, total
+                elif now - last > 0.5 and now - checked > 0.5:
+                    checked = now  # quiet: did the plant or the controller stop the run?
+                    self._check_stopped(k)
+                if now - last > self.run_timeout:
+                    missing = self._missing_nodes()
+                    raise CellError(
+                        f"iteration {k}: run stalled for {self.run_timeout:g} s "
+                        f"({run.counts()})" + (f"; node gone: {', '.join(missing)}"
+                                               if missing else ""))
+        except ForeignMessageError as exc:
+            pubs = {t: publisher_names(self.node, t[1:]) for t in STREAMS}
+            raise CellError(f"iteration {k}: refused {exc}; publishers: " + "; ".join(
+                f"{t} {', '.join(p) or 'none'}" for t, p in pubs.items())) from exc
+        finally:
+            self.run = None
+        self._check_stopped(k)
         self._trigger("ctrl_learn")
         self.timing.append({"plant": json.loads(self._trigger("plant_report")),
                             "controller": json.loads(self._trigger("ctrl_timing"))})
-        states = [deserialize_message(b, JointState) for b in self.buf["/joint_states"]]
+        states = [deserialize_message(b, JointState) for _, b in run.messages["/joint_states"]]
         q = np.array([m.position for m in states])
         dq = np.array([m.velocity for m in states])
         e, de = tracking_errors(self.reference.q, self.reference.dq, q, dq)
         errs = iteration_errors(k, e, de)
         msg = Float64MultiArray(data=[float(k), *errs.e_max_deg, *errs.e_rms_deg])
         self.pub_err.publish(msg)
-        stamps = [time_to_ns(m.header.stamp) for m in states]
         if self.record:
-            self._write_bag(k, stamps, serialize_message(msg))
+            self._write_bag(k, run, serialize_message(msg))
         return errs, e, de
 
-    def _write_bag(self, k: int, stamps: list[int], err_cdr: bytes) -> None:
-        clocks = [time_to_ns(deserialize_message(b, Clock).clock) for b in self.buf["/clock"]]
-        refs = [time_to_ns(deserialize_message(b, JointTrajectory).header.stamp)
-                for b in self.buf["/reference"]]
+    def _check_stopped(self, k: int) -> None:
+        report = json.loads(self._trigger("plant_report"))
+        if report.get("aborted"):
+            raise CellError(f"iteration {k}: the plant aborted the run: {report['aborted']}")
+        report = json.loads(self._trigger("ctrl_timing"))
+        if report.get("diverged"):
+            raise CellError(f"iteration {k}: the controller stopped the run: "
+                            f"{report['diverged']}")
+
+    def _write_bag(self, k: int, run: RunRecord, err_cdr: bytes) -> None:
+        m = run.messages
+        first, last_ns = m["/joint_states"][0][0], m["/joint_states"][-1][0]
         items: list[tuple[int, int, str, bytes]] = []
         for i, topic in enumerate(LATCHED):
-            items.append((stamps[0], i, topic, self.latched[topic]))
-        for ts, b in zip(clocks, self.buf["/clock"]):
-            items.append((ts, 2, "/clock", b))
-        for ts, b in zip(stamps, self.buf["/joint_states"]):
-            items.append((ts, 3, "/joint_states", b))
-        for ts, b in zip(refs, self.buf["/reference"]):
-            items.append((ts, 4, "/reference", b))
-        for ts, b in zip(stamps, self.buf["/joint_torque_cmd"]):  # command n <- sample n
-            items.append((ts, 5, "/joint_torque_cmd", b))
-        items.append((stamps[-1], 6, ERRORS_TOPIC[0], err_cdr))
+            items.append((first, i, topic, self.latched[topic]))
+        for order, topic in enumerate(("/clock", "/joint_states", "/reference",
+                                       "/joint_torque_cmd"), start=2):
+            items += [(ts, order, topic, b) for ts, b in m[topic]]
+        items.append((last_ns, 6, ERRORS_TOPIC[0], err_cdr))
         items.sort(key=lambda x: (x[0], x[1]))
         with BagWriter(self.out / "bags" / f"iteration_{k:02d}") as bag:
             for topic, (_, typ) in LATCHED.items():
                 bag.add_topic(topic, typ, _qos_info(LATCHED_QOS))
-            for topic, (_, typ) in STREAMS.items():
+            for topic, (_, typ, _) in STREAMS.items():
                 bag.add_topic(topic, typ, _qos_info(STREAM_QOS))
             bag.add_topic(ERRORS_TOPIC[0], ERRORS_TOPIC[1], _qos_info(EVENT_QOS))
             for ts, _, topic, data in items:
                 bag.write(topic, ts, data)
+
+    # -- results ------------------------------------------------------------------------
+    def write_results(self, status: str, reason: str = "") -> None:
+        """summary.json and errors.csv of the iterations done so far (atomic writes)."""
+        wall = time.monotonic() - self.t_up
+        done = len(self.errors)
+        sim = done * (self.reference.n_samples - 1) * self.reference.dt if done else 0.0
+        extra: dict[str, Any] = {
+            "complete": status == "complete", "status": status,
+            "iterations_planned": self.iterations, "mode": self.mode,
+            "wall_seconds": wall, "sim_seconds": sim,
+            "sim_to_wall": sim / wall if wall > 0 and done else None,
+            "seconds_per_iteration": wall / done if done else None, "timing": self.timing}
+        if status in ("interrupted", "failed"):
+            extra[status] = reason
+        write_summary(self.out, self.experiment.controller.name, "ros", self.reference.dt,
+                      self.reference.n_samples, scenario_dict(self.experiment), self.errors,
+                      extra)
+        if self.first is not None:
+            chosen = [self.first] if self.first is self.last else [self.first, self.last]
+            write_errors(self.out, self.reference.t, chosen)
+
+    def run_all(self) -> int:
+        self.out.mkdir(parents=True, exist_ok=True)
+        t_start = time.monotonic()
+        self.wait_for_cell()
+        self.t_up = time.monotonic()
+        print(f"[coordinator] cell up in {self.t_up - t_start:.2f} s on ROS_DOMAIN_ID="
+              f"{self._domain()}; {self.iterations} iterations of "
+              f"{self.reference.n_samples} samples -> {self.out}", flush=True)
+        self.write_results("running")
+        for k in range(1, self.iterations + 1):
+            self.k = k
+            t0 = time.monotonic()
+            errs, e, de = self.run_iteration(k)
+            self.errors.append(errs)
+            self.first = self.first or (k, e, de)
+            self.last = (k, e, de)
+            self.write_results("complete" if k == self.iterations else "running")
+            print(f"iteration {k:2d}/{self.iterations}  E_max [deg] "
+                  + " ".join(f"{v:9.3e}" for v in errs.e_max_deg) + "  E_rms [deg] "
+                  + " ".join(f"{v:9.3e}" for v in errs.e_rms_deg)
+                  + f"  wall {time.monotonic() - t0:.3f} s" + self._timing_note(), flush=True)
+        wall = time.monotonic() - self.t_up
+        sim = self.iterations * (self.reference.n_samples - 1) * self.reference.dt
+        print(format_table(self.errors))
+        print(f"sim/wall {sim / wall:.2f} over {self.iterations} iterations; "
+              f"run folder: {self.out}", flush=True)
+        return 0
 
     def _timing_note(self) -> str:
         t = self.timing[-1]
@@ -246,49 +376,42 @@ class Coordinator:
             note += f", late steps {t['plant']['late_steps']}"
         return note
 
-    def run(self) -> int:
-        self.out.mkdir(parents=True, exist_ok=True)
-        t_start = time.monotonic()
-        self.wait_for_cell()
-        t_up = time.monotonic()
-        print(f"[coordinator] cell up in {t_up - t_start:.2f} s; {self.iterations} "
-              f"iterations of {self.reference.n_samples} samples -> {self.out}", flush=True)
-        errors, first, last = [], None, None
-        self.timing: list[dict[str, Any]] = []
-        for k in range(1, self.iterations + 1):
-            t0 = time.monotonic()
-            errs, e, de = self.run_iteration(k)
-            errors.append(errs)
-            first = first or (k, e, de)
-            last = (k, e, de)
-            f = " ".join
-            print(f"iteration {k:2d}/{self.iterations}  E_max [deg] "
-                  + f(f"{v:9.3e}" for v in errs.e_max_deg) + "  E_rms [deg] "
-                  + f(f"{v:9.3e}" for v in errs.e_rms_deg)
-                  + f"  wall {time.monotonic() - t0:.3f} s" + self._timing_note(), flush=True)
-        wall = time.monotonic() - t_up
-        sim = self.iterations * (self.reference.n_samples - 1) * self.reference.dt
-        extra = {"mode": self.mode, "wall_seconds": wall, "sim_seconds": sim,
-                 "sim_to_wall": sim / wall if wall > 0 else None,
-                 "seconds_per_iteration": wall / self.iterations, "timing": self.timing}
-        cfg = self.experiment
-        write_summary(self.out, cfg.controller.name, "ros", self.reference.dt,
-                      self.reference.n_samples, scenario_dict(cfg), errors, extra)
-        chosen = [first] if first is last else [first, last]
-        write_errors(self.out, self.reference.t, [c for c in chosen if c is not None])
-        print(format_table(errors))
-        print(f"sim/wall {sim / wall:.2f} over {self.iterations} iterations; "
-              f"run folder: {self.out}", flush=True)
-        return 0
-
-
-def _run(coord: Coordinator) -> int:
-    try:
-        return coord.run()
-    except CellError as exc:
-        print(f"[coordinator] error: {exc}", file=sys.stderr, flush=True)
+    def finish_failed(self, reason: str) -> int:
+        print(f"[coordinator] error: {reason}", file=sys.stderr, flush=True)
+        self.save_partial("failed", reason)
         return 1
+
+    def save_partial(self, status: str, reason: str) -> None:
+        if self.reference is None:
+            return  # nothing ran
+        try:
+            self.write_results(status, reason)
+            print(f"[coordinator] {len(self.errors)} of {self.iterations} iterations kept in "
+                  f"{self.out} (summary.json: {status})", file=sys.stderr, flush=True)
+        except OSError as exc:
+            print(f"[coordinator] could not write summary.json: {exc}", file=sys.stderr,
+                  flush=True)
+
+
+def _spin(coord: Coordinator) -> int:
+    try:
+        return coord.run_all()
+    except CellError as exc:
+        return coord.finish_failed(str(exc))
+    except OSError as exc:
+        if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+            return coord.finish_failed(f"disk full while writing iteration {coord.k}: "
+                                       f"{exc.strerror} ({exc.filename or coord.out})")
+        return coord.finish_failed(f"cannot write the run folder: {exc}")
+
+
+def _interrupted(coord: Coordinator, signum: int) -> int:
+    name = signal.Signals(signum).name
+    where = f" during iteration {coord.k}" if coord.k else " before the first iteration"
+    print(f"[coordinator] {name}{where}: stopping", file=sys.stderr, flush=True)
+    coord.save_partial("interrupted", f"{name}{where}")
+    return 128 + signum
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node("coordinator", args, Coordinator, _run, interrupted_rc=130)
+    return run_node("coordinator", args, Coordinator, _spin, on_interrupt=_interrupted)

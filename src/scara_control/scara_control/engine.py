@@ -20,20 +20,19 @@ from typing import Any, Callable, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from scara_control.config import (CONTROLLER_NAMES, ExperimentConfig, ParamFiles,
-                                  load_experiment)
+from scara_control.config import CONTROLLER_NAMES, ExperimentConfig, load_experiment
 from scara_control.controllers import Controller, make_controller
 from scara_control.metrics import (IterationErrors, iteration_errors, tracking_errors,
                                    write_errors, write_summary)
+from scara_control.overrides import parse_sets
 from scara_control.stability import StabilityReport, check_controller, enforce
-from scara_sim.config import to_dict
+from scara_common.config import to_dict
 from scara_sim.disturbance import Disturbance, Sensor
 from scara_sim.kinematics import Kinematics
 from scara_sim.lumped import LumpedDynamics
-from scara_sim.params import load_robot_params
-from scara_sim.plant import Plant, load_plant_config
+from scara_sim.plant import Plant
 from scara_sim.simulator import PlantSimulator
-from scara_traj.path import load_path_config, make_reference
+from scara_traj.path import make_reference
 
 Array = NDArray[np.float64]
 ENGINE_NAME = "batch"
@@ -81,12 +80,11 @@ class Setup:
 def build_setup(config: ExperimentConfig, reference: Any = None, plant: Plant | None = None
                 ) -> Setup:
     """Reference, plant (Pinocchio truth + friction), disturbance, sensor and controller."""
-    files = config.files
-    robot = load_robot_params(files.robot)
+    robot = config.robot
     if reference is None:
-        reference = make_reference(load_path_config(files.trajectory), Kinematics(robot))
+        reference = make_reference(config.path, Kinematics(robot))
     if plant is None:
-        plant = Plant(None, load_plant_config(files.plant), robot)
+        plant = Plant(None, config.plant, robot)
     scen = config.scenario
     dist = (Disturbance(scen.disturbance, reference.t, reference.q, reference.dq, scen.seed)
             if scen.disturbance.any_enabled else None)
@@ -159,6 +157,8 @@ def scenario_dict(config: ExperimentConfig) -> dict[str, Any]:
     """The scenario block of summary.json: disturbances, sensor, seed, model mismatch."""
     return {**to_dict(config.scenario), "controller_config": to_dict(config.controller),
             "nominal": to_dict(config.nominal),
+            "robot": to_dict(config.robot), "plant": to_dict(config.plant),
+            "path": to_dict(config.path), "overrides": dict(config.overrides),
             "files": {k: str(v) for k, v in to_dict(config.files).items()}}
 
 
@@ -204,23 +204,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="NAME=YAML",
                     help="override a parameter, e.g. --set disturbance.periodic.enabled=true")
     args = ap.parse_args(argv)
-    import yaml
-
-    overrides: dict[str, Any] = {}
-    if args.controller is not None:
-        overrides["controller.name"] = args.controller
-    for item in args.set:
-        name, sep, value = item.partition("=")
-        if not sep:
-            ap.error(f"--set expects NAME=VALUE, got {item!r}")
-        overrides[name.strip()] = yaml.safe_load(value)
-    files = ParamFiles()
-    if args.params_dir is not None:
-        d = args.params_dir
-        files = ParamFiles(d / "controller.yaml", d / "scenario.yaml", d / "plant.yaml",
-                           d / "robot.yaml", d / "trajectory.yaml")
     try:
-        config = load_experiment(files, args.iterations, overrides)
+        overrides = parse_sets(args.set)
+        if args.controller is not None:
+            overrides["controller.name"] = args.controller
+        config = load_experiment(None, args.iterations, overrides, args.params_dir)
         setup = build_setup(config)
         result = run(setup, progress=lambda it: print(format_row(it), flush=True))
     except ValueError as exc:

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from scara_sim.config import ParameterError, param
+from scara_common.config import ParameterError, param
 
 Array = NDArray[np.float64]
 

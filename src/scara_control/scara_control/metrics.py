@@ -8,6 +8,7 @@ Shared by the batch engine and the ROS coordinator: both compute errors from the
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 from dataclasses import dataclass
@@ -16,6 +17,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
+
+from scara_common.files import atomic_write_text
 
 Array = NDArray[np.float64]
 SUMMARY_FILE = "summary.json"
@@ -91,11 +94,8 @@ def write_summary(out_dir: str | Path, controller: str, engine: str, dt: float, 
     }
     if extra:
         doc.update(extra)
-    path = out / SUMMARY_FILE
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(doc, indent=2, allow_nan=True) + "\n")
-    tmp.replace(path)
-    return path
+    return atomic_write_text(out / SUMMARY_FILE, json.dumps(doc, indent=2, allow_nan=True)
+                             + "\n")
 
 
 def read_summary(path: str | Path) -> dict[str, Any]:
@@ -120,18 +120,17 @@ def write_errors(out_dir: str | Path, t: Array,
     """Per-sample errors [rad, rad/s] of some iterations (first and last) to errors.csv."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    path = out / ERRORS_FILE
     t = np.asarray(t, dtype=float)
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(ERROR_COLUMNS)
-        for it, e, de in runs:
-            if e.shape != (t.size, 4) or de.shape != (t.size, 4):
-                raise MetricsError(f"iteration {it}: errors must have shape ({t.size}, 4)")
-            for n in range(t.size):
-                w.writerow([it, n, repr(float(t[n]))] + [repr(float(v)) for v in e[n]]
-                           + [repr(float(v)) for v in de[n]])
-    return path
+    fh = io.StringIO()
+    w = csv.writer(fh)
+    w.writerow(ERROR_COLUMNS)
+    for it, e, de in runs:
+        if e.shape != (t.size, 4) or de.shape != (t.size, 4):
+            raise MetricsError(f"iteration {it}: errors must have shape ({t.size}, 4)")
+        for n in range(t.size):
+            w.writerow([it, n, repr(float(t[n]))] + [repr(float(v)) for v in e[n]]
+                       + [repr(float(v)) for v in de[n]])
+    return atomic_write_text(out / ERRORS_FILE, fh.getvalue())
 
 
 def read_errors(path: str | Path) -> dict[int, tuple[Array, Array, Array]]:

@@ -1,22 +1,22 @@
-"""ROS-free core of bag replay: read a rosbag2 MCAP bag and time its messages.
+"""ROS-free core of bag replay: read a rosbag2 MCAP bag (rosbags' reader) and time it.
 
-`read_bag` returns every message's topic, log time and CDR bytes (file order, which is log
-time order for the coordinator's bags) and each topic's type and offered QoS;
-`wall_offsets` maps log times to seconds after the start for a rate factor.
+`read_bag` checks the bag before anything is replayed: metadata.yaml present and readable,
+the MCAP file whole (its summary and indexes readable to the end), and every topic holding
+exactly the message count its metadata claims. It returns every message's topic, log time
+and CDR bytes in log-time order, and each topic's type and offered QoS; `wall_offsets` maps
+log times to seconds after the start for a rate factor.
 """
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-from mcap.reader import make_reader
-
 
 class ReplayError(ValueError):
-    """The bag cannot be replayed (missing, not MCAP, bad rate)."""
+    """The bag cannot be replayed (missing, truncated, mislabelled, bad rate)."""
 
 
 @dataclass(frozen=True)
@@ -38,30 +38,41 @@ class BagContent:
         return self.messages[-1][1] - self.messages[0][1]
 
 
-def find_mcap(folder: str | Path) -> Path:
-    p = Path(folder)
-    if p.is_file() and p.suffix == ".mcap":
-        return p
-    files = sorted(p.glob("*.mcap")) if p.is_dir() else []
-    if not files:
-        raise ReplayError(f"no .mcap file in bag {p}")
-    return files[0]
+def _qos_dict(qos: Any) -> dict[str, Any]:
+    return {"history": qos.history.name.lower(), "depth": int(qos.depth),
+            "reliability": qos.reliability.name.lower(),
+            "durability": qos.durability.name.lower()}
 
 
 def read_bag(folder: str | Path) -> BagContent:
-    """All messages of the bag's MCAP file, sorted by log time (stable)."""
-    path = find_mcap(folder)
+    """All messages of a checked bag, sorted by log time (stable); ReplayError if the bag
+    is missing, truncated or its metadata disagrees with its file."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.rosbag2.errors import ReaderError
+
+    p = Path(folder)
+    if not (p / "metadata.yaml").is_file():
+        raise ReplayError(f"not a bag: {p} has no metadata.yaml")
     topics: dict[str, TopicInfo] = {}
     msgs: list[tuple[str, int, bytes]] = []
-    with open(path, "rb") as f:
-        reader = make_reader(f)
-        for schema, channel, message in reader.iter_messages(log_time_order=True):
-            if channel.topic not in topics:
-                qos_text = channel.metadata.get("offered_qos_profiles", "")
-                qos = yaml.safe_load(qos_text) if qos_text else []
-                topics[channel.topic] = TopicInfo(channel.topic, schema.name if schema else "",
-                                                  qos[0] if qos else {})
-            msgs.append((channel.topic, message.log_time, bytes(message.data)))
+    try:
+        with Reader(p) as reader:
+            claimed = {c.topic: c.msgcount for c in reader.connections}
+            for c in reader.connections:
+                profiles = getattr(c.ext, "offered_qos_profiles", [])
+                topics[c.topic] = TopicInfo(c.topic, c.msgtype,
+                                            _qos_dict(profiles[0]) if profiles else {})
+            for conn, stamp, data in reader.messages():
+                msgs.append((conn.topic, int(stamp), bytes(data)))
+    except (ReaderError, OSError, EOFError, KeyError, ValueError) as exc:
+        raise ReplayError(f"bag {p} is unreadable (truncated or damaged?): "
+                          f"{' '.join(str(exc).split())}") from exc
+    found = Counter(t for t, _, _ in msgs)
+    for topic, n in claimed.items():
+        if found.get(topic, 0) != n:
+            raise ReplayError(f"bag {p} is mislabelled: metadata.yaml claims {n} messages on "
+                              f"{topic}, the file holds {found.get(topic, 0)}")
+    msgs.sort(key=lambda m: m[1])
     return BagContent(topics, msgs)
 
 

@@ -10,13 +10,12 @@ import importlib
 import time
 from typing import Any
 
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from scara_control.replay import ReplayError, read_bag, wall_offsets
-from scara_sim.config import ParameterError
-from scara_sim.ros_io import run_node
-from scara_sim.ros_params import check_unknown, declare_value
+from scara_common.config import ParameterError
+from scara_common.ros_io import run_node
+from scara_common.ros_params import make_node
 
 
 def get_message(type_name: str) -> Any:
@@ -36,21 +35,22 @@ def _qos(d: dict[str, Any]) -> QoSProfile:
 
 class ReplayNode:
     def __init__(self, context: Any) -> None:
-        self.node = node = Node("replay", context=context)
-        self.bag = declare_value(node, "bag", "", "bag folder (metadata.yaml + .mcap)")
-        self.rate = declare_value(node, "rate", 1.0, "replay speed factor", 1e-3, 1e3)
-        self.loop = declare_value(node, "loop", False, "start again at the end")
-        self.wait = declare_value(node, "wait_subscribers", 0, "wait (at most 10 s) until "
-                                  "this many subscriptions, summed over the topics, are "
-                                  "matched", 0, 1000)
-        check_unknown(node, ("",))
+        node, p = make_node("replay", context)
+        self.node = node
+        self.bag = p.declare_value("bag", "", "bag folder (metadata.yaml + .mcap)")
+        self.rate = p.declare_value("rate", 1.0, "replay speed factor", 1e-3, 1e3)
+        self.loop = p.declare_value("loop", False, "start again at the end")
+        self.wait = p.declare_value("wait_subscribers", 0, "wait (at most 10 s) until this "
+                                    "many subscriptions, summed over the topics, are "
+                                    "matched", 0, 1000)
+        p.check_unknown()
         if not self.bag:
             raise ParameterError("missing required parameter 'bag'")
         self.content = read_bag(self.bag)
         self.pubs = {}
         for t in self.content.topics.values():
-            self.pubs[t.name] = node.create_publisher(get_message(t.type_name), t.name,
-                                                      _qos(t.qos))
+            self.pubs[t.name] = node.create_publisher(get_message(t.type_name),
+                                                      t.name.lstrip("/"), _qos(t.qos))
 
     def run(self) -> int:
         end = time.monotonic() + 10.0
@@ -75,5 +75,5 @@ class ReplayNode:
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node("replay", args, ReplayNode, lambda node: node.run(), interrupted_rc=130,
+    return run_node("replay", args, ReplayNode, lambda node: node.run(),
                     start_errors=(ReplayError, TypeError, ValueError))

@@ -16,11 +16,12 @@ import numpy as np
 from scara_sim.dynamics import ClosedChainDynamics, ConstraintOracle, ModelConfig
 from scara_sim.kinematics import Kinematics
 from scara_sim.lumped import LumpedDynamics
-from scara_sim.params import REPO_ROOT, load_robot_params
+from scara_common.paths import source_root
+from scara_sim.params import load_robot_params
 from scara_sim.plant import FrictionConfig, Plant, free_motion, load_plant_config
 from scara_sim.render import HOME_POSE, render_robot
 
-DEFAULT_OUT = REPO_ROOT / "docs" / "figures" / "robot_home.png"
+DEFAULT_OUT = (source_root() or Path.cwd()) / "docs" / "figures" / "robot_home.png"
 
 
 def _rel(a: np.ndarray, b: np.ndarray) -> float:

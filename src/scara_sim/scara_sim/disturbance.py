@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from scara_sim.config import ParameterError, param
+from scara_common.config import ParameterError, param
 
 Array = NDArray[np.float64]
 _PHASE_STREAM = 1

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from scara_sim.config import ParameterError, check_fields, param
+from scara_common.config import ParameterError, check_fields, param
 from scara_sim.kinematics import (UPPER, ForwardKinematicsError, Kinematics,
                                   SingularConfigurationError)
 from scara_sim.lumped import solve_closure

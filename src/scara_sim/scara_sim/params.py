@@ -5,10 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from scara_sim.config import ParameterError, build, load_ros_params, param
+from scara_common.config import ParameterError, build, load_ros_params, param
+from scara_common.paths import params_dir
 
-REPO_ROOT = Path(__file__).resolve().parents[3]
-PARAMS_DIR = REPO_ROOT / "params"
+PARAMS_DIR = params_dir()
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ from typing import Any, Mapping, cast
 
 import numpy as np
 
-from scara_sim.config import (ParameterError, build, check_fields, field_names, load_ros_params,
+from scara_common.config import (ParameterError, build, check_fields, field_names, load_ros_params,
                               param)
 from scara_sim.dynamics import ClosedChainDynamics, ConstraintOracle, ModelConfig
 from scara_sim.model_api import Array, DynamicsModel, StateError, check_vector

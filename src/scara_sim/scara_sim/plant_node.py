@@ -1,112 +1,101 @@
 """Plant node: the Pinocchio closed-chain robot (PlantSimulator) stepped in lockstep.
 
 Publishes /clock and /joint_states (measured q, dq; effort = torque applied over the step
-that led to the sample) for every sample; takes /joint_torque_cmd (std_msgs/Float64MultiArray,
-four torques). Lockstep: after publishing sample n it waits for the command computed from it,
-applies it over [t_n, t_n+1] and publishes sample n+1; a run is samples 0..N-1 of the path
-received on /planned_path. Services: ~/reset (back to the start state), ~/start (run).
+that led to the sample, after clipping) for every sample of a run; takes /joint_torque_cmd
+(sensor_msgs/JointState, effort = four torques). Lockstep: after publishing sample n it
+waits for the command computed from it, applies it over [t_n, t_n+1] and publishes sample
+n+1; a run is samples 0..N-1 of the path received on /planned_path.
+
+Run identity: the coordinator sets `run_id` before ~/reset; every sample of the run carries
+it in header.frame_id, and a command is applied only when it carries the same run id and the
+stamp of the sample it answers. Anything else on /joint_torque_cmd during a run (a foreign
+publisher, a duplicate, a command for a sample that was not asked for, non-finite torques)
+stops the run with a reason in ~/run_report. Between runs the plant publishes its held state
+at `idle_rate` (frame_id '', stamped with the current sim time; never recorded).
+Services: ~/reset (back to the start state), ~/start (run), ~/run_report (JSON).
 """
 
 from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from scara_sim.config import ParameterError
+from scara_common.config import ParameterError
+from scara_common.path_msg import ConvertError, parse_planned_path
+from scara_common.ros_io import (LATCHED_QOS, STREAM_QOS, LeanLoop, publisher_names,
+                                 run_node, stamp_ns)
+from scara_common.ros_params import make_node
 from scara_sim.disturbance import Disturbance, ScenarioConfig, Sensor
 from scara_sim.params import RobotParams
 from scara_sim.plant import Plant, PlantConfig
-from scara_sim.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, run_node
-from scara_sim.ros_params import check_unknown, declare_config, declare_value
 from scara_sim.simulator import PlantSimulator
 
 JOINTS = ["joint1", "joint2", "joint3", "joint4"]
-
-
-@dataclass(frozen=True)
-class PathSamples:
-    """What the plant needs of the planned path: the sample grid and q_d, dq_d."""
-
-    t: np.ndarray
-    q: np.ndarray
-    dq: np.ndarray
-    dt: float
-
-    @property
-    def n_samples(self) -> int:
-        return int(self.t.shape[0])
-
-    @classmethod
-    def from_msg(cls, msg: JointTrajectory) -> "PathSamples":
-        pts = msg.points
-        if len(pts) < 2:
-            raise ValueError(f"need at least 2 points, got {len(pts)}")
-        q = np.array([p.positions for p in pts], dtype=float)
-        dq = np.array([p.velocities for p in pts], dtype=float)
-        if q.shape != (len(pts), 4) or dq.shape != q.shape or not np.all(np.isfinite(q)):
-            raise ValueError("positions and velocities must be 4 finite values per point")
-        d = pts[1].time_from_start
-        dt = (d.sec * 1_000_000_000 + d.nanosec) / 1e9
-        if not dt > 0:
-            raise ValueError("points must be increasing in time")
-        return cls(np.arange(len(pts)) * dt, q, dq, dt)
+CMD_TOPIC = "joint_torque_cmd"
 
 
 class PlantNode:
     def __init__(self, context: Any) -> None:
-        self.node = node = Node("plant", context=context)
-        self.robot = declare_config(node, RobotParams, "robot.")
-        self.config = declare_config(node, PlantConfig, "")
-        self.scenario = declare_config(node, ScenarioConfig, "")
-        declare_value(node, "iteration", 1, "index of the next run (seeds disturbance and "
-                      "noise streams; the coordinator sets it)", 1, 1_000_000)
-        self.reset_state = declare_value(
-            node, "reset_state", [float("nan")] * 8, "state [theta(4), dtheta(4)] ~/reset "
-            "puts the plant in; NaN entries mean the path's start state [rad, rad/s]")
-        self.mode = declare_value(node, "mode", "lockstep", "lockstep: step when the command "
-                                  "of the current sample arrived; realtime: free-running at "
-                                  "1/dt of wall time, holding the last command when late")
+        node, p = make_node("plant", context)
+        self.node = node
+        self.robot = p.declare_config(RobotParams, "robot.")
+        self.config = p.declare_config(PlantConfig, "")
+        self.scenario = p.declare_config(ScenarioConfig, "")
+        p.declare_value("iteration", 1, "index of the next run (seeds disturbance and noise "
+                        "streams; the coordinator sets it)", 1, 1_000_000,
+                        live="at the next ~/reset")
+        p.declare_value("run_id", "", "tag of the next run, carried in header.frame_id of "
+                        "its samples and commands (the coordinator sets it)",
+                        live="at the next ~/reset")
+        p.declare_value("reset_state", [float("nan")] * 8, "state [theta(4), dtheta(4)] "
+                        "~/reset puts the plant in; NaN entries mean the path's start state "
+                        "[rad, rad/s]", live="at the next ~/reset")
+        self.mode = p.declare_value("mode", "lockstep", "lockstep: step when the command of "
+                                    "the current sample arrived; realtime: free-running at "
+                                    "1/dt of wall time, holding the last command when late")
         if self.mode not in ("lockstep", "realtime"):
             raise ParameterError(f"parameter 'mode' = {self.mode!r} is not one of: "
                                  "lockstep, realtime")
-        check_unknown(node, ("",))
+        self.idle_period = 1.0 / p.declare_value(
+            "idle_rate", 10.0, "rate of the held-state /joint_states between runs (wall "
+            "clock)", 0.1, 1000.0)
+        p.check_unknown()
         self.plant = Plant(None, self.config, self.robot)
         self.sim: PlantSimulator | None = None
         self.reference: Any = None
         self.running = False
-        self.refused = 0
-        self.stray = 0
+        self.armed = False
+        self.run_id = ""
         self.clock_ns = 0
+        self.run_start_ns = 0
         self.dt_ns = 1_000_000
-        self.pub_js = node.create_publisher(JointState, "/joint_states", STREAM_QOS)
-        self.pub_clock = node.create_publisher(Clock, "/clock", STREAM_QOS)
-        node.create_subscription(JointTrajectory, "/planned_path", self._on_path, LATCHED_QOS)
+        self.pub_js = node.create_publisher(JointState, "joint_states", STREAM_QOS)
+        self.pub_clock = node.create_publisher(Clock, "clock", STREAM_QOS)
+        node.create_subscription(JointTrajectory, "planned_path", self._on_path, LATCHED_QOS)
         node.create_service(Trigger, "~/reset", self._on_reset)
         node.create_service(Trigger, "~/start", self._on_start)
         node.create_service(Trigger, "~/run_report", self._on_report)
-        self.cmds: list[np.ndarray] = []
+        self.cmds: dict[int, np.ndarray] = {}
         self.report: dict[str, Any] = {}
         self.rt_pending = False
+        self.last_idle = 0.0
         self.loop = LeanLoop(node)
-        self.loop.add_hot(Float64MultiArray, "/joint_torque_cmd", self._on_cmd)
+        self.loop.add_hot(JointState, CMD_TOPIC, self._on_cmd)
         self.js = JointState(name=list(JOINTS))
         self.clk = Clock()
 
     # -- path and reset ---------------------------------------------------------------
     def _on_path(self, msg: JointTrajectory) -> None:
         try:
-            self.reference = ref = PathSamples.from_msg(msg)
-        except ValueError as exc:
+            self.reference = ref = parse_planned_path(msg)
+        except ConvertError as exc:
             self.node.get_logger().error(f"planned path refused: {exc}")
             return
         scen = self.scenario
@@ -117,6 +106,7 @@ class PlantNode:
         self.sim = PlantSimulator(self.plant, dist, sensor, ref.dt)
         self.dt_ns = int(round(ref.dt * 1e9))
         self._reset()
+        self.armed = False
         self.node.get_logger().info(f"planned path received: {ref.n_samples} samples")
 
     def _reset(self) -> None:
@@ -125,7 +115,9 @@ class PlantNode:
         given = np.array(self.node.get_parameter("reset_state").value, dtype=float)
         x0 = np.where(np.isnan(given), x0, given) if given.shape == (8,) else x0
         sim.reset(x0, int(self.node.get_parameter("iteration").value))
-        self.running = False
+        self.run_id = str(self.node.get_parameter("run_id").value)
+        self.running, self.armed = False, True
+        self.run_start_ns = self.clock_ns
 
     def _on_reset(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         if self.sim is None:
@@ -136,24 +128,25 @@ class PlantNode:
                                         "run aborted")
             self.report["aborted"] = f"reset at sample {self.sim.n}"
         self._reset()
-        res.success, res.message = True, f"reset (iteration {self.sim.iteration})"
+        res.success = True
+        res.message = json.dumps({"iteration": self.sim.iteration, "run_id": self.run_id,
+                                  "start_ns": self.run_start_ns, "dt_ns": self.dt_ns})
         return res
 
     def _on_start(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        if self.sim is None or self.running or self.sim.n != 0:
+        if self.sim is None or self.running or not self.armed:
             res.success = False
             res.message = ("no planned path yet" if self.sim is None else
                            "already running" if self.running else "reset first")
             return res
-        self.running = True
+        self.running, self.armed = True, False
         self.t_start = time.perf_counter()
-        self.run_start_ns = self.clock_ns
-        self.cmds = []
+        self.cmds = {}
+        self.report = {"mode": self.mode, "run_id": self.run_id, "refused": 0, "stray": 0}
         res.success, res.message = True, f"{self.mode} run of {self.reference.n_samples} samples"
         if self.mode == "realtime":
             self.rt_pending = True  # the main loop runs it (this is a service callback)
         else:
-            self.report = {"mode": "lockstep", "refused": self.refused}
             self._publish()
         return res
 
@@ -161,16 +154,20 @@ class PlantNode:
         res.success, res.message = True, json.dumps(self.report)
         return res
 
-    # -- lockstep ---------------------------------------------------------------------
+    # -- samples ----------------------------------------------------------------------
+    def _stamp(self, n: int) -> int:
+        return self.run_start_ns + n * self.dt_ns
+
     def _publish(self) -> None:
         sim = self.sim
-        stamp = self.run_start_ns + sim.n * self.dt_ns
+        stamp = self._stamp(sim.n)
         self.clock_ns = stamp + self.dt_ns  # the next run starts one sample later
         clk = self.clk
         clk.clock.sec, clk.clock.nanosec = divmod(stamp, 1_000_000_000)
         q, dq = sim.measure()
         js = self.js
         js.header.stamp = clk.clock
+        js.header.frame_id = self.run_id
         js.position, js.velocity, js.effort = q.tolist(), dq.tolist(), \
             sim.last_torque.tolist()
         self.pub_js.publish(js)  # first: the controller waits for it
@@ -179,20 +176,51 @@ class PlantNode:
             self.running = False
             self.report["wall_s"] = time.perf_counter() - self.t_start
 
-    def _on_cmd(self, msg: Float64MultiArray) -> None:
-        tau = np.asarray(msg.data, dtype=float)
-        if tau.shape != (4,) or not np.all(np.isfinite(tau)):
-            self.refused += 1
-            self.node.get_logger().error(
-                f"refused torque command #{self.refused}: need 4 finite values, got "
-                f"{list(msg.data)!r}")
+    def _publish_idle(self) -> None:
+        """The held state between runs: true q, dq, no torque, the current sim time."""
+        self.last_idle = time.monotonic()
+        if self.sim is None:
             return
+        js = JointState(name=list(JOINTS))
+        js.header.stamp.sec, js.header.stamp.nanosec = divmod(self.clock_ns, 1_000_000_000)
+        js.position = self.sim.state[:4].tolist()
+        js.velocity = self.sim.state[4:].tolist()
+        js.effort = [0.0] * 4
+        self.pub_js.publish(js)
+
+    def _command_index(self, msg: JointState) -> tuple[int, str]:
+        """Sample index a command answers, or -1 and why it is refused."""
+        stamp = stamp_ns(msg.header.stamp)
+        n = (stamp - self.run_start_ns) // self.dt_ns
+        if msg.header.frame_id != self.run_id:
+            return -1, (f"a command of run '{msg.header.frame_id}' (this run is "
+                        f"'{self.run_id}')")
+        if (stamp - self.run_start_ns) % self.dt_ns or not 0 <= n < self.sim.n + 1:
+            return -1, f"a command stamped {stamp} ns, for no sample asked for so far"
+        if n in self.cmds or (self.mode == "lockstep" and n != self.sim.n):
+            return -1, f"a second command for sample {n}"
+        tau = msg.effort
+        if len(tau) != 4 or not all(np.isfinite(tau)):
+            return -1, f"a command for sample {n} without 4 finite torques: {list(tau)!r}"
+        return int(n), ""
+
+    def _on_cmd(self, msg: JointState) -> None:
         if not self.running:
-            self.stray += 1
+            if self.report:
+                self.report["stray"] = self.report.get("stray", 0) + 1
             return
+        n, why = self._command_index(msg)
+        if n < 0:
+            self.report["refused"] += 1
+            pubs = ", ".join(publisher_names(self.node, CMD_TOPIC)) or "none"
+            self._abort(f"refused {why} at sample {self.sim.n}; publishers of "
+                        f"/{CMD_TOPIC}: {pubs}")
+            return
+        tau = np.array(msg.effort, dtype=float)
         if self.mode == "realtime":
-            self.cmds.append(tau)
+            self.cmds[n] = tau
             return
+        self.cmds[n] = tau
         try:
             self.sim.step(tau)
         except ValueError as exc:
@@ -205,13 +233,13 @@ class PlantNode:
         self.running = False
         self.report["aborted"] = reason
 
-
     def run_realtime(self) -> None:
         """Free-running run: tick n+1 integrates [t_n, t_n+1] with command n if it arrived
         before the tick, else with the last command received (a late step)."""
         self.rt_pending = False
         sim, period = self.sim, self.dt_ns / 1e9
         late, lateness, aborted = 0, [], ""
+        last = np.zeros(4)
         t0 = time.monotonic()
         self._publish()
         while self.running and self.node.context.ok():
@@ -219,28 +247,26 @@ class PlantNode:
             deadline = t0 + (n + 1) * period
             while (now := time.monotonic()) < deadline and self.running:
                 self.loop.spin_once(timeout_ns=max(int((deadline - now) * 1e9), 0))
-            if not self.running:  # reset during the run
+            if not self.running:  # reset or refused command during the run
                 break
             lateness.append(now - deadline)
-            if len(self.cmds) > n:
-                tau = self.cmds[n]
+            if n in self.cmds:
+                last = self.cmds[n]
             else:
                 late += 1
-                tau = self.cmds[-1] if self.cmds else np.zeros(4)
             try:
-                sim.step(tau)
+                sim.step(last)
             except ValueError as exc:
                 aborted = f"plant step failed at sample {sim.n} after {late} late steps: {exc}"
                 self.running = False
                 break
             self._publish()
         us = np.array(lateness) * 1e6 if lateness else np.zeros(1)
-        self.report = {"mode": "realtime", "wall_s": time.perf_counter() - self.t_start,
-                       "steps": len(lateness), "late_steps": late,
-                       "tick_lateness_us": {"p50": float(np.percentile(us, 50)),
-                                            "p99": float(np.percentile(us, 99)),
-                                            "max": float(us.max())},
-                       "refused": self.refused}
+        self.report.update({"wall_s": time.perf_counter() - self.t_start,
+                            "steps": len(lateness), "late_steps": late,
+                            "tick_lateness_us": {"p50": float(np.percentile(us, 50)),
+                                                 "p99": float(np.percentile(us, 99)),
+                                                 "max": float(us.max())}})
         if aborted:
             self._abort(aborted)
         self.node.get_logger().info(f"realtime run: {late} of {len(lateness)} steps late")
@@ -249,8 +275,11 @@ class PlantNode:
         while self.node.context.ok():
             if self.rt_pending:
                 self.run_realtime()
-            else:
-                self.loop.spin_once()
+            elif not (self.running or self.armed) and \
+                    time.monotonic() - self.last_idle >= self.idle_period:
+                self._publish_idle()
+            self.loop.spin_once(timeout_ns=None if self.running or self.armed else
+                                int(min(self.idle_period, 0.05) * 1e9))
 
 
 def main(args: list[str] | None = None) -> int:

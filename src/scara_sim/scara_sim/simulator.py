@@ -34,7 +34,7 @@ class PlantSimulator:
         self.state = np.zeros(8)
         self.n = 0
         self.iteration = 0
-        self.last_torque = np.zeros(4)  # command + disturbance applied over the last step
+        self.last_torque = np.zeros(4)  # torque applied over the last step (after clipping)
 
     def reset(self, x0: Array, iteration: int) -> None:
         """Start `iteration` (from 1) at the state x0 = [theta, dtheta] (Assumption 1)."""
@@ -61,6 +61,6 @@ class PlantSimulator:
         x = self.plant.step(self.state, tau, self.dt)
         if not np.all(np.isfinite(x)):
             raise SimulatorError(f"sample {self.n}: plant state is not finite")
-        self.state, self.last_torque = x, tau
+        self.state, self.last_torque = x, self.plant.applied_torque(tau)
         self.n += 1
         return x

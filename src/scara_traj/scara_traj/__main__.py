@@ -8,7 +8,8 @@ import sys
 from pathlib import Path
 
 from scara_sim.kinematics import Kinematics
-from scara_sim.params import REPO_ROOT, load_robot_params
+from scara_common.paths import source_root
+from scara_sim.params import load_robot_params
 from scara_traj.path import PathError, load_path_config, make_reference
 from scara_traj.report import format_report, plot_reference, report_dict
 
@@ -19,7 +20,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="trajectory params file (default params/trajectory.yaml)")
     ap.add_argument("--robot", type=Path, default=None,
                     help="robot params file (default params/robot.yaml)")
-    ap.add_argument("--figure", type=Path, default=REPO_ROOT / "docs/figures/pick_path.png",
+    ap.add_argument("--figure", type=Path, default=(source_root() or Path.cwd()) / "docs/figures/pick_path.png",
                     help="PNG to write (default docs/figures/pick_path.png)")
     ap.add_argument("--no-figure", action="store_true", help="skip the PNG")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures as JSON")

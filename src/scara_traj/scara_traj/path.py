@@ -30,7 +30,7 @@ from numpy.polynomial import Polynomial
 from numpy.typing import NDArray
 from scipy.interpolate import BSpline
 
-from scara_sim.config import ParameterError, build, load_ros_params, param
+from scara_common.config import ParameterError, build, load_ros_params, param
 from scara_sim.kinematics import Kinematics, KinematicsError
 from scara_sim.params import PARAMS_DIR
 

@@ -14,14 +14,14 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from scara_common.path_msg import ConvertError, parse_planned_path
 from scara_traj.path import JointReference
+
+__all__ = ["ConvertError", "reference_from_msg", "planned_path", "sample_msg",
+           "cartesian_path"]
 
 JOINT_NAMES = ["joint1", "joint2", "joint3", "joint4"]
 FRAME = "base"
-
-
-class ConvertError(ValueError):
-    """A planned-path message is malformed."""
 
 
 def ns_to_time(ns: int) -> Time:
@@ -82,20 +82,8 @@ def cartesian_path(ref: JointReference, stamp_ns: int = 0) -> Path:
 
 def reference_from_msg(msg: JointTrajectory, cartesian: Path | None = None) -> JointReference:
     """Rebuild the JointReference (q, dq, ddq exact; pose from `cartesian`, else NaN)."""
-    pts = msg.points
-    if len(pts) < 2:
-        raise ConvertError(f"planned path needs at least 2 points, got {len(pts)}")
-    q = np.array([p.positions for p in pts], dtype=float)
-    dq = np.array([p.velocities for p in pts], dtype=float)
-    ddq = np.array([p.accelerations for p in pts], dtype=float)
-    n = len(pts)
-    for name, a in (("positions", q), ("velocities", dq), ("accelerations", ddq)):
-        if a.shape != (n, 4) or not np.all(np.isfinite(a)):
-            raise ConvertError(f"planned path {name} must be finite, 4 per point")
-    dt = time_to_ns(pts[1].time_from_start) / 1e9
-    if not dt > 0:
-        raise ConvertError("planned path points must be increasing in time")
-    t = np.arange(n) * dt
+    path = parse_planned_path(msg)
+    n, t, q, dq, ddq, dt = path.n_samples, path.t, path.q, path.dq, path.ddq, path.dt
     pose = np.full((n, 4), np.nan)
     if cartesian is not None and len(cartesian.poses) == n:
         for i, ps in enumerate(cartesian.poses):

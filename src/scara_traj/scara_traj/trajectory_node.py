@@ -11,37 +11,37 @@ from __future__ import annotations
 from typing import Any
 
 from nav_msgs.msg import Path
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from scara_sim.kinematics import Kinematics
 from scara_sim.params import RobotParams
-from scara_sim.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, run_node
-from scara_sim.ros_params import check_unknown, declare_config
+from scara_common.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, run_node
+from scara_common.ros_params import make_node
 from scara_traj.path import PathConfig, make_reference
 from scara_traj.ros_convert import cartesian_path, planned_path, sample_msg
 
 
 class TrajectoryNode:
     def __init__(self, context: Any) -> None:
-        self.node = node = Node("trajectory", context=context)
-        robot = declare_config(node, RobotParams, "robot.")
-        config = declare_config(node, PathConfig, "path.")
-        check_unknown(node, ("",))
+        node, p = make_node("trajectory", context)
+        self.node = node
+        robot = p.declare_config(RobotParams, "robot.")
+        config = p.declare_config(PathConfig, "path.")
+        p.check_unknown()
         self.reference = make_reference(config, Kinematics(robot))
         self.n = 0
-        self.pub_plan = node.create_publisher(JointTrajectory, "/planned_path", LATCHED_QOS)
-        self.pub_cart = node.create_publisher(Path, "/planned_path_cartesian", LATCHED_QOS)
-        self.pub_ref = node.create_publisher(JointTrajectory, "/reference", STREAM_QOS)
+        self.pub_plan = node.create_publisher(JointTrajectory, "planned_path", LATCHED_QOS)
+        self.pub_cart = node.create_publisher(Path, "planned_path_cartesian", LATCHED_QOS)
+        self.pub_ref = node.create_publisher(JointTrajectory, "reference", STREAM_QOS)
         self.pub_plan.publish(planned_path(self.reference))
         self.pub_cart.publish(cartesian_path(self.reference))
         node.create_service(Trigger, "~/reset", self._on_reset)
         self.samples = [sample_msg(self.reference, n, 0)
                         for n in range(self.reference.n_samples)]
         self.loop = LeanLoop(node, batch_period=0.005)
-        self.loop.add_hot(Clock, "/clock", self._on_clock)
+        self.loop.add_hot(Clock, "clock", self._on_clock)
         node.get_logger().info(f"planned path published: {self.reference.n_samples} samples")
 
     def _on_reset(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:

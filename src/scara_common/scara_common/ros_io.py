@@ -8,14 +8,18 @@ a normal executor, polled whenever one of them is ready or the wait times out.
 
 from __future__ import annotations
 
+import signal
+import struct
+import sys
 import time
 from typing import Any, Callable
 
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 # Per-step topics: reliable and deep enough that an observer draining its queue every few
 # tens of ms (recorder, trajectory) never makes a writer drop a sample; deeper histories cost
@@ -30,6 +34,41 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def stamp_ns(t: Any) -> int:
+    """builtin_interfaces Time (or Duration) -> integer nanoseconds."""
+    return int(t.sec) * 1_000_000_000 + int(t.nanosec)
+
+
+def cdr_header(data: bytes) -> tuple[int, str]:
+    """(stamp ns, frame_id) of a CDR-serialized message whose first field is a
+    std_msgs/Header (JointState, JointTrajectory), without deserializing the rest.
+
+    Header = builtin_interfaces/Time stamp (int32 sec, uint32 nanosec), string frame_id
+    (uint32 length including the NUL, bytes); after the 4-byte CDR encapsulation header.
+    """
+    little = data[1] == 1  # encapsulation kind CDR_LE (1) or CDR_BE (0)
+    order = "<" if little else ">"
+    sec, nsec, n = struct.unpack_from(order + "iII", data, 4)
+    frame = data[16:16 + max(n - 1, 0)].decode()
+    return sec * 1_000_000_000 + nsec, frame
+
+
+def cdr_time(data: bytes) -> int:
+    """Nanoseconds of a CDR-serialized message whose first field is a Time (Clock)."""
+    order = "<" if data[1] == 1 else ">"
+    sec, nsec = struct.unpack_from(order + "iI", data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+def publisher_names(node: Node, topic: str) -> list[str]:
+    """Fully qualified names of the nodes publishing `topic` (one entry per publisher)."""
+    out = []
+    for info in node.get_publishers_info_by_topic(node.resolve_topic_name(topic)):
+        ns = info.node_namespace.rstrip("/")
+        out.append(f"{ns}/{info.node_name}")
+    return sorted(out)
 
 
 class LeanLoop:
@@ -114,35 +153,70 @@ class LeanLoop:
         self.stopped = True
 
 
+class Interrupted(Exception):
+    """A stop signal (SIGINT or SIGTERM) arrived; `signum` says which."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def install_stop_handlers() -> None:
+    """SIGINT and SIGTERM both raise `Interrupted` once (later ones are ignored).
+
+    Restores SIGINT even when it was inherited as ignored (a background child of a
+    non-interactive shell), so that a node always stops cleanly on either signal.
+    """
+    def handler(signum: int, frame: Any) -> None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        raise Interrupted(signum)
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+
+
 def init_context(args: list[str] | None) -> Any:
-    """rclpy.init with the process's ROS arguments; returns the context."""
+    """rclpy.init with the process's ROS arguments in a context of its own; rclpy installs no
+    signal handlers there (see install_stop_handlers)."""
     ctx = rclpy.Context()
-    rclpy.init(args=args, context=ctx)
+    rclpy.init(args=args, context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     return ctx
 
 
 def run_node(tag: str, args: list[str] | None, build: Callable[[Any], Any],
-             spin: Callable[[Any], int | None], interrupted_rc: int = 0,
-             start_errors: tuple[type[BaseException], ...] = (TypeError, ValueError)) -> int:
-    """The nodes' common main(): build the adapter (a start-up error such as a bad parameter
-    is printed with `tag` and exits 2), spin it, and always shut the context down.
+             spin: Callable[[Any], int | None],
+             start_errors: tuple[type[BaseException], ...] = (TypeError, ValueError),
+             on_interrupt: Callable[[Any, int], int] | None = None) -> int:
+    """The nodes' common main(): build the adapter, spin it, always shut the context down.
 
-    `build(context)` returns an object with a `.node`; `spin(obj)` returns the exit code
-    (None for 0). Ctrl-C exits with `interrupted_rc`.
+    A start-up error such as a bad parameter is printed as `[tag] parameter error: ...` and
+    exits 2. SIGINT and SIGTERM stop the node cleanly (destroy_node, context shutdown) and
+    exit 128 + signal number, or what `on_interrupt(obj, signum)` returns (a coordinator
+    writing its partial results). `build(context)` returns an object with a `.node`;
+    `spin(obj)` returns the exit code (None for 0).
     """
-    import sys
-
-    ctx = init_context(args if args is not None else sys.argv)
+    install_stop_handlers()
+    obj: Any = None
+    ctx: Any = None
     try:
-        obj = build(ctx)
-    except start_errors as exc:
-        print(f"[{tag}] parameter error: {exc}", file=sys.stderr)
-        ctx.try_shutdown()
-        return 2
-    try:
+        ctx = init_context(args if args is not None else sys.argv)
+        try:
+            obj = build(ctx)
+        except start_errors as exc:
+            print(f"[{tag}] parameter error: {exc}", file=sys.stderr, flush=True)
+            return 2
         return spin(obj) or 0
-    except KeyboardInterrupt:
-        return interrupted_rc
+    except Interrupted as stop:
+        if on_interrupt is not None and obj is not None:
+            return on_interrupt(obj, stop.signum)
+        return 128 + stop.signum
+    except ExternalShutdownException:
+        return 0
     finally:
-        obj.node.destroy_node()
-        ctx.try_shutdown()
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # no second signal during clean-up
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if obj is not None:
+            obj.node.destroy_node()
+        if ctx is not None:
+            ctx.try_shutdown()

@@ -1,0 +1,1 @@
+/work/main/ros_ws/src/scara_common/../../params/plant.yaml

@@ -1,0 +1,140 @@
+"""One override path for the cell's parameters: the nodes, the batch engine and the scripts.
+
+A run's parameters are ROS 2's own layering: each node gets its params files in the order of
+`NODE_FILES` and then `overrides.yaml` (`--params-file` again: the later file wins), which
+holds every `--set NAME=VALUE` routed to the node(s) that declare NAME. The batch engine
+reads the same files in the same order with the same overrides (`node_params`), so a
+`--set` means the same thing whichever way an experiment runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import yaml
+
+from scara_common.config import ParameterError, load_ros_params
+
+# the params files each node reads, in order (ROS 2 --params-file layering)
+NODE_FILES: dict[str, tuple[str, ...]] = {
+    "plant": ("robot", "plant", "scenario"),
+    "trajectory": ("robot", "trajectory"),
+    "controller": ("controller",),
+    "coordinator": ("coordinator",),
+}
+FILES = ("robot", "plant", "scenario", "trajectory", "controller", "coordinator")
+OVERRIDES_FILE = "overrides.yaml"
+
+
+def _heads(cls: type) -> set[str]:
+    return {f.name for f in dataclasses.fields(cls)}
+
+
+def node_heads() -> dict[str, set[str]]:
+    """The first name segment of each node's parameters (from the config dataclasses the
+    nodes declare; the nodes themselves refuse an unknown full name at start)."""
+    from scara_sim.disturbance import ScenarioConfig
+    from scara_sim.plant import PlantConfig
+
+    return {
+        "plant": {"robot", "mode", "idle_rate", "reset_state"} | _heads(PlantConfig)
+        | _heads(ScenarioConfig),
+        "trajectory": {"robot", "path"},
+        "controller": {"controller", "fuzzy", "nominal", "memory"},
+        "coordinator": {"iterations", "startup_timeout", "service_timeout", "run_timeout",
+                        "record"},
+    }
+
+
+def parse_sets(items: Sequence[str]) -> dict[str, Any]:
+    """{'NAME': value} of `NAME=YAML` items; ParameterError for a malformed one."""
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ParameterError(f"--set expects NAME=VALUE, got {item!r}")
+        try:
+            out[name] = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            first = str(exc).splitlines()[0]
+            raise ParameterError(f"--set {name}: {text!r} is not a YAML value ({first})"
+                                 ) from exc
+    return out
+
+
+def route(overrides: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """Split flat overrides by node; ParameterError for a name no node declares."""
+    heads = node_heads()
+    out: dict[str, dict[str, Any]] = {n: {} for n in NODE_FILES}
+    for name, value in overrides.items():
+        head = name.split(".")[0]
+        nodes = [n for n, h in heads.items() if head in h]
+        if not nodes:
+            raise ParameterError(f"unknown parameter '{name}' (no node of the cell has "
+                                 f"'{head}' parameters)")
+        for n in nodes:
+            out[n][name] = value
+    return out
+
+
+def _nest(flat: Mapping[str, Any]) -> dict[str, Any]:
+    tree: dict[str, Any] = {}
+    for name, value in flat.items():
+        node = tree
+        parts = name.split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise ParameterError(f"parameter '{name}' conflicts with another override")
+        node[parts[-1]] = value
+    return tree
+
+
+def write_run_params(src: Path, dst: Path, overrides: Mapping[str, Any]) -> Path:
+    """Copy the params files of `src` unchanged into `dst` and write `dst/overrides.yaml`."""
+    routed = route(overrides)
+    dst.mkdir(parents=True, exist_ok=True)
+    for name in FILES:
+        f = src / f"{name}.yaml"
+        if not f.is_file():
+            raise ParameterError(f"parameter file not found: {f}")
+        shutil.copyfile(f, dst / f.name)
+    doc = {node: {"ros__parameters": _nest(values)} for node, values in routed.items()
+           if values}
+    text = "# --set overrides of this run (the last --params-file of each node)\n"
+    text += yaml.safe_dump(doc, sort_keys=False) if doc else "{}\n"
+    (dst / OVERRIDES_FILE).write_text(text)
+    return dst / OVERRIDES_FILE
+
+
+def param_files(params_dir: Path, node: str) -> list[Path]:
+    """The files node `node` reads, in order, overrides.yaml last when present."""
+    files = [params_dir / f"{f}.yaml" for f in NODE_FILES[node]]
+    if (params_dir / OVERRIDES_FILE).is_file():
+        files.append(params_dir / OVERRIDES_FILE)
+    return files
+
+
+def ros_args(params_dir: Path, node: str) -> list[str]:
+    """The --ros-args of one node of the cell."""
+    out = ["--ros-args"]
+    for f in param_files(params_dir, node):
+        out += ["--params-file", str(f)]
+    return out
+
+
+def node_params(params_dir: Path, node: str, overrides: Mapping[str, Any] | None = None
+                ) -> dict[str, Any]:
+    """The flat parameters node `node` starts with: its files in order, then `overrides`
+    routed to it (what rclpy makes of the same --params-file arguments)."""
+    flat: dict[str, Any] = {}
+    for f in param_files(params_dir, node):
+        if f.name == OVERRIDES_FILE and not yaml.safe_load(f.read_text()):
+            continue
+        flat.update(load_ros_params(f, node))
+    flat.update(route(overrides or {})[node])
+    return flat
