@@ -3,6 +3,8 @@
 # in the ament index and ros_ws/install/<pkg>/lib/<pkg>/<exe> exist. The executables run
 # with the interpreter that ran colcon (.venv's python, in their #! line) once
 # ros_ws/install/local_setup.bash is sourced, as ROS 2 intends; the scripts source it.
+# Builds from the real src/ (ros_ws/src links to it), so that scara_common can install the
+# repository's params/ as share/scara_common/params.
 # Idempotent: a no-op (well under a second) when nothing changed.
 # SCARA_INSTALL_MODE=copy builds a plain (non-symlink) install instead.
 set -euo pipefail
@@ -28,6 +30,6 @@ flags=()
 [ "$mode" = symlink ] && flags=(--symlink-install)
 rm -rf "$ws/build" "$ws/install"
 (cd "$ws" && PATH="$root/.venv/bin:$PATH" "$root/.venv/bin/colcon" --log-base "$ws/log" build \
-  "${flags[@]}" --base-paths src --build-base build --install-base install \
+  "${flags[@]}" --base-paths "$root/src" --build-base build --install-base install \
   --event-handlers console_direct- >/dev/null)
 echo "$stamp_now" > "$stamp_file"

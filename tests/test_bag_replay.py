@@ -40,5 +40,28 @@ def test_wall_offsets_scale_with_rate(tmp_path):
 
 
 def test_missing_bag(tmp_path):
-    with pytest.raises(ReplayError, match="no .mcap file in bag"):
+    with pytest.raises(ReplayError, match=r"not a bag: .* has no metadata.yaml"):
         read_bag(tmp_path)
+
+
+def test_truncated_bag_is_refused(tmp_path):
+    bag = _bag(tmp_path / "bag")
+    mcap = bag / "bag.mcap"
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[: len(data) // 2])
+    with pytest.raises(ReplayError, match=r"is unreadable \(truncated or damaged\?\)"):
+        read_bag(bag)
+
+
+def test_mislabelled_bag_is_refused(tmp_path):
+    import yaml
+
+    bag = _bag(tmp_path / "bag")
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())
+    info = meta["rosbag2_bagfile_information"]
+    info["topics_with_message_count"][0]["message_count"] += 5
+    info["message_count"] += 5
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    with pytest.raises(ReplayError, match=r"mislabelled: metadata.yaml claims 7 messages on "
+                       r"/a, the file holds 2"):
+        read_bag(bag)

@@ -144,7 +144,7 @@ def test_bags_read_back_by_rosbags(experiment):
     assert [b.name for b in bags] == [f"iteration_{k:02d}" for k in range(1, ITER + 1)]
     prev_end = -1
     for bag in bags:
-        assert (bag / "metadata.yaml").is_file() and (bag / f"{bag.name}_0.mcap").is_file()
+        assert (bag / "metadata.yaml").is_file() and (bag / f"{bag.name}.mcap").is_file()
         with Reader(bag) as r:
             assert {c.topic: c.msgcount for c in r.connections} == want
             assert {c.topic: c.msgtype for c in r.connections} == STREAM_TYPES

@@ -4,11 +4,12 @@ import os
 from setuptools import find_packages, setup
 
 package_name = "scara_common"
-here = os.path.dirname(os.path.abspath(__file__))
+here = os.path.dirname(os.path.realpath(__file__))
 # The cell's parameter files live in the repository's params/ (one source for the nodes, the
 # batch engine and the scripts); installed to share/scara_common/params.
-params = sorted(os.path.relpath(p, here) for p in glob.glob(os.path.join(here, "..", "..",
-                                                                          "params", "*.yaml")))
+# (colcon needs them relative to the package: scripts/build_ws.sh builds from the real src/)
+params = sorted(os.path.relpath(p, here) for p in glob.glob(
+    os.path.join(os.path.dirname(os.path.dirname(here)), "params", "*.yaml")))
 
 setup(
     name=package_name,

@@ -1,1 +1,0 @@
-/work/main/ros_ws/src/scara_common/../../params/trajectory.yaml
