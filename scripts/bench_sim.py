@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from scara_sim.dynamics import ClosedChainDynamics, ConstraintOracle, ModelConfig
+from scara_sim.dynamics import ClosedChainDynamics, ModelConfig
+from scara_sim.stepper import ConstraintStepper
 from scara_sim.lumped import LumpedDynamics
 from scara_sim.params import REPO_ROOT, load_robot_params
 from scara_sim.plant import (IntegratorConfig, Plant, PlantConfig, free_motion,
@@ -63,18 +64,18 @@ def main() -> int:
     cfg = load_plant_config()
     real = ClosedChainDynamics(params, cfg.model)
     lumped = LumpedDynamics(params)
-    oracle = ConstraintOracle(params, cfg.model, cfg.integrator.stabilization)
+    stepper = ConstraintStepper(params, cfg.model, cfg.integrator.stabilization)
     th = real.kin.inverse(POSE)
     tau = real.gravity(th)
-    q, v = oracle.tree(th, DTH)
-    tau_tree = np.zeros(oracle.nv)
-    tau_tree[oracle.i_theta] = tau
-    m, d = oracle.model, oracle.data
+    q, v = stepper.tree(th, DTH)
+    tau_tree = np.zeros(stepper.nv)
+    tau_tree[stepper.i_theta] = tau
+    m, d = stepper.model, stepper.data
 
     aba = best_us(lambda: pin.aba(m, d, q, v, tau_tree), 2000)
     times = {
         "pinocchio_aba_tree": aba,
-        "constraint_dynamics_tree": best_us(lambda: oracle.tree_acceleration(q, v, tau), 1000),
+        "constraint_dynamics_tree": best_us(lambda: stepper.tree_acceleration(q, v, tau), 1000),
         "forward_closed_chain": best_us(lambda: real.forward(th, DTH, tau), 200),
         "forward_lumped": best_us(lambda: lumped.forward(th, DTH, tau), 200),
     }

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from _sim_helpers import pick_reference, random_poses
-from scara_sim.dynamics import ClosedChainDynamics, ConstraintOracle, ModelConfig
+from scara_sim.dynamics import ClosedChainDynamics, ModelConfig
+from scara_sim.stepper import ConstraintStepper
 from scara_sim.kinematics import ForwardKinematicsError, SingularConfigurationError
 from scara_sim.lumped import LumpedDynamics
 from scara_sim.model_api import DynamicsModel
@@ -84,7 +85,7 @@ def test_uniform_bars_differ_from_the_paper_model(params) -> None:  # noqa: ANN0
 
 def test_oracle_agrees_on_random_states(params) -> None:  # noqa: ANN001
     for cfg in (ModelConfig(), LUMPED_CFG, ModelConfig(ee_inertia=1e-2)):
-        oracle = ConstraintOracle(params, cfg)
+        oracle = ConstraintStepper(params, cfg)
         primary = ClosedChainDynamics(params, cfg)
         for th, dth, tau in _states(primary.kin, 25, 3):
             assert _rel(oracle.forward(th, dth, tau), primary.forward(th, dth, tau)) < 1e-8

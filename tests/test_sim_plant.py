@@ -101,7 +101,7 @@ def test_step_from_another_state_rebuilds_the_tree(params) -> None:  # noqa: ANN
 def test_python_control_style_dynamics_and_other_models(params) -> None:  # noqa: ANN001
     lumped = LumpedDynamics(params)
     plant = Plant(lumped, PlantConfig())
-    assert plant.oracle is None  # generic path for a non-Pinocchio model
+    assert plant.stepper is None  # generic path for a non-Pinocchio model
     th = lumped.kin.inverse(POSE)
     x = np.concatenate([th, DTH0])
     u = np.array([1.0, 2.0, 3.0, 4.0])

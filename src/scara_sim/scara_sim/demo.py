@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from scara_sim.dynamics import ClosedChainDynamics, ConstraintOracle, ModelConfig
+from scara_sim.dynamics import ClosedChainDynamics, ModelConfig
+from scara_sim.stepper import ConstraintStepper
 from scara_sim.kinematics import Kinematics
 from scara_sim.lumped import LumpedDynamics
 from scara_sim.params import REPO_ROOT, load_robot_params
@@ -35,7 +36,7 @@ def self_check(seed: int = 0, n: int = 200) -> dict[str, float]:
     lumped = LumpedDynamics(params)
     equiv = ClosedChainDynamics(params, ModelConfig(bar_inertia="lumped", ee_inertia=0.0))
     real = ClosedChainDynamics(params, cfg.model)
-    oracle = ConstraintOracle(params, cfg.model)
+    oracle = ConstraintStepper(params, cfg.model)
     rng = np.random.default_rng(seed)
     low, high = np.array([-0.17, -0.1, -0.65, -np.pi]), np.array([0.17, 0.1, -0.45, np.pi])
     out = {"ik_fk": 0.0, "lumped_equiv_M": 0.0, "lumped_equiv_tau": 0.0, "oracle": 0.0,

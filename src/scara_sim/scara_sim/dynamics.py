@@ -12,14 +12,12 @@ constraint between the bar's far end and C_i.
 Primary formulation (`ClosedChainDynamics`): projection onto the actuated coordinates,
 v_tree = S(theta) thdot with S from the loop closure (analytic), and
 M_r = S^T M_tree S, C_r thdot + G_r = S^T rnea(q, v, a0), a0 = Sdot thdot (constraint drift
-at zero actuated acceleration). Oracle (`ConstraintOracle`): pinocchio.constraintDynamics
-with CONTACT_3D point constraints on a mimic-free tree in which the screw is a helical
-nut welded (CONTACT_6D) to the upper sub-platform.
+at zero actuated acceleration). The plant's stepper, pinocchio.constraintDynamics on a
+mimic-free tree, is `stepper.ConstraintStepper`; it shares this module's tree builders.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,8 +25,7 @@ import pinocchio as pin
 
 from scara_sim.config import ParameterError, check_fields, param
 from scara_sim.kinematics import (UPPER, ForwardKinematicsError, Kinematics,
-                                  SingularConfigurationError)
-from scara_sim.lumped import solve_closure
+                                  check_singularity, solve_closure)
 from scara_sim.model_api import Array, Energy, check_vector
 from scara_sim.params import RobotParams
 
@@ -102,11 +99,11 @@ def _add_limbs(model: pin.Model, p: RobotParams, kin: Kinematics, config: ModelC
     return links, bars
 
 
-def _point_mass(m: float) -> pin.Inertia:
+def point_mass(m: float) -> pin.Inertia:
     return pin.Inertia(m, np.zeros(3), np.zeros((3, 3)))
 
 
-def _limbs_platform_effector(p: RobotParams, kin: Kinematics, config: ModelConfig, name: str
+def limbs_platform_effector(p: RobotParams, kin: Kinematics, config: ModelConfig, name: str
                              ) -> tuple[pin.Model, list[int], list[int], int, int]:
     """The part both trees share: limbs, lower platform (translation), end-effector RZ."""
     model = pin.Model()
@@ -114,7 +111,7 @@ def _limbs_platform_effector(p: RobotParams, kin: Kinematics, config: ModelConfi
     model.gravity = pin.Motion(np.array([0.0, 0.0, -p.g, 0.0, 0.0, 0.0]))
     links, bars = _add_limbs(model, p, kin, config)
     plat = model.addJoint(0, pin.JointModelTranslation(), pin.SE3.Identity(), "platform")
-    model.appendBodyToJoint(plat, _point_mass(p.m_2), pin.SE3.Identity())
+    model.appendBodyToJoint(plat, point_mass(p.m_2), pin.SE3.Identity())
     ee = model.addJoint(plat, pin.JointModelRZ(), pin.SE3.Identity(), "end_effector")
     model.appendBodyToJoint(ee, pin.Inertia(0.0, np.zeros(3), np.diag([0, 0, config.ee_inertia])),
                             pin.SE3.Identity())
@@ -124,10 +121,10 @@ def _limbs_platform_effector(p: RobotParams, kin: Kinematics, config: ModelConfi
 def build_tree(p: RobotParams, config: ModelConfig) -> tuple[pin.Model, dict[str, object]]:
     """Primary tree: limbs + lower platform (translation) + end-effector RZ + upper PZ mimic."""
     kin = Kinematics(p)
-    model, links, bars, plat, ee = _limbs_platform_effector(p, kin, config, "parallel_scara")
+    model, links, bars, plat, ee = limbs_platform_effector(p, kin, config, "parallel_scara")
     up = model.addJoint(plat, pin.JointModelPZ(),
                         pin.SE3(np.eye(3), np.array([0.0, 0.0, p.platform_gap])), "upper")
-    model.appendBodyToJoint(up, _point_mass(p.m_1), pin.SE3.Identity())
+    model.appendBodyToJoint(up, point_mass(p.m_1), pin.SE3.Identity())
     for i in range(4):
         model.addFrame(pin.Frame(f"attach_{i + 1}", up if UPPER[i] else plat,
                                  pin.SE3(np.eye(3), p.r * kin.u[i]), pin.FrameType.OP_FRAME))
@@ -207,7 +204,9 @@ class ClosedChainDynamics:
         e = np.einsum("ikj,ij->ik", basis, d) / p.l  # bar direction in the link frame
         a = np.column_stack([d, d[:, 2] * kin.dz_dphi])
         bdiag = -p.b * p.l * e[:, 2]  # (C - B) . dB/dtheta
-        self._check_regular(theta, a, bdiag)
+        a_h = a.copy()
+        a_h[:, 3] /= kin.screw
+        check_singularity(theta, a_h, bdiag / (p.b * p.l), self.max_cond)
         a_inv = np.linalg.inv(a)
         jac = a_inv * bdiag  # Xdot = J thdot
         self._last = (theta, pose, jac)
@@ -263,21 +262,9 @@ class ClosedChainDynamics:
             raise ForwardKinematicsError(
                 f"theta {np.round(theta, 6).tolist()} gives the upper assembly mode")
         tang = p.b * (np.cos(theta)[:, None] * K_HAT - np.sin(theta)[:, None] * kin.u)
-        self._check_regular(theta, np.column_stack([d, d[:, 2] * kin.dz_dphi]),
-                            np.einsum("ij,ij->i", d, tang))
-
-    def _check_regular(self, theta: Array, a: Array, bdiag: Array) -> None:
-        """Cheap singularity test: serial (B_ii) and parallel (Hadamard ratio of A_h)."""
-        p = self.params
-        min_b = float(np.min(np.abs(bdiag))) / (p.b * p.l)
-        a_h = a.copy()
-        a_h[:, 3] /= self.kin.screw
-        ratio = abs(np.linalg.det(a_h)) / float(np.prod(np.linalg.norm(a_h, axis=1)))
-        if not (min_b > 1.0 / self.max_cond and ratio > 1.0 / self.max_cond):
-            raise SingularConfigurationError(
-                f"theta {np.round(theta, 6).tolist()} is too near a singularity "
-                f"(serial measure {min_b:.3g}, parallel measure {ratio:.3g}, "
-                f"limit {1.0 / self.max_cond:.3g})")
+        a_h = np.column_stack([d, d[:, 2] * kin.dz_dphi / kin.screw])
+        check_singularity(theta, a_h, np.einsum("ij,ij->i", d, tang) / (p.b * p.l),
+                          self.max_cond)
 
     # -- DynamicsModel -----------------------------------------------------------------------
     def mass_matrix(self, theta: Array) -> Array:
@@ -350,149 +337,3 @@ class ClosedChainDynamics:
             acc[i] = (pin.getFrameClassicalAcceleration(m, d, fe, lwa).linear
                       - pin.getFrameClassicalAcceleration(m, d, fa, lwa).linear)
         return pos, vel, acc
-
-
-# -- oracle: constraint dynamics ----------------------------------------------------------------
-def build_oracle_tree(p: RobotParams, config: ModelConfig
-                      ) -> tuple[pin.Model, dict[str, object], pin.StdVec_RigidConstraintModel]:
-    """Mimic-free tree for pinocchio.constraintDynamics (which rejects mimic joints).
-
-    Same limbs, platform and end-effector as `build_tree`; the screw is a helical joint
-    (pitch h/2pi) from the end-effector to a nut, and the upper sub-platform is a free PZ
-    slider on the lower one, welded to the nut (CONTACT_6D): psi = -phi and
-    dz = (h/2pi) psi. The upper mass m_1 is split evenly between nut and slider (they
-    move as one body; the nut's spin inertia never acts since the weld stops its spin).
-    4 CONTACT_3D constraints close the limbs.
-    """
-    kin = Kinematics(p)
-    model, links, bars, plat, ee = _limbs_platform_effector(p, kin, config,
-                                                            "parallel_scara_oracle")
-    gap = pin.SE3(np.eye(3), np.array([0.0, 0.0, p.platform_gap]))
-    nut = model.addJoint(ee, pin.JointModelHZ(kin.screw), gap, "nut")
-    # the weld keeps the nut from turning (psi + phi = 0), so its inertia about z never
-    # acts; it is nonzero only to keep the tree's mass matrix definite when ee_inertia = 0
-    nut_inertia = np.diag([0.0, 0.0, 0.5 * p.m_1 * p.r ** 2])
-    model.appendBodyToJoint(nut, pin.Inertia(0.5 * p.m_1, np.zeros(3), nut_inertia),
-                            pin.SE3.Identity())
-    up = model.addJoint(plat, pin.JointModelPZ(), gap, "upper")
-    model.appendBodyToJoint(up, _point_mass(0.5 * p.m_1), pin.SE3.Identity())
-    cms = pin.StdVec_RigidConstraintModel()
-    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-    end = pin.SE3(np.eye(3), np.array([p.l, 0.0, 0.0]))
-    for i in range(4):
-        cms.append(pin.RigidConstraintModel(
-            pin.ContactType.CONTACT_3D, model, bars[i], end, up if UPPER[i] else plat,
-            pin.SE3(np.eye(3), p.r * kin.u[i]), lwa))
-    cms.append(pin.RigidConstraintModel(pin.ContactType.CONTACT_6D, model, nut,
-                                        pin.SE3.Identity(), up, pin.SE3.Identity(),
-                                        pin.ReferenceFrame.LOCAL))
-    ids = {"links": links, "bars": bars, "platform": plat, "ee": ee, "nut": nut, "upper": up}
-    return model, ids, cms
-
-
-class ConstraintOracle:
-    """pinocchio.constraintDynamics on the mimic-free tree (test oracle, fast plant stepper).
-
-    `stabilization` [rad/s] sets Baumgarte gains Kp = w^2, Kd = 2 w on every constraint
-    (0: none, the exact constrained acceleration).
-    """
-
-    def __init__(self, params: RobotParams, config: ModelConfig | None = None,
-                 stabilization: float = 0.0) -> None:
-        config = ModelConfig() if config is None else config
-        self.primary = ClosedChainDynamics(params, config)
-        self.model, ids, self.constraints = build_oracle_tree(params, config)
-        self.data = self.model.createData()
-        w = float(stabilization)
-        if not (np.isfinite(w) and w >= 0.0):
-            raise ValueError(f"stabilization must be finite and >= 0, got {stabilization!r}")
-        for c in self.constraints:
-            c.setBaumgarteCorrectorParameters(pin.BaumgarteCorrectorParameters(w * w, 2.0 * w))
-        self.cdata = pin.StdVec_RigidConstraintData()
-        for c in self.constraints:
-            self.cdata.append(c.createData())
-        pin.initConstraintDynamics(self.model, self.data, self.constraints, self.cdata)
-        # the weld has 4 structurally zero rows: proximal regularisation mu, which converges
-        # in 2 iterations to ~1e-14 relative here (its residual test never passes)
-        self.prox = pin.ProximalSettings(1e-12, 1e-8, 3)
-        m, pm = self.model, self.primary.model
-        self.nv = m.nv
-        i_theta = [m.idx_vs[j] for j in ids["links"]]  # type: ignore
-        # a (strided) slice when evenly spaced (it is: 0, 3, 6, 9), else an index array
-        step = i_theta[1] - i_theta[0]
-        evenly = step > 0 and i_theta == list(range(i_theta[0], i_theta[0] + 4 * step, step))
-        self.i_theta: slice | Array = (slice(i_theta[0], i_theta[0] + 4 * step, step)
-                                       if evenly else np.array(i_theta))
-        self._tau_tree = np.zeros(m.nv)
-        i_el = np.array([m.idx_vs[j] for j in ids["bars"]])  # type: ignore
-        self._i_q1, self._i_q2 = i_el, i_el + 1  # nq = nv for every joint here
-        self._a_h = np.zeros((4, 4))
-        self._sigma = self.primary.kin.dz_dphi / self.primary.kin.screw  # -1 upper, 0 lower
-        # primary v index -> oracle v index for every primary joint but the mimic
-        dst, src = [], []
-        for j in range(1, pm.njoints):
-            name = pm.names[j]
-            if name == "upper":
-                continue
-            jo = m.getJointId(name)
-            for k in range(pm.joints[j].nv):
-                src.append(pm.idx_vs[j] + k)
-                dst.append(m.idx_vs[jo] + k)
-        self._src, self._dst = np.array(src), np.array(dst)
-        self.i_phi = m.idx_vs[ids["ee"]]  # type: ignore
-        self.i_plat = m.idx_vs[ids["platform"]]  # type: ignore
-        self.i_nut = m.idx_vs[ids["nut"]]  # type: ignore
-        self.i_up = m.idx_vs[ids["upper"]]  # type: ignore
-        self.screw = self.primary.kin.screw
-
-    def from_primary(self, x: Array) -> Array:
-        """A primary q or v (or a) -> the oracle's (nut psi = -phi, slider dz = -(h/2pi) phi)."""
-        out = np.zeros(self.nv)
-        out[self._dst] = x[self._src]
-        out[self.i_nut] = -out[self.i_phi]
-        out[self.i_up] = -self.screw * out[self.i_phi]
-        return out
-
-    def tree(self, theta: Array, dtheta: Array) -> tuple[Array, Array]:
-        """Consistent oracle (q, v) for an actuated state (via the primary's FK and S)."""
-        ts = self.primary.tree_state(theta, dtheta)
-        return self.from_primary(ts.q), self.from_primary(ts.v)
-
-    def tree_acceleration(self, q: Array, v: Array, tau: Array) -> Array:
-        """constraintDynamics with tau on the actuated joints only (returns a new array)."""
-        tau_tree = self._tau_tree
-        tau_tree[self.i_theta] = tau
-        return pin.constraintDynamics(self.model, self.data, q, v, tau_tree, self.constraints,
-                                      self.cdata, self.prox)
-
-    def check(self, q: Array) -> None:
-        """Assembly-mode and singularity test on an oracle configuration, from the elbow
-        angles: with psi = theta + q1, (C - B)/l = cos q2 (cos psi u + sin psi k) + sin q2 w,
-        so B_ii/(b l) = sin q1 cos q2 (serial) and A_h follows row by row (parallel); the
-        same measures and limits as ClosedChainDynamics (1 / max_cond)."""
-        th, q1, q2 = q[self.i_theta], q[self._i_q1], q[self._i_q2]
-        psi = th + q1
-        cq2 = np.cos(q2)
-        dz = cq2 * np.sin(psi)
-        if max(dz.tolist()) > 0.0:  # builtin reductions: cheaper than numpy's on 4 values
-            raise ForwardKinematicsError(
-                f"theta {np.round(th, 6).tolist()} gives the upper assembly mode")
-        kin, limit = self.primary.kin, 1.0 / self.primary.max_cond
-        min_b = min(abs(b) for b in (np.sin(q1) * cq2).tolist())
-        a_h = self._a_h
-        a_h[:, :2] = ((cq2 * np.cos(psi))[:, None] * kin.u[:, :2]
-                      + np.sin(q2)[:, None] * kin.w[:, :2])
-        a_h[:, 2] = dz
-        a_h[:, 3] = dz * self._sigma
-        norms2 = np.einsum("ij,ij->i", a_h, a_h).tolist()
-        ratio = abs(float(np.linalg.det(a_h))) / math.sqrt(math.prod(norms2))
-        if not (min_b > limit and ratio > limit):
-            raise SingularConfigurationError(
-                f"theta {np.round(th, 6).tolist()} is too near a singularity "
-                f"(serial measure {min_b:.3g}, parallel measure {ratio:.3g}, "
-                f"limit {limit:.3g})")
-
-    def forward(self, theta: Array, dtheta: Array, tau: Array) -> Array:
-        """ddtheta from constraintDynamics (compare with ClosedChainDynamics.forward)."""
-        q, v = self.tree(check_vector(theta, "theta"), check_vector(dtheta, "dtheta"))
-        return self.tree_acceleration(q, v, check_vector(tau, "tau"))[self.i_theta]

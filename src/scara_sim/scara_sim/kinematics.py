@@ -13,6 +13,7 @@ Velocity map A(X, th) Xdot = B(X, th) thdot from d/dt of the closure.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -241,6 +242,56 @@ class Kinematics:
                 f"{worst:.3g} exceeds {self.max_cond:.3g}")
         return c
 
+
+
+# -- shared by the dynamics models (lumped.py, dynamics.py) ------------------------------------
+def solve_closure(kin: Kinematics, c0: Array, theta: Array, elbows: Array, guess: Array
+                  ) -> tuple[Array, Array]:
+    """FK: Newton on |C_i - B_i|^2 = l^2 from `guess`; returns (pose, C - B).
+
+    `c0` = C_i - (x, y, z_j) (r u_i, plus the gap on the upper platform). Falls back to
+    Kinematics.forward (home guess; raises ForwardKinematicsError) when Newton fails or
+    lands on the upper assembly mode.
+    """
+    l2 = kin.params.l ** 2
+    x = np.array(guess, dtype=float)
+    d = None
+    for _ in range(8):
+        c = c0 + x[:3]
+        c[:, 2] += kin.dz_dphi * x[3]
+        d = c - elbows
+        res = np.einsum("ij,ij->i", d, d) - l2
+        if max(abs(r) for r in res.tolist()) < 1e-13 * l2:
+            break
+        a = np.column_stack([d, d[:, 2] * kin.dz_dphi])
+        x = x - np.linalg.solve(2.0 * a, res)
+        if not np.isfinite(x).all():
+            d = None
+            break
+    else:
+        d = None
+    if d is None or max(d[:, 2].tolist()) > 0.0:
+        x = kin.forward(theta)  # from the home guess; raises for the upper assembly mode
+        d = kin.attachment_points(x) - elbows
+    return x, d
+
+
+def check_singularity(theta: Array, a_h: Array, serial: Array, max_cond: float) -> None:
+    """The per-step singularity guard of the dynamics models (one implementation).
+
+    `serial` (4,): B_ii / (b l); `a_h` (4x4): A with the phi column in length units (any
+    row scaling: the measure is scale-free per row). SingularConfigurationError when the
+    serial measure min |serial| or the parallel measure, the Hadamard ratio
+    |det A_h| / prod |rows of A_h|, is not above 1 / max_cond.
+    """
+    limit = 1.0 / max_cond
+    min_b = min(abs(v) for v in serial.tolist())
+    ratio = abs(float(np.linalg.det(a_h))) / math.sqrt(
+        math.prod(np.einsum("ij,ij->i", a_h, a_h).tolist()))
+    if not (min_b > limit and ratio > limit):
+        raise SingularConfigurationError(
+            f"theta {np.round(theta, 6).tolist()} is too near a singularity "
+            f"(serial measure {min_b:.3g}, parallel measure {ratio:.3g}, limit {limit:.3g})")
 
 def _finite_vector(v: Array, name: str) -> Array:
     arr = np.asarray(v, dtype=float)

@@ -19,63 +19,16 @@ p = (m_1 + 2 m_l, m_2 + 2 m_l, (m_b/3 + m_l) b^2, (m_b/2 + m_l) b g).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from scara_sim.kinematics import UPPER, Kinematics, SingularConfigurationError
+from scara_sim.kinematics import (UPPER, Kinematics, SingularConfigurationError,
+                                  check_singularity, solve_closure)
 from scara_sim.model_api import Array, Energy, check_vector
 from scara_sim.params import RobotParams
 
 E_Z = np.array([0.0, 0.0, 1.0])
-
-
-def solve_closure(kin: Kinematics, c0: Array, theta: Array, elbows: Array, guess: Array
-                  ) -> tuple[Array, Array]:
-    """FK: Newton on |C_i - B_i|^2 = l^2 from `guess`; returns (pose, C - B).
-
-    `c0` = C_i - (x, y, z_j) (r u_i, plus the gap on the upper platform). Falls back to
-    Kinematics.forward (home guess; raises ForwardKinematicsError) when Newton fails or
-    lands on the upper assembly mode.
-    """
-    l2 = kin.params.l ** 2
-    x = np.array(guess, dtype=float)
-    d = None
-    for _ in range(8):
-        c = c0 + x[:3]
-        c[:, 2] += kin.dz_dphi * x[3]
-        d = c - elbows
-        res = np.einsum("ij,ij->i", d, d) - l2
-        if max(abs(r) for r in res.tolist()) < 1e-13 * l2:
-            break
-        a = np.column_stack([d, d[:, 2] * kin.dz_dphi])
-        x = x - np.linalg.solve(2.0 * a, res)
-        if not np.isfinite(x).all():
-            d = None
-            break
-    else:
-        d = None
-    if d is None or max(d[:, 2].tolist()) > 0.0:
-        x = kin.forward(theta)  # from the home guess; raises for the upper assembly mode
-        d = kin.attachment_points(x) - elbows
-    return x, d
-
-
-def check_measures(theta: Array, a: Array, bdiag: Array, p: RobotParams, screw: float,
-                   max_cond: float) -> None:
-    """SingularConfigurationError when min|B_ii|/(b l) (serial) or the Hadamard ratio
-    |det A_h| / prod |rows of A_h| (parallel; phi column scaled by 1/screw) < 1/max_cond."""
-    limit = 1.0 / max_cond
-    min_b = min(abs(v) for v in bdiag.tolist()) / (p.b * p.l)
-    a_h = a.copy()
-    a_h[:, 3] /= screw
-    ratio = abs(float(np.linalg.det(a_h))) / math.sqrt(
-        math.prod(np.einsum("ij,ij->i", a_h, a_h).tolist()))
-    if not (min_b > limit and ratio > limit):
-        raise SingularConfigurationError(
-            f"theta {np.round(theta, 6).tolist()} is too near a singularity "
-            f"(serial measure {min_b:.3g}, parallel measure {ratio:.3g}, limit {limit:.3g})")
 
 
 @dataclass(frozen=True)
@@ -151,7 +104,9 @@ class LumpedDynamics:
         a = np.column_stack([d, d[:, 2] * kin.dz_dphi])
         bdiag = np.einsum("ij,ij->i", d, tang)
         if check:
-            check_measures(theta, a, bdiag, p, kin.screw, self.max_cond)
+            a_h = a.copy()
+            a_h[:, 3] /= kin.screw
+            check_singularity(theta, a_h, bdiag / (p.b * p.l), self.max_cond)
         try:
             a_inv = np.linalg.inv(a)
         except np.linalg.LinAlgError as exc:

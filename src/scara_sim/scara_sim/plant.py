@@ -20,9 +20,10 @@ import numpy as np
 
 from scara_sim.config import (ParameterError, build, check_fields, field_names, load_ros_params,
                               param)
-from scara_sim.dynamics import ClosedChainDynamics, ConstraintOracle, ModelConfig
+from scara_sim.dynamics import ClosedChainDynamics, ModelConfig
 from scara_sim.model_api import Array, DynamicsModel, StateError, check_vector
 from scara_sim.params import PARAMS_DIR, RobotParams
+from scara_sim.stepper import ConstraintStepper
 
 
 @dataclass(frozen=True)
@@ -145,9 +146,9 @@ class Plant:
         self.model = model
         self.params = {"model": model, "config": self.config}
         integ = self.config.integrator
-        self.oracle: ConstraintOracle | None = None
+        self.stepper: ConstraintStepper | None = None
         if integ.method == "tree" and isinstance(model, ClosedChainDynamics):
-            self.oracle = ConstraintOracle(model.params, model.config, integ.stabilization)
+            self.stepper = ConstraintStepper(model.params, model.config, integ.stabilization)
         self._cache: tuple[list[float], Array, Array] | None = None  # x, q, v of last step
 
     def applied_torque(self, tau: Array) -> Array:
@@ -172,7 +173,7 @@ class Plant:
             raise StateError(f"dt must be positive and finite, got {dt!r}")
         n = self.config.integrator.substeps
         h = dt / n
-        if self.oracle is not None:
+        if self.stepper is not None:
             return self._step_tree(x, tau, h, n)
         f = self.xdot
         for _ in range(n):
@@ -184,16 +185,16 @@ class Plant:
         return x
 
     def _step_tree(self, x: Array, tau: Array, h: float, n: int) -> Array:
-        oracle = cast(ConstraintOracle, self.oracle)
+        stepper = cast(ConstraintStepper, self.stepper)
         cache = self._cache
         if cache is not None and cache[0] == x.tolist():  # lists: cheaper than array_equal
             q, v = cache[1], cache[2]
         else:
-            q, v = oracle.tree(x[:4], x[4:])
+            q, v = stepper.tree(x[:4], x[4:])
         tau = saturate(tau, self.config.limits)
         fric = self.config.friction
-        it = oracle.i_theta
-        acc = oracle.tree_acceleration
+        it = stepper.i_theta
+        acc = stepper.tree_acceleration
         visc, coul, v_s = fric.viscous, fric.coulomb, fric.smoothing_velocity
 
         if visc == 0.0 and coul == 0.0:
@@ -219,7 +220,7 @@ class Plant:
             s23 = a2 + a3
             q = q + h * v + hh6 * (a1 + s23)  # = q + h/6 (v1 + 2 v2 + 2 v3 + v4)
             v = v + h6 * (a1 + a4 + 2.0 * s23)
-        oracle.check(q)
+        stepper.check(q)
         out = np.concatenate([q[it], v[it]])
         self._cache = (out.tolist(), q, v)
         return out
