@@ -14,18 +14,20 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import skfuzzy
 
-from scara_control import fuzzy
-from scara_control.fuzzy import FuzzyConfig, FuzzyScheduler
-from scara_control.fuzzy_oracle import OracleScheduler
+from scara_control.fuzzy import (FuzzyConfig, FuzzyScheduler, MamdaniInference, RuleBase,
+                                 build_surface_table)
 from scara_sim.config import to_dict
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))  # the scikit-fuzzy oracle is test support
+from fuzzy_oracle import OracleScheduler  # noqa: E402
 
 
 def _inputs(cfg: FuzzyConfig, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -53,9 +55,10 @@ def _time_per_call(fn, e: np.ndarray, de: np.ndarray, repeats: int) -> float:
 def bench(n_fast: int, n_sk: int, mapping: str) -> dict:
     cfg = FuzzyConfig(mapping=mapping, evaluation="exact")
     fast = FuzzyScheduler(cfg)
-    fuzzy._SURFACES.clear()  # time the surface's one-off build
-    t0 = time.perf_counter()
     surf = FuzzyScheduler(FuzzyConfig(mapping=mapping, evaluation="surface"))
+    t0 = time.perf_counter()  # the surface's one-off build (uncached)
+    build_surface_table(MamdaniInference(RuleBase(), surf.sets, surf.config.output_points),
+                        surf.config.surface_resolution)
     t_build = time.perf_counter() - t0
     oracle = OracleScheduler(cfg, cache=False)
     e, de = _inputs(cfg, n_fast, seed=1)

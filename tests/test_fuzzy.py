@@ -19,7 +19,7 @@ EVALUATIONS = ("surface", "exact")
 
 @pytest.fixture(scope="module", params=MAPPINGS)
 def pair(request: pytest.FixtureRequest) -> tuple[FuzzyScheduler, object]:
-    from scara_control.fuzzy_oracle import OracleScheduler
+    from fuzzy_oracle import OracleScheduler
     cfg = FuzzyConfig(mapping=request.param, evaluation="exact")
     return FuzzyScheduler(cfg), OracleScheduler(cfg)
 

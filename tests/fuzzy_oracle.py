@@ -4,7 +4,7 @@ Built independently of `fuzzy.FuzzyScheduler`'s evaluator from the same data (Ru
 tables, set shapes, domains): with the 'linear' mapping the sets are placed directly on
 the physical universes (as a MATLAB FIS on the paper's ranges would be); with
 'zero_centred' the system lives on [-3, 3] and the inputs/outputs are scaled here.
-Not used on the 1 kHz path.
+Test support only (tests/, scripts/bench_fuzzy.py): not part of the runtime package.
 """
 
 from __future__ import annotations
