@@ -23,7 +23,7 @@ controller:
         d: [2.0, 2.0, 2.0, 2.0]  # [N m] (paper gives no value)
         sat_width: 1.0         # boundary layer of sat(y) [rad/s] (paper gives no value)
       ilc:
-        # Learning gains: computed by `python -m scara_control.stability` from the nominal
+        # Learning gains: computed by `python -m scara_control.gain_design` from the nominal
         # model's lifted loop (scale c minimising ||I - c Gamma G||_2; README), rounded.
         shift: 1               # learn u_k+1(n) from errors at n + 1
         d_gamma_d: [96.2, 96.2, 96.2, 96.2]            # 0.8015 Kd0 [N m s/rad]

@@ -74,7 +74,7 @@ def _small_case(n=30):
 
 def test_lifted_response_is_causal_and_starts_with_zoh_input_matrix():
     from scipy.linalg import expm
-    from scara_control.stability import lifted_response
+    from scara_control.gain_design import lifted_response
     ref, nom = _small_case()
     g = lifted_response(nom, ref.q, ref.dq, ref.ddq, KP, KD, DT)
     s = ref.q.shape[0] - 1
@@ -90,8 +90,8 @@ def test_lifted_response_is_causal_and_starts_with_zoh_input_matrix():
 
 
 def test_computed_scale_minimises_the_norm_and_converges():
-    from scara_control.stability import (best_scale, gain_direction, learning_report,
-                                         lifted_response)
+    from scara_control.gain_design import (best_scale, gain_direction, learning_report,
+                                           lifted_response)
     ref, nom = _small_case()
     g = lifted_response(nom, ref.q, ref.dq, ref.ddq, KP, KD, DT)
     s = g.shape[1] // 4

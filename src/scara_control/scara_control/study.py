@@ -413,7 +413,7 @@ def _model_facts(runs_dir: Path) -> dict[str, Any]:
     plant = Plant(None, load_plant_config(cfg.files.plant), robot)
     fmt = lambda m: ", ".join(f"{v:.2f}" for v in np.linalg.eigvalsh(m))  # noqa: E731
     stab = read_summary(runs_dir / "fuzzy_adaptive").get("stability") or {}
-    from scara_control.stability import compute_learning_gains
+    from scara_control.gain_design import compute_learning_gains
     c = cfg.controller
     lg = compute_learning_gains(LumpedDynamics(cfg.nominal), ref, c.kp0, c.kd0,
                                 c.ilc.ocl_alpha, c.ilc.ocl_beta)
@@ -428,7 +428,7 @@ def _model_facts(runs_dir: Path) -> dict[str, Any]:
 
 
 def _gains_section(lg: Any, c: Any) -> str:
-    """Computed learning gains (python -m scara_control.stability) beside the yaml's."""
+    """Computed learning gains (python -m scara_control.gain_design) beside the yaml's."""
     L = ["## Learning gains (computed from the nominal model)", "",
          "Rule (README): scale c minimising ||I - c Gamma G||_2 of the nominal model's lifted "
          "1 ms PD loop along the path; Q cutoff = lowest natural frequency "
