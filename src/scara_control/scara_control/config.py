@@ -9,7 +9,7 @@ One place builds everything from the params files, so the batch engine and the R
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -144,9 +144,6 @@ class ExperimentConfig:
     scenario: ScenarioConfig
     iterations: int = 15
     files: ParamFiles = field(default_factory=ParamFiles)
-
-    def with_controller(self, **changes: Any) -> "ExperimentConfig":
-        return replace(self, controller=replace(self.controller, **changes))
 
 
 def load_experiment(files: ParamFiles | None = None, iterations: int = 15,

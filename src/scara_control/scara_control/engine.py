@@ -178,9 +178,10 @@ def write_run(out_dir: str | Path, setup: Setup, result: RunResult) -> Path:
 
 
 def format_row(it: IterationErrors) -> str:
-    f = " ".join
-    return (f"{it.iteration:3d}  e_max " + f(f"{v:9.3e}" for v in it.e_max_deg)
-            + "  e_rms " + f(f"{v:9.3e}" for v in it.e_rms_deg))
+    def columns(values: Sequence[float]) -> str:
+        return " ".join(f"{v:9.3e}" for v in values)
+    return (f"{it.iteration:3d}  e_max " + columns(it.e_max_deg)
+            + "  e_rms " + columns(it.e_rms_deg))
 
 
 def format_table(errors: Sequence[IterationErrors]) -> str:
