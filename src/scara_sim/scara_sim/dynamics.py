@@ -137,8 +137,10 @@ def build_tree(p: RobotParams, config: ModelConfig) -> tuple[pin.Model, dict[str
 class ClosedChainDynamics:
     """Reduced dynamics of the closed chain by projection of the Pinocchio tree (plant truth).
 
-    The Pinocchio model and the index maps are immutable after construction; `data` and the
-    FK warm start are working data (one instance per thread).
+    The Pinocchio model and the index maps are immutable after construction; `data` is
+    Pinocchio's scratch space (one instance per thread), overwritten by every call. FK
+    starts from the home pose every call (no warm start), so an output depends only on the
+    call's arguments (bit for bit; tested).
     """
 
     def __init__(self, params: RobotParams, config: ModelConfig | None = None,
@@ -159,8 +161,7 @@ class ClosedChainDynamics:
         self.i_elbow = np.array([m.idx_vs[j] for j in ids["bars"]])  # type: ignore
         self.i_plat = m.idx_vs[ids["platform"]]  # type: ignore
         self.i_ee = m.idx_vs[ids["ee"]]  # type: ignore
-        self._guess = self.kin.home_guess()
-        self._last: tuple[Array, Array, Array] | None = None  # (theta, pose, J) of last call
+        self._home = self.kin.home_guess()  # FK start: the same for every call (no warm start)
         self._c0 = params.r * self.kin.u  # C_i - (x, y, z_j)
         self._c0[UPPER, 2] += params.platform_gap
         self._b_eye = params.b * np.eye(4)
@@ -172,14 +173,8 @@ class ClosedChainDynamics:
 
     # -- kinematics of the tree --------------------------------------------------------------
     def pose(self, theta: Array) -> Array:
-        """FK (Kinematics.forward) with a warm start from the previous call."""
-        theta = check_vector(theta, "theta")
-        try:
-            pose = self.kin.forward(theta, guess=self._guess)
-        except ForwardKinematicsError:
-            pose = self.kin.forward(theta)
-        self._guess = pose
-        return pose
+        """FK (Kinematics.forward from the home pose)."""
+        return self.kin.forward(check_vector(theta, "theta"))
 
     def tree_state(self, theta: Array, dtheta: Array | None = None) -> TreeState:
         """q, v = S thdot and a0 = Sdot thdot of the tree for the actuated state."""
@@ -188,10 +183,8 @@ class ClosedChainDynamics:
         return self._tree_state(theta, dtheta)
 
     def _fk(self, theta: Array, elbows: Array) -> tuple[Array, Array]:
-        """Newton on |C_i - B_i|^2 = l^2 from a first-order predictor; (pose, C - B)."""
-        last = self._last
-        guess = self._guess if last is None else last[1] + last[2] @ (theta - last[0])
-        return solve_closure(self.kin, self._c0, theta, elbows, guess)
+        """Newton on |C_i - B_i|^2 = l^2 from the home pose; (pose, C - B)."""
+        return solve_closure(self.kin, self._c0, theta, elbows, self._home)
 
     def _tree_state(self, theta: Array, dtheta: Array) -> TreeState:
         """Analytic S and a0 (README: universal angles from the bar direction)."""
@@ -209,8 +202,6 @@ class ClosedChainDynamics:
         check_singularity(theta, a_h, bdiag / (p.b * p.l), self.max_cond)
         a_inv = np.linalg.inv(a)
         jac = a_inv * bdiag  # Xdot = J thdot
-        self._last = (theta, pose, jac)
-        self._guess = pose
         # basis rows padded with the screw column: b4 @ Xdot = (C_i velocity) . basis
         b4 = np.concatenate([basis, basis[:, :, 2:3] * kin.dz_dphi[:, None, None]], axis=2)
         lmap = b4 @ jac  # (4, 3, 4): d/dthdot of (Cdot . basis)

@@ -63,8 +63,8 @@ class LumpedTerms:
 class LumpedDynamics:
     """Eq. (2)-(3) for the robot described by `params` (the controller's own copy).
 
-    The FK that each call needs starts from a first-order prediction off the previous call
-    (working data kept on the instance; use one instance per thread). `max_cond` sets the
+    The FK that each call needs starts from the home pose (no warm start: an output depends
+    only on the call's arguments, bit for bit; tested). `max_cond` sets the
     singularity limit 1/max_cond on the serial measure min|B_ii|/(b l) and the parallel
     measure (Hadamard ratio of A_h) before SingularConfigurationError.
     """
@@ -78,8 +78,7 @@ class LumpedDynamics:
         self._s = [np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, -self.kin.screw]]),
                    np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0.0]])]
         self.max_cond = float(max_cond)
-        self._guess = self.kin.home_guess()
-        self._last: tuple[Array, Array, Array] | None = None  # (theta, pose, J) of last call
+        self._home = self.kin.home_guess()  # FK start: the same for every call (no warm start)
         self._c0 = params.r * self.kin.u  # C_i - (x, y, z_j)
         self._c0[UPPER, 2] += params.platform_gap
         sel = np.zeros((4, 3, 4))  # velocity of C_i = sel_i Xdot
@@ -89,7 +88,7 @@ class LumpedDynamics:
 
     # -- kinematic helpers ---------------------------------------------------------------
     def pose(self, theta: Array) -> Array:
-        """FK (Newton from a first-order predictor off the previous call)."""
+        """FK (Newton from the home pose)."""
         theta = check_vector(theta, "theta")
         return self._terms(theta, None, check=False).pose
 
@@ -98,9 +97,7 @@ class LumpedDynamics:
         cth, sth = np.cos(theta)[:, None], np.sin(theta)[:, None]
         radial = cth * kin.u + sth * E_Z
         tang = p.b * (cth * E_Z - sth * kin.u)  # dB_i / dtheta_i
-        last = self._last
-        guess = self._guess if last is None else last[1] + last[2] @ (theta - last[0])
-        pose, d = solve_closure(kin, self._c0, theta, kin.A_pts + p.b * radial, guess)
+        pose, d = solve_closure(kin, self._c0, theta, kin.A_pts + p.b * radial, self._home)
         a = np.column_stack([d, d[:, 2] * kin.dz_dphi])
         bdiag = np.einsum("ij,ij->i", d, tang)
         if check:
@@ -113,8 +110,6 @@ class LumpedDynamics:
             raise SingularConfigurationError(
                 f"theta {theta.tolist()} is a singular configuration") from exc
         jac = a_inv * bdiag  # Xdot = J thdot = A^-1 B thdot
-        self._last = (theta, pose, jac)
-        self._guess = pose
         j1, j2 = self._s[0] @ jac, self._s[1] @ jac
         if dtheta is None:
             z = np.zeros(3)

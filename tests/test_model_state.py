@@ -1,0 +1,88 @@
+"""Model state: no result depends on call history (issue 10, item 8).
+
+Fresh object against a heavily used one, compared bit for bit (np.array_equal): the FK of
+both dynamics models starts from the home pose every call, Pinocchio's Data is scratch,
+the fuzzy surface table is shared read-only, and the plant rebuilds its tree state from x
+unless x is the state it returned last (the continuation of its own trajectory, which a
+fresh plant reproduces when driven through the same steps)."""
+
+import numpy as np
+import pytest
+from _sim_helpers import random_poses
+
+from scara_control.fuzzy import (FuzzyConfig, FuzzyScheduler, MamdaniInference,
+                                 build_surface_table, surface_table)
+from scara_sim.dynamics import ClosedChainDynamics
+from scara_sim.lumped import LumpedDynamics
+from scara_sim.params import load_robot_params
+from scara_sim.plant import Plant, load_plant_config
+
+
+@pytest.fixture(scope="module")
+def params():  # noqa: ANN201
+    return load_robot_params()
+
+
+def _states(model, n, seed):  # noqa: ANN001, ANN202
+    rng = np.random.default_rng(seed)
+    return [(model.kin.inverse(p), 3.0 * rng.normal(size=4), 20.0 * rng.normal(size=4))
+            for p in random_poses(n, seed)]
+
+
+@pytest.mark.parametrize("cls", [ClosedChainDynamics, LumpedDynamics])
+def test_dynamics_outputs_do_not_depend_on_history(params, cls) -> None:  # noqa: ANN001
+    used = cls(params)
+    for th, dth, tau in _states(used, 200, 1):  # use it everywhere in the box
+        used.forward(th, dth, tau)
+    for th, dth, tau in _states(used, 20, 2):
+        fresh = cls(params)
+        assert np.array_equal(fresh.forward(th, dth, tau), used.forward(th, dth, tau))
+        assert np.array_equal(cls(params).inverse(th, dth, tau), used.inverse(th, dth, tau))
+        assert np.array_equal(cls(params).mass_matrix(th), used.mass_matrix(th))
+        assert np.array_equal(cls(params).pose(th), used.pose(th))
+    if cls is LumpedDynamics:
+        th, dth, acc = _states(used, 1, 3)[0]
+        assert np.array_equal(cls(params).regressor(th, dth, acc), used.regressor(th, dth, acc))
+
+
+@pytest.mark.parametrize("evaluation", ["surface", "exact"])
+def test_fuzzy_gains_do_not_depend_on_history(evaluation) -> None:  # noqa: ANN001
+    cfg = FuzzyConfig(evaluation=evaluation)
+    used = FuzzyScheduler(cfg)
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        used.gains(rng.uniform(-0.06, 0.06, 4), rng.uniform(-0.02, 0.06, 4))
+    e, de = rng.uniform(-0.05, 0.05, 4), rng.uniform(-0.01, 0.05, 4)
+    a, b = FuzzyScheduler(cfg).gains(e, de), used.gains(e, de)
+    assert np.array_equal(a.d_kp, b.d_kp) and np.array_equal(a.d_kd, b.d_kd)
+
+
+def test_cached_surface_table_is_a_fresh_build() -> None:
+    sched = FuzzyScheduler(FuzzyConfig(surface_resolution=4))
+    cached = surface_table(sched.inference, 4)
+    fresh = build_surface_table(MamdaniInference(sched.rules, sched.sets,
+                                                 sched.config.output_points), 4)
+    assert np.array_equal(cached.planes, fresh.planes)
+    assert np.array_equal(cached.main, fresh.main)
+    with pytest.raises(ValueError, match="read-only"):
+        cached.planes[0, 0] = 1.0
+
+
+def test_plant_step_depends_only_on_its_own_trajectory(params) -> None:  # noqa: ANN001
+    cfg = load_plant_config()
+    kin = ClosedChainDynamics(params).kin
+    x0 = np.concatenate([kin.inverse(np.array([0.05, 0.02, -0.55, 0.3])), np.zeros(4)])
+    tau = np.array([5.0, -3.0, 2.0, 1.0])
+    used = Plant(None, cfg, params)
+    x = x0
+    for _ in range(50):  # elsewhere, with a different torque
+        x = used.step(x, -tau, 1e-3)
+    fresh = Plant(None, cfg, params)
+    assert np.array_equal(fresh.step(x0, tau, 1e-3), used.step(x0, tau, 1e-3))  # rebuilt
+    a, b = Plant(None, cfg, params), Plant(None, cfg, params)
+    xa = xb = x0
+    for _ in range(30):  # same steps, same continuation of the tree state
+        xa, xb = a.step(xa, tau, 1e-3), b.step(xb, tau, 1e-3)
+    assert np.array_equal(xa, xb)
+    b.reset()  # forgets the tree state: the step from xb is then rebuilt from x
+    assert np.array_equal(b.step(xb, tau, 1e-3), Plant(None, cfg, params).step(xb, tau, 1e-3))
