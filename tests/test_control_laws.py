@@ -132,9 +132,56 @@ def test_fuzzy_adaptive_eq10_current_iteration(exp, ref, nominal):
     c.end_iteration()
     np.testing.assert_allclose(c.memory.get("gamma")[n], gamma, rtol=1e-8, atol=1e-12)
     assert np.all(c.memory.get("gamma")[n + 1] == 0.0)
-    # normalised regressor: alpha is the peak learning gain on y
-    lam_max = max(np.linalg.eigvalsh(p @ p.T).max() for p in c.phi)
-    assert lam_max <= 1.0 + 1e-9
+
+
+def test_normalised_regressor_from_the_raw_regressor(exp, ref, nominal):
+    """adaptive.normalize: each column of Phi (Property 3's regressor, rebuilt here from the
+    nominal model) scaled to unit peak norm, then the whole to peak lambda_max(Phi Phi^T)
+    = 1, so alpha is the peak learning gain on y. The peak is attained (equal to 1 to
+    rounding), not merely bounded."""
+    c = ctrl_of(exp, ref, nominal, fuzzy_enabled=False)
+    raw = np.array([nominal.regressor(q, dq, a) for q, dq, a in zip(ref.q, ref.dq, ref.ddq)])
+    unit = raw / np.max(np.linalg.norm(raw, axis=1), axis=0)
+    lam_unit = np.array([np.linalg.eigvalsh(p @ p.T).max() for p in unit])
+    np.testing.assert_allclose(c.phi, unit / np.sqrt(lam_unit.max()), rtol=1e-12, atol=0)
+    lam = np.array([np.linalg.eigvalsh(p @ p.T).max() for p in c.phi])
+    assert lam.max() == pytest.approx(1.0, abs=1e-12)
+    assert lam.min() < 0.9  # varies along the path: the scale is one number, not per sample
+
+
+def test_fuzzy_adaptive_eq10_deferred(exp, ref, nominal):
+    """current_iteration false (default): gamma_k(n) = gamma_k-1(n) + alpha zeta(n)^T
+    y(n + 1) applied at the iteration's end; the commands of iteration k use gamma_k-1."""
+    ad, rb = exp.controller.adaptive, exp.controller.robust
+    assert not ad.current_iteration and exp.controller.ilc.shift == 1
+    c = ctrl_of(exp, ref, nominal, fuzzy_enabled=False,
+                ilc=dataclasses.replace(exp.controller.ilc, backbone=False))
+    rng = np.random.default_rng(7)
+    e, de = rng.normal(size=(N, 4)) * 1e-4, rng.normal(size=(N, 4)) * 1e-3
+    kp0, kd0, alpha = (np.array(v) for v in (exp.controller.kp0, exp.controller.kd0, ad.alpha))
+    y = de + ad.lam * e
+    sat = np.clip(y / rb.sat_width, -1, 1)
+    c.reset_iteration()
+    for n in range(N - 1):
+        tau = c.command(n, ref.q[n] - e[n], ref.dq[n] - de[n])
+        expect = c.tau_ff[n] + kp0 * e[n] + kd0 * de[n] + np.array(rb.d) * sat[n]  # gamma_0 = 0
+        np.testing.assert_allclose(tau, expect, rtol=1e-12, atol=1e-12)
+    c.observe(N - 1, ref.q[-1] - e[-1], ref.dq[-1] - de[-1])
+    c.end_iteration()
+    gamma = np.zeros((N, 5))
+    for n in range(N - 1):
+        zeta = np.column_stack([c.phi[n], sat[n]])  # zeta at the commanded sample n
+        gamma[n] = alpha * (zeta.T @ y[n + 1])  # y one sample later (Eq. 10, shifted)
+    # atol: sums of terms ~1 that cancel to small entries (measured 8e-13)
+    np.testing.assert_allclose(c.memory.get("gamma"), gamma, rtol=1e-9, atol=1e-11)
+    # iteration 2 applies it: the command at n carries zeta(n) gamma_1(n)
+    c.reset_iteration()
+    n = 12
+    tau = c.command(n, ref.q[n] - e[n], ref.dq[n] - de[n])
+    zeta = np.column_stack([c.phi[n], sat[n]])
+    expect = (c.tau_ff[n] + kp0 * e[n] + kd0 * de[n] + np.array(rb.d) * sat[n]
+              + zeta @ gamma[n])
+    np.testing.assert_allclose(tau, expect, rtol=1e-12, atol=1e-12)
 
 
 def test_switches_remove_terms(exp, ref, nominal):
@@ -215,10 +262,22 @@ def test_backbone_learns_eq6_with_fuzzy_gains_and_q_filter(exp, ref, nominal):
     assert not np.allclose(c.kp_used, exp.controller.kp0)  # fuzzy-tuned gains were used
 
 
-def test_q_filter_passes_slow_and_removes_fast():
-    t = np.arange(251) * 1e-3
-    slow = np.column_stack([np.sin(2 * np.pi * 2 * t)] * 4)
-    fast = np.column_stack([np.sin(2 * np.pi * 200 * t)] * 4)
+@pytest.mark.parametrize("f", [5.0, 13.3, 26.6, 40.0, 53.2, 80.0])
+def test_q_filter_is_the_zero_phase_butterworth(f):
+    """Steady-state gain and phase of q_filter against the analytic Butterworth: order n = 2
+    forward-backward gives |H|^2 = 1 / (1 + (w / wc)^(2n)) with zero phase; the digital
+    filter (bilinear transform) reads w / wc as tan(w dt / 2) / tan(wc dt / 2). Measured:
+    agreement to 2e-15 relative, phase below 1e-15 rad."""
     from scara_control.controllers import q_filter
-    assert np.max(np.abs(q_filter(slow, 26.6, 1e-3) - slow)[20:-20]) < 0.01
-    assert np.max(np.abs(q_filter(fast, 26.6, 1e-3))[20:-20]) < 0.02
+    dt, fc, order = 1e-3, 26.6, 2
+    t = np.arange(4000) * dt
+    w = 2 * np.pi * f
+    y = q_filter(np.column_stack([np.sin(w * t)] * 4), fc, dt)
+    mid = slice(1000, 3000)  # away from the ends (padding transients)
+    basis = np.column_stack([np.sin(w * t[mid]), np.cos(w * t[mid])])
+    (a_sin, a_cos), *_ = np.linalg.lstsq(basis, y[mid, 0], rcond=None)
+    ratio = np.tan(w * dt / 2) / np.tan(2 * np.pi * fc * dt / 2)
+    expect = 1.0 / (1.0 + ratio ** (2 * order))
+    assert np.hypot(a_sin, a_cos) == pytest.approx(expect, rel=1e-10)
+    assert abs(np.arctan2(a_cos, a_sin)) < 1e-10
+    np.testing.assert_array_equal(y[:, 0], y[:, 3])  # joints filtered alike, independently

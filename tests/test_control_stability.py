@@ -14,10 +14,28 @@ def test_single_joint_radius_is_079():
     assert spectral_radius(0.08, KP, KD, DT) == pytest.approx(0.792, abs=1e-3)
 
 
+def _delayed_radius(m: float) -> float:
+    """Largest root modulus of the one-sample-delayed loop, independent of the code's
+    matrix: x_n+1 = A x_n - B K x_n-1 has characteristic polynomial det(z^2 I - z A + B K)
+    with A = [[1, dt], [0, 1]], B = [dt^2 / 2m, dt / m], K = [Kp, Kd]."""
+    b1, b2 = 0.5 * DT * DT / m, DT / m
+    p11, p12 = [1.0, -1.0, b1 * KP], [-DT, b1 * KD]  # z^2 - z + b1 Kp, -dt z + b1 Kd
+    p21, p22 = [b2 * KP], [1.0, -1.0, b2 * KD]
+    char = np.polysub(np.polymul(p11, p22), np.polymul(p12, p21))
+    return float(np.max(np.abs(np.roots(char))))
+
+
 def test_critical_inertia_without_and_with_delay():
     assert critical_inertia(KP, KD, DT) == pytest.approx(KD * DT / 2, rel=1e-6)  # 0.06
-    assert critical_inertia(KP, KD, DT, delay=1) == pytest.approx(0.14, abs=0.005)
-    assert spectral_radius(0.08, KP, KD, DT, delay=1) > 1.0
+    # delay 1: bisection on the independent characteristic polynomial
+    low, high = 0.01, 1.0
+    assert _delayed_radius(low) > 1.0 > _delayed_radius(high)
+    for _ in range(80):
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if _delayed_radius(mid) > 1.0 else (low, mid)
+    assert critical_inertia(KP, KD, DT, delay=1) == pytest.approx(high, rel=1e-9)
+    assert spectral_radius(0.08, KP, KD, DT, delay=1) == pytest.approx(_delayed_radius(0.08),
+                                                                       rel=1e-9)
 
 
 def test_zoh_matrix_matches_simulation_of_double_integrator():

@@ -101,6 +101,9 @@ def test_divergence_is_a_clear_error(ref, plant):
 
 def test_default_law_cuts_error_over_three_iterations(full_ref, plant):
     # the default fuzzy adaptive ILC (Eq. 6 backbone, deferred Eq. 10) on the full path:
-    # iteration 2 at most 60 % of iteration 1 and iteration 3 at most 40 %, every joint
+    # E_rms of iterations 2 and 3 over iteration 1, every joint. Measured: 0.325-0.444 and
+    # 0.203-0.279; bounds about 6 % outside the measured range either side
     rms = np.array([it.e_rms_deg for it in engine.run(setup_of(full_ref, plant, 3)).errors])
-    assert np.all(rms[1] <= 0.60 * rms[0]) and np.all(rms[2] <= 0.40 * rms[0])
+    r2, r3 = rms[1] / rms[0], rms[2] / rms[0]
+    assert np.all(r2 <= 0.47) and np.all(r2 >= 0.30)
+    assert np.all(r3 <= 0.30) and np.all(r3 >= 0.19)

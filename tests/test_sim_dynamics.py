@@ -79,8 +79,9 @@ def test_uniform_bars_differ_from_the_paper_model(params) -> None:  # noqa: ANN0
     tau_l = np.array([lumped.inverse(*s) for s in zip(ref.q[::5], ref.dq[::5], ref.ddq[::5])])
     tau_r = np.array([real.inverse(*s) for s in zip(ref.q[::5], ref.dq[::5], ref.ddq[::5])])
     worst_tau = float(np.max(np.abs(tau_r - tau_l)) / np.max(np.abs(tau_l)))
-    assert 0.01 < worst_m < 0.3
-    assert 0.01 < worst_tau < 0.3
+    # README: 8.8 % and 6.7 % (measured 0.0884, 0.0667); bounds +-3 % of those
+    assert 0.0858 < worst_m < 0.0911
+    assert 0.0647 < worst_tau < 0.0687
 
 
 def test_oracle_agrees_on_random_states(params) -> None:  # noqa: ANN001
@@ -135,6 +136,29 @@ def test_singular_configuration_is_refused(real: ClosedChainDynamics) -> None:
     theta = real.kin.inverse(np.array([0.0, 0.0, z + 1e-8, 0.0]))
     with pytest.raises(SingularConfigurationError, match="too near a singularity"):
         real.forward(theta, np.zeros(4), np.zeros(4))
+
+
+def test_stepper_guard_refuses_a_singular_tree_state(params) -> None:  # noqa: ANN001
+    """The per-step guard (ConstraintStepper.check, run after every plant step) on a tree
+    state 1e-8 m from full stretch, built through a primary whose own guard is relaxed.
+    The serial measure in the message is compared with min|B_ii| / (b l) from
+    Kinematics.matrix_b, an independent construction."""
+    from scara_sim.kinematics import Kinematics
+    z = -np.sqrt((0.3 + 0.6) ** 2 - (np.hypot(0.286, 0.132) - 0.1) ** 2)
+    pose = np.array([0.0, 0.0, z + 1e-8, 0.0])
+    kin = Kinematics(params)
+    theta = kin.inverse(pose)
+    serial = float(np.min(np.abs(np.diag(kin.matrix_b(pose, theta))))) / (params.b * params.l)
+    assert 1e-12 < serial < 1e-3
+    stepper = ConstraintStepper(params)
+    relaxed = ClosedChainDynamics(params, max_cond=1e12)
+    q = stepper.from_primary(relaxed.tree_state(theta).q)
+    with pytest.raises(SingularConfigurationError,
+                       match=rf"too near a singularity \(serial measure {serial:.3g}, "
+                             r"parallel measure [0-9.e-]+, limit 0.001\)"):
+        stepper.check(q)
+    regular = kin.inverse(np.array([0.0, 0.0, -0.55, 0.0]))
+    stepper.check(stepper.from_primary(relaxed.tree_state(regular).q))  # passes
 
 
 def test_projection_matches_finite_differences(real: ClosedChainDynamics) -> None:

@@ -27,7 +27,7 @@ def test_ik_fk_round_trip_on_1000_random_poses(kin: Kinematics) -> None:
 def test_box_is_reachable_and_regular(kin: Kinematics) -> None:
     for pose in random_poses(300, seed=2):
         c = kin.check_regular(pose)
-        assert c.cond_jacobian < 20.0
+        assert c.cond_jacobian < 4.6  # README: < 5; measured max 4.497 on these poses
 
 
 def test_jacobian_matches_finite_differences(kin: Kinematics) -> None:
