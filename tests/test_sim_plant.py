@@ -42,6 +42,24 @@ def test_tree_and_reduced_methods_agree(params) -> None:  # noqa: ANN001
     assert np.max(np.abs(a - b)) < 1e-9
 
 
+@pytest.mark.parametrize("viscous, coulomb", [(0.05, 0.0), (0.0, 0.25), (0.05, 0.25)])
+def test_tree_friction_matches_reduced(params, viscous, coulomb) -> None:  # noqa: ANN001
+    """The tree method inlines the friction per RK4 stage; the reduced method calls
+    friction_torque. 100 steps under gravity torque from a moving state agree (measured
+    5e-12; dropping either friction term moves the result by 1e-2 or more)."""
+    fric = FrictionConfig(viscous=viscous, coulomb=coulomb, smoothing_velocity=0.01)
+    out = []
+    for method in ("tree", "reduced"):
+        plant = Plant(config=PlantConfig(friction=fric, integrator=IntegratorConfig(
+            method=method)), params=params)
+        th = plant.model.kin.inverse(POSE)
+        x, tau = np.concatenate([th, DTH0]), plant.model.gravity(th)
+        for _ in range(100):
+            x = plant.step(x, tau, 1e-3)
+        out.append(x)
+    assert np.max(np.abs(out[0] - out[1])) < 1e-9
+
+
 def test_rk4_is_fourth_order(params) -> None:  # noqa: ANN001
     plant = _plant(params, "reduced")
     th = plant.model.kin.inverse(POSE)
