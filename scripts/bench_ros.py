@@ -30,7 +30,7 @@ GOAL = 1.0
 
 def batch(iterations: int) -> dict:
     from scara_control.config import load_experiment
-    from scara_control.engine import build_setup, run
+    from scara_control.engine import build_setup
 
     from scara_control.engine import run_iteration
 

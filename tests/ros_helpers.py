@@ -2,29 +2,64 @@
 
 from __future__ import annotations
 
-import itertools
+import fcntl
+import functools
 import os
+import random
 import signal
 import subprocess
+import tempfile
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import IO, Any, Callable
 
 REPO = Path(__file__).resolve().parents[1]
 INSTALL = REPO / "ros_ws" / "install"
 PARAMS = REPO / "params"
-_domains = itertools.count(40 + (os.getpid() % 6) * 10)  # 40..99, one per test
+FAKE_ROS2_BIN = Path(__file__).resolve().parent / "bin"  # tests/bin/ros2: ros2run's double
+DOMAINS = range(40, 100)
+_LOCKS = Path(tempfile.gettempdir()) / "scara-test-domains"
+_held: dict[int, IO[str]] = {}
 
 
 def new_domain() -> int:
-    d = next(_domains)
-    return 40 + (d - 40) % 60
+    """A ROS_DOMAIN_ID no other test (of this or a concurrent suite) holds: each domain is
+    an flock'ed file under /tmp, held until this process ends; a domain is never handed out
+    twice in one process."""
+    _LOCKS.mkdir(exist_ok=True)
+    start = random.randrange(len(DOMAINS))
+    for i in range(len(DOMAINS)):
+        d = DOMAINS[(start + i) % len(DOMAINS)]
+        if d in _held:
+            continue
+        fh = open(_LOCKS / f"{d}.lock", "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.close()
+            continue
+        _held[d] = fh
+        return d
+    raise RuntimeError(f"every test domain {DOMAINS.start}..{DOMAINS.stop - 1} is in use")
 
 
-def ros_env(domain: int) -> dict[str, str]:
-    env = dict(os.environ)
+@functools.cache
+def _sourced_env() -> tuple[tuple[str, str], ...]:
+    """The environment after sourcing ros_ws/install/local_setup.bash (the ament index)."""
+    out = subprocess.run(["bash", "-c", f"source '{INSTALL}/local_setup.bash' && env -0"],
+                         capture_output=True, check=True).stdout.decode()
+    pairs = (kv.split("=", 1) for kv in out.split("\0") if "=" in kv)
+    return tuple((k, v) for k, v in pairs)
+
+
+def ros_env(domain: int, ros2: bool = False) -> dict[str, str]:
+    """A user's shell on `domain`: workspace sourced, localhost discovery; with `ros2`,
+    tests/bin (the ros2run double) first on PATH, so the scripts go through `ros2 run`."""
+    env = dict(_sourced_env())
     env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               PYTHONUNBUFFERED="1")
+               PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
+    path = [p for p in env.get("PATH", "").split(os.pathsep) if p != str(FAKE_ROS2_BIN)]
+    env["PATH"] = os.pathsep.join(([str(FAKE_ROS2_BIN)] if ros2 else []) + path)
     return env
 
 
@@ -36,11 +71,9 @@ def exe(pkg: str, name: str) -> str:
 
 
 def node_args(node: str, params: Path = PARAMS) -> list[str]:
-    files = {"plant": ["robot", "plant", "scenario"], "trajectory": ["robot", "trajectory"],
-             "controller": ["controller"], "coordinator": ["coordinator"]}[node]
-    out = ["--ros-args"]
-    for f in files:
-        out += ["--params-file", str(params / f"{f}.yaml")]
+    from scara_control.overrides import ros_args
+
+    out = ros_args(params, node)
     if node == "coordinator":
         out += ["-p", f"params_dir:={params}"]
     return out

@@ -91,7 +91,6 @@ def _small_case(n=30):
 
 
 def test_lifted_response_is_causal_and_starts_with_zoh_input_matrix():
-    from scipy.linalg import expm
     from scara_control.gain_design import lifted_response
     ref, nom = _small_case()
     g = lifted_response(nom, ref.q, ref.dq, ref.ddq, KP, KD, DT)

@@ -1,6 +1,5 @@
 """Batch engine on a shortened grid with the Pinocchio plant: learning, resume, outputs."""
 
-import dataclasses
 import json
 
 import numpy as np

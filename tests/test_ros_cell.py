@@ -24,7 +24,7 @@ ITER = 3
 N = 251
 STREAM_TYPES = {
     "/joint_states": "sensor_msgs/msg/JointState", "/clock": "rosgraph_msgs/msg/Clock",
-    "/joint_torque_cmd": "std_msgs/msg/Float64MultiArray",
+    "/joint_torque_cmd": "sensor_msgs/msg/JointState",
     "/reference": "trajectory_msgs/msg/JointTrajectory",
     "/planned_path": "trajectory_msgs/msg/JointTrajectory",
     "/planned_path_cartesian": "nav_msgs/msg/Path",
@@ -65,7 +65,9 @@ def experiment(tmp_path_factory):
     cell = Cell(domain, tmp / "logs")
     probe = Probe(domain)
     states, errors, graph = [], [], {}
-    sub = probe.node.create_subscription(JointState, "/joint_states", states.append, DEEP_QOS)
+    sub = probe.node.create_subscription(JointState, "/joint_states",
+                                         lambda m: m.header.frame_id and states.append(m),
+                                         DEEP_QOS)
     probe.node.create_subscription(Float64MultiArray, "/iteration_errors", errors.append,
                                    EVENT_QOS)
     probe.wait_for(lambda: sub.get_publisher_count() > 0, 60, "the plant's /joint_states")
@@ -166,7 +168,6 @@ def test_replay_reproduces_bag(experiment, tmp_path):
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
 
     from scara_control.replay import read_bag
 
@@ -178,7 +179,7 @@ def test_replay_reproduces_bag(experiment, tmp_path):
                      durability=DurabilityPolicy.VOLATILE)
     got: dict[str, list[bytes]] = {"/joint_states": [], "/clock": [], "/joint_torque_cmd": []}
     for topic, typ in (("/joint_states", JointState), ("/clock", Clock),
-                       ("/joint_torque_cmd", Float64MultiArray)):
+                       ("/joint_torque_cmd", JointState)):
         probe.node.create_subscription(typ, topic, got[topic].append, qos, raw=True)
     rep = Proc([exe("scara_control", "replay"), "--ros-args", "-p", f"bag:={bag}",
                 "-p", "rate:=2.0", "-p", "wait_subscribers:=3"], ros_env(domain),
@@ -209,15 +210,27 @@ def _drain(probe, quiet: float = 0.2) -> None:
             last = time.monotonic()
 
 
-def _drive_iteration(probe, states, k: int) -> None:
+def _set(probe, node: str, **values) -> None:
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
+
+    params = []
+    for name, v in values.items():
+        pv = (ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=v)
+              if isinstance(v, int) else
+              ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=v))
+        params.append(Parameter(name=name, value=pv))
+    res = probe.call(SetParameters, f"/{node}/set_parameters",
+                     SetParameters.Request(parameters=params)).results
+    assert all(r.successful for r in res), (node, values, res)
+
+
+def _drive_iteration(probe, states, k: int, run_id: str) -> None:
+    """What the coordinator does for iteration k: run id, resets, start."""
     from std_srvs.srv import Trigger
 
-    p = Parameter(name="iteration", value=ParameterValue(
-        type=ParameterType.PARAMETER_INTEGER, integer_value=k))
-    assert probe.call(SetParameters, "/plant/set_parameters",
-                      SetParameters.Request(parameters=[p])).results[0].successful
+    _set(probe, "plant", iteration=k, run_id=run_id)
+    _set(probe, "controller", run_id=run_id)
     for srv in ("/controller/reset_iteration", "/trajectory/reset", "/plant/reset"):
         end = time.monotonic() + 30  # plant and controller answer once they have the path
         while not (res := probe.call(Trigger, srv)).success and time.monotonic() < end:
@@ -228,8 +241,10 @@ def _drive_iteration(probe, states, k: int) -> None:
 
 
 def test_reset_mid_iteration_and_invalid_commands(tmp_path, batch):
+    """A reset mid-run stops the run; the next run is the batch engine's first iteration;
+    a command that is not the run's (wrong stamp, run id, size, NaN) aborts the run, and the
+    plant says why and who published it."""
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
     from std_srvs.srv import Trigger
 
     from scara_common.ros_io import STREAM_QOS
@@ -240,16 +255,17 @@ def test_reset_mid_iteration_and_invalid_commands(tmp_path, batch):
     ref = make_reference(load_path_config(), Kinematics(load_robot_params()))
     domain = new_domain()
     cell = Cell(domain, tmp_path)
-    probe = Probe(domain)
+    probe = Probe(domain, "intruder")
     states: list = []
-    sub = probe.node.create_subscription(JointState, "/joint_states", states.append,
-                                         STREAM_QOS)
-    bad = probe.node.create_publisher(Float64MultiArray, "/joint_torque_cmd", STREAM_QOS)
+    sub = probe.node.create_subscription(
+        JointState, "/joint_states", lambda m: m.header.frame_id and states.append(m),
+        STREAM_QOS)
+    bad = probe.node.create_publisher(JointState, "/joint_torque_cmd", STREAM_QOS)
     try:
         probe.wait_for(lambda: probe.node.count_publishers("/planned_path") > 0 and
                        sub.get_publisher_count() > 0, 60, "the trajectory and plant nodes")
         time.sleep(0.5)
-        _drive_iteration(probe, states, 1)
+        _drive_iteration(probe, states, 1, "t-1")
         probe.wait_for(lambda: len(states) >= 100, 30, "100 samples")
         assert probe.call(Trigger, "/plant/reset").success  # mid-iteration
         _drain(probe)
@@ -257,22 +273,35 @@ def test_reset_mid_iteration_and_invalid_commands(tmp_path, batch):
         time.sleep(0.5)
         _drain(probe)
         assert len(states) == n_aborted < N  # the run stopped at the reset
-        _drive_iteration(probe, states, 1)
-        for data in ([1.0, 2.0, 3.0], [0.0, float("nan"), 0.0, 0.0]):
-            bad.publish(Float64MultiArray(data=data))
+        _drive_iteration(probe, states, 1, "t-2")
         probe.wait_for(lambda: len(states) >= N, 30, "a full iteration")
         time.sleep(0.3)
         _drain(probe)
-        assert len(states) == N
+        assert len(states) == N and {s.header.frame_id for s in states} == {"t-2"}
         q = np.array([s.position for s in states])
         e_max_deg = np.degrees(np.max(np.abs(ref.q - q), axis=0))
         assert np.allclose(e_max_deg, batch[0].e_max_deg, rtol=0, atol=1e-9)
+        for k, msg in enumerate((JointState(effort=[0.0] * 4),  # stamp 0, run ''
+                                 JointState(effort=[1.0, 2.0, 3.0]),
+                                 JointState(effort=[0.0, float("nan"), 0.0, 0.0]))):
+            msg.header.frame_id = "t-3" if k else ""
+            _drive_iteration(probe, states, 1, "t-3")
+            probe.wait_for(lambda: len(states) >= 20, 30, "20 samples")
+            if k:  # answer the current sample, with a bad torque vector
+                msg.header.stamp = states[-1].header.stamp
+            bad.publish(msg)
+            time.sleep(0.5)
+            _drain(probe)
+            assert len(states) < N, k  # the run was aborted
     finally:
         probe.close()
         cell.stop()
     log = cell.procs["plant"].text()
     assert "reset during a run" in log
-    assert "refused torque command #1" in log and "refused torque command #2" in log
+    assert "refused a command of run '' (this run is 't-3')" in log
+    assert "without 4 finite torques: [1.0, 2.0, 3.0]" in log
+    assert "without 4 finite torques: [0.0, nan, 0.0, 0.0]" in log
+    assert "publishers of /joint_torque_cmd: /controller, /intruder" in log
 
 
 def _bad_params(tmp_path: Path, fname: str, old: str, new: str) -> Path:
@@ -410,7 +439,7 @@ def test_run_experiment_script(tmp_path):
                           "1", "--out", str(out), "--periodic", "--batch"],
                          env=ros_env(new_domain()), capture_output=True, text=True, timeout=180)
     assert res.returncode == 0, res.stderr
-    assert res.stdout.strip().splitlines()[-1] == f"[run_experiment] run folder: {out}"
+    assert res.stderr.strip().splitlines()[-1] == f"[run_experiment] run folder: {out}"
     assert "max |difference| of the errors 0.00e+00 deg" in res.stdout
     scen = (out / "params" / "scenario.yaml").read_text()
     assert "enabled: true" in scen

@@ -112,6 +112,7 @@ class LeanLoop:
 
     def spin_once(self, timeout_ns: int | None = None) -> int:
         """Wait once; dispatch every ready hot message; return how many were handled."""
+        check_interrupted()
         if self.batch_period > 0.0:
             pause = self._last_wake + self.batch_period - time.monotonic()
             if pause > 0.0:
@@ -161,8 +162,20 @@ class Interrupted(Exception):
         self.signum = signum
 
 
+_PENDING: list[int] = []  # the stop signal received, if any
+
+
+def check_interrupted() -> None:
+    """Raise `Interrupted` again if a stop signal arrived. The handler's own raise can be
+    swallowed when it lands in a `__del__` or a callback that catches everything (seen
+    with rclpy's Future.__del__); the spin loops call this, so no stop is ever lost."""
+    if _PENDING:
+        raise Interrupted(_PENDING[0])
+
+
 def install_stop_handlers() -> None:
-    """SIGINT and SIGTERM both raise `Interrupted` once (later ones are ignored).
+    """SIGINT and SIGTERM both raise `Interrupted` once (later ones are ignored), and are
+    remembered for `check_interrupted`.
 
     Restores SIGINT even when it was inherited as ignored (a background child of a
     non-interactive shell), so that a node always stops cleanly on either signal.
@@ -170,6 +183,7 @@ def install_stop_handlers() -> None:
     def handler(signum: int, frame: Any) -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        _PENDING.append(signum)
         raise Interrupted(signum)
 
     signal.signal(signal.SIGINT, handler)

@@ -17,12 +17,14 @@ finished iterations), then the rest; exit 130 / 143.
 from __future__ import annotations
 
 import argparse
+import fcntl
 import json
 import os
 import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -198,9 +200,11 @@ def describe_exit(rc: int) -> str:
 class Launcher:
     """Starts nodes, watches them, stops them all (on exit, a signal, or a death)."""
 
-    def __init__(self, tag: str, env: dict[str, str]) -> None:
+    def __init__(self, tag: str, env: dict[str, str], claim: "DomainClaim | None" = None
+                 ) -> None:
         self.tag = tag
         self.env = env
+        self.claim = claim
         self.procs: list[NodeProcess] = []
         self.stop_info: dict[str, Any] = {}
 
@@ -208,6 +212,8 @@ class Launcher:
               tee: bool = False) -> NodeProcess:
         p = NodeProcess(name, node_command(name, args), log_path, self.env, tee).start()
         self.procs.append(p)
+        if self.claim is not None:
+            self.claim.add(p.pid)
         return p
 
     def dead(self, names: Sequence[str] = CELL_NODES) -> NodeProcess | None:
@@ -226,11 +232,21 @@ class Launcher:
         return info
 
 
+_STOPS: list[int] = []
+
+
+def check_stop() -> None:
+    """Raise Stop again if a signal arrived (its first raise may have been swallowed)."""
+    if _STOPS:
+        raise Stop(_STOPS[0])
+
+
 def install_stop_signals() -> None:
     """SIGINT and SIGTERM raise Stop (SIGINT restored even when inherited as ignored)."""
     def handler(signum: int, frame: Any) -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        _STOPS.append(signum)
         raise Stop(signum)
 
     signal.signal(signal.SIGINT, handler)
@@ -248,9 +264,12 @@ def graph_nodes(domain: int, wait: float = 1.5) -> list[str]:
     try:
         node = rclpy.create_node("_scara_graph_probe", context=ctx,
                                  enable_rosout=False, start_parameter_services=False)
-        time.sleep(wait)
-        names = [f"{ns.rstrip('/')}/{n}" for n, ns in node.get_node_names_and_namespaces()
-                 if n != "_scara_graph_probe"]
+        names: set[str] = set()
+        end = time.monotonic() + wait
+        while time.monotonic() < end:  # discovery takes 0.2-4 s here: keep what was seen
+            names |= {f"{ns.rstrip('/')}/{n}" for n, ns in
+                      node.get_node_names_and_namespaces() if n != "_scara_graph_probe"}
+            time.sleep(0.05)
         node.destroy_node()
         return sorted(names)
     finally:
@@ -286,6 +305,94 @@ def cell_nodes_on(domain: int, wait: float = 1.5) -> list[str]:
     """The cell's nodes (plant, trajectory, controller, coordinator, replay) on `domain`."""
     mine = {f"/{n}" for n in (*CELL_NODES, "coordinator")}
     return [n for n in graph_nodes(domain, wait) if n in mine]
+
+
+def registry_dir() -> Path:
+    """This user's record of the cells the launcher started, one file per domain."""
+    return Path(tempfile.gettempdir()) / f"scara-cells-{os.getuid()}"
+
+
+class DomainClaim:
+    """This machine's record that a cell of ours runs on a domain: the launcher's pid (while
+    it runs) and the process groups of its nodes, in registry_dir()/domain_<d>.json.
+
+    `claim()` refuses a domain whose recorded processes are alive (any checkout of this
+    user), then one with a cell's node on its ROS graph (anyone's); an flock makes the check
+    and the claim one step, so two launchers cannot both win.
+    """
+
+    def __init__(self, domain: int) -> None:
+        self.domain = domain
+        self.path = registry_dir() / f"domain_{domain}.json"
+        self.doc: dict[str, Any] = {}
+
+    def read(self) -> dict[str, Any]:
+        try:
+            doc = json.loads(self.path.read_text())
+        except (OSError, ValueError):
+            return {}
+        return doc if isinstance(doc, dict) else {}
+
+    @staticmethod
+    def alive(doc: Mapping[str, Any]) -> list[int]:
+        pids = [int(p) for p in doc.get("pgids", [])]
+        out = [g for g in pids if group_alive(g)]
+        launcher = int(doc.get("launcher", 0) or 0)
+        if launcher and launcher != os.getpid() and _pid_alive(launcher):
+            out.append(launcher)
+        return out
+
+    def claim(self, kind: str, where: str, graph_wait: float = 1.5) -> "DomainClaim":
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.path.with_suffix(".lock"), "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            old = self.read()
+            if self.alive(old):
+                raise CellLaunchError(
+                    f"ROS_DOMAIN_ID={self.domain} is in use by a cell started here "
+                    f"({old.get('kind', '?')}: {old.get('where', '?')}): "
+                    + ("scripts/stop_cell.sh" if old.get("kind") == "start_cell" else
+                       "wait for it or stop it") + ", or use another ROS_DOMAIN_ID")
+            others = cell_nodes_on(self.domain, graph_wait)
+            if others:
+                raise CellLaunchError(
+                    f"ROS_DOMAIN_ID={self.domain} already has a cell ({', '.join(others)}): "
+                    "stop it, or use another ROS_DOMAIN_ID")
+            self.doc = {"kind": kind, "where": where, "launcher": os.getpid(), "pgids": []}
+            self._write()
+        return self
+
+    def note(self, where: str) -> None:
+        self.doc["where"] = where
+        self._write()
+
+    def add(self, pgid: int) -> None:
+        self.doc["pgids"].append(pgid)
+        self._write()
+
+    def detach(self) -> None:
+        """The nodes outlive the launcher (start_cell.sh)."""
+        self.doc["launcher"] = 0
+        self._write()
+
+    def release(self) -> None:
+        if self.read().get("launcher") in (os.getpid(), 0) or not self.doc:
+            self.path.unlink(missing_ok=True)
+
+    def _write(self) -> None:
+        from scara_common.files import atomic_write_text
+
+        atomic_write_text(self.path, json.dumps(self.doc) + "\n")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 # -- run folders and parameters -------------------------------------------------------
@@ -332,6 +439,17 @@ def write_params(out: Path, source: Path, sets: dict[str, Any]) -> Path:
     from scara_control.overrides import write_run_params
 
     return write_run_params(source, out / "params", sets).parent
+
+
+def check_params(params: Path, iterations: int) -> None:
+    """Build every node's configuration from the run's params as the nodes will (the batch
+    engine's loader): a bad value fails in about a second, before any node starts."""
+    from scara_control.config import load_experiment
+    from scara_control.memory import check_memory_file
+    from scara_control.overrides import node_params
+
+    load_experiment(iterations=iterations, params_dir=params)
+    check_memory_file(str(node_params(params, "controller").get("memory.file", "")))
 
 
 def ros_args(params: Path, node: str) -> list[str]:
@@ -410,6 +528,7 @@ def _wait_up(launcher: Launcher, coord: NodeProcess | None, until: Callable[[], 
              tag: str) -> NodeProcess | None:
     """Poll until `until()`; returns a cell node that died meanwhile (or None)."""
     while not until():
+        check_stop()
         dead = launcher.dead()
         if dead is not None:
             return dead
@@ -441,17 +560,28 @@ def _mark_failed(out: Path, reason: str) -> None:
 
 
 def cmd_run(args: argparse.Namespace, env: dict[str, str]) -> int:
-    tag = "run_experiment"
     if args.iterations < 1:
         raise CellLaunchError(f"--iterations must be at least 1, got {args.iterations}")
     domain = domain_id(env)
     sets = _sets(args)
     source = Path(args.params).absolute() if args.params else params_dir()
+    claim = DomainClaim(domain).claim("run_experiment", f"launcher pid {os.getpid()}")
+    try:
+        return _run(args, env, domain, sets, source, claim)
+    finally:
+        claim.release()
+
+
+def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[str, Any],
+         source: Path, claim: "DomainClaim") -> int:
+    tag = "run_experiment"
     out = prepare_run_dir(args.out, args.force)
+    claim.note(str(out))
     params = write_params(out, source, sets)
+    check_params(params, args.iterations)
     (out / "logs").mkdir(exist_ok=True)
     mode = "realtime" if args.realtime else "lockstep"
-    launcher = Launcher(tag, env)
+    launcher = Launcher(tag, env, claim)
     coord: NodeProcess | None = None
     rc = 0
     death = ""
@@ -522,41 +652,26 @@ def _compare_batch(out: Path, params: Path, iterations: int, mode: str) -> int:
 
 
 def state_dir(domain: int) -> Path:
+    """Params and logs of a start_cell.sh cell."""
     return (source_root() or Path.cwd()) / "runs" / f"cell_{domain}"
-
-
-def _live_pgids(state: Path) -> list[int]:
-    try:
-        rows = (state / "pids").read_text().split()
-    except OSError:
-        return []
-    return [int(r) for r in rows if r.isdigit() and group_alive(int(r))]
 
 
 def cmd_start(args: argparse.Namespace, env: dict[str, str]) -> int:
     tag = "start_cell"
     domain = domain_id(env)
-    state = state_dir(domain)
-    state.mkdir(parents=True, exist_ok=True)
-    if _live_pgids(state):
-        raise CellLaunchError(f"a cell started here is running on ROS_DOMAIN_ID={domain}: "
-                              "scripts/stop_cell.sh")
-    (state / "pids").unlink(missing_ok=True)  # stale: its processes are gone
-    others = cell_nodes_on(domain)
-    if others:
-        raise CellLaunchError(f"ROS_DOMAIN_ID={domain} already has a cell ({', '.join(others)}"
-                              "): stop it, or use another ROS_DOMAIN_ID")
     sets = _sets(args)
     source = Path(args.params).absolute() if args.params else params_dir()
-    params = state / "params"
-    if params.exists():
-        shutil.rmtree(params)
-    write_params(state, source, sets)
-    launcher = Launcher(tag, env)
+    state = state_dir(domain)
+    claim = DomainClaim(domain).claim("start_cell", str(state))
+    launcher = Launcher(tag, env, claim)
     try:
+        state.mkdir(parents=True, exist_ok=True)
+        params = state / "params"
+        if params.exists():
+            shutil.rmtree(params)
+        write_params(state, source, sets)
         for n in CELL_NODES:
             launcher.start(n, ros_args(params, n), state / f"{n}.log")
-        (state / "pids").write_text("".join(f"{p.pid}\n" for p in launcher.procs))
         missing = wait_for_nodes(domain, CELL_NODES, 60.0,
                                  lambda: launcher.dead() is not None)
         dead = launcher.dead()
@@ -567,12 +682,14 @@ def cmd_start(args: argparse.Namespace, env: dict[str, str]) -> int:
                 log(tag, f"cell not up after 60 s (missing nodes: {', '.join(missing)})")
                 rc = 1
             launcher.stop()
-            (state / "pids").unlink(missing_ok=True)
+            claim.release()
             return rc
-    except Stop as stop:
+    except BaseException:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         launcher.stop()
-        (state / "pids").unlink(missing_ok=True)
-        return 128 + stop.signum
+        claim.release()
+        raise
+    claim.detach()
     for p in launcher.procs:  # detach: the nodes outlive this launcher
         p.proc = None
     print(f"cell started (ROS_DOMAIN_ID={domain}); logs in {state}; stop: "
@@ -582,13 +699,18 @@ def cmd_start(args: argparse.Namespace, env: dict[str, str]) -> int:
 
 def cmd_stop(args: argparse.Namespace, env: dict[str, str]) -> int:
     domain = domain_id(env)
-    state = state_dir(domain)
-    pgids = _live_pgids(state)
-    (state / "pids").unlink(missing_ok=True)
+    claim = DomainClaim(domain)
+    doc = claim.read()
+    if doc.get("kind") not in (None, "start_cell"):
+        raise CellLaunchError(f"ROS_DOMAIN_ID={domain} runs a {doc['kind']} "
+                              f"({doc.get('where')}), not a started cell: stop that instead")
+    pgids = [g for g in doc.get("pgids", []) if group_alive(int(g))]
     if not pgids:
+        claim.path.unlink(missing_ok=True)
         print(f"no cell running for ROS_DOMAIN_ID={domain}", flush=True)
         return 0
     info = stop_groups(pgids)
+    claim.path.unlink(missing_ok=True)
     extra = f"; needed {', '.join(info['escalated'])}" if info["escalated"] else ""
     print(f"cell stopped ({len(pgids)} nodes in {info['seconds']:.2f} s{extra})", flush=True)
     return 0

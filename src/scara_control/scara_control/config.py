@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping
 
-from scara_common.config import ParameterError, build, load_ros_params, param
+from scara_common.config import ParameterError, build, param
 from scara_sim.disturbance import ScenarioConfig
 from scara_sim.params import PARAMS_DIR, RobotParams
 
@@ -166,7 +166,7 @@ def load_experiment(files: ParamFiles | None = None, iterations: int = 15,
     'path.duration', 'seed', ...), layered as the ROS nodes get them (scara_control.overrides).
     """
     from scara_control.fuzzy import FuzzyConfig  # the fuzzy engineer's module
-    from scara_control.overrides import node_params
+    from scara_control.overrides import node_params, read_overrides
     from scara_sim.plant import PlantConfig
     from scara_traj.path import PathConfig
 
@@ -198,4 +198,4 @@ def load_experiment(files: ParamFiles | None = None, iterations: int = 15,
     _only(traj, {"robot", "path"}, "the trajectory")
     path = build(PathConfig, traj, "path.")
     return ExperimentConfig(controller, fuzzy, nominal, scenario, iterations, files, robot,
-                            plant_cfg, path, overrides)
+                            plant_cfg, path, {**read_overrides(folder), **overrides})

@@ -15,7 +15,6 @@ duplicate or a gap stops the run (reported by ~/timing). Held-state samples betw
 from __future__ import annotations
 
 import json
-import os
 import time
 from pathlib import Path
 from typing import Any
@@ -28,7 +27,7 @@ from trajectory_msgs.msg import JointTrajectory
 from scara_control.config import ControllerConfig, check_controller_name
 from scara_control.controllers import make_controller
 from scara_control.fuzzy import FuzzyConfig
-from scara_control.memory import ILCMemory
+from scara_control.memory import ILCMemory, check_memory_file
 from scara_common.config import ParameterError, field_names
 from scara_common.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, run_node, stamp_ns
 from scara_common.ros_params import make_node
@@ -36,18 +35,6 @@ from scara_sim.lumped import LumpedDynamics
 from scara_sim.params import RobotParams
 
 JOINTS = ["joint1", "joint2", "joint3", "joint4"]
-
-
-def check_memory_file(path: str) -> None:
-    """ParameterError unless `path` can be written (its folder exists or can be made)."""
-    if not path:
-        return
-    p = Path(path)
-    folder = p.parent
-    while not folder.exists() and folder != folder.parent:
-        folder = folder.parent
-    if p.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
-        raise ParameterError(f"parameter 'memory.file' = {path!r}: cannot write there")
 
 
 def _pct(a: np.ndarray) -> dict[str, float]:

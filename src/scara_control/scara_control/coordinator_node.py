@@ -40,7 +40,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from scara_common.config import ParameterError
 from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop, cdr_header,
-                                 cdr_time, publisher_names, run_node)
+                                 cdr_time, check_interrupted, publisher_names, run_node)
 from scara_common.ros_params import make_node
 from scara_control.bag import BagWriter, QosInfo
 from scara_control.config import load_experiment
@@ -176,6 +176,7 @@ class Coordinator:
 
     def _wait_future(self, fut: Any, what: str) -> Any:
         self.loop.executor.spin_until_future_complete(fut, timeout_sec=self.service_timeout)
+        check_interrupted()
         if not fut.done():
             missing = self._missing_nodes()
             raise CellError(f"{what}: no answer in {self.service_timeout:g} s"

@@ -8,11 +8,14 @@ it. It holds named arrays of shape (N, m) (e.g. 'u' for a learned feedforward to
 from __future__ import annotations
 
 import json
+import tempfile
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 from numpy.typing import NDArray
+
+from scara_common.config import ParameterError
 
 Array = NDArray[np.float64]
 
@@ -99,3 +102,20 @@ class ILCMemory:
         if samples is not None and mem.samples != samples:
             raise ILCMemoryError(f"ILC memory {p} has {mem.samples} samples, expected {samples}")
         return mem
+
+
+def check_memory_file(path: str) -> None:
+    """ParameterError unless a file can be written at `path` (its folder is made if need
+    be, and a scratch file written and removed there: the real test, for root too)."""
+    if not path:
+        return
+    p = Path(path)
+    if p.is_dir():
+        raise ParameterError(f"parameter 'memory.file' = {path!r} is a folder")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=p.parent, prefix=f".{p.name}.", suffix=".check"):
+            pass
+    except OSError as exc:
+        raise ParameterError(f"parameter 'memory.file' = {path!r}: cannot write there "
+                             f"({exc.strerror or exc})") from exc

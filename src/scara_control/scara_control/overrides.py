@@ -111,6 +111,17 @@ def write_run_params(src: Path, dst: Path, overrides: Mapping[str, Any]) -> Path
     return dst / OVERRIDES_FILE
 
 
+def read_overrides(params_dir: Path) -> dict[str, Any]:
+    """The flat `--set` values recorded in `params_dir/overrides.yaml` ({} without one)."""
+    f = params_dir / OVERRIDES_FILE
+    if not f.is_file() or not yaml.safe_load(f.read_text()):
+        return {}
+    flat: dict[str, Any] = {}
+    for node in NODE_FILES:
+        flat.update(load_ros_params(f, node))
+    return flat
+
+
 def param_files(params_dir: Path, node: str) -> list[Path]:
     """The files node `node` reads, in order, overrides.yaml last when present."""
     files = [params_dir / f"{f}.yaml" for f in NODE_FILES[node]]

@@ -195,13 +195,13 @@ class PlantNode:
         if msg.header.frame_id != self.run_id:
             return -1, (f"a command of run '{msg.header.frame_id}' (this run is "
                         f"'{self.run_id}')")
+        tau = msg.effort
+        if len(tau) != 4 or not all(np.isfinite(tau)):
+            return -1, f"a command without 4 finite torques: {list(tau)!r}"
         if (stamp - self.run_start_ns) % self.dt_ns or not 0 <= n < self.sim.n + 1:
             return -1, f"a command stamped {stamp} ns, for no sample asked for so far"
         if n in self.cmds or (self.mode == "lockstep" and n != self.sim.n):
             return -1, f"a second command for sample {n}"
-        tau = msg.effort
-        if len(tau) != 4 or not all(np.isfinite(tau)):
-            return -1, f"a command for sample {n} without 4 finite torques: {list(tau)!r}"
         return int(n), ""
 
     def _on_cmd(self, msg: JointState) -> None:

@@ -1,0 +1,230 @@
+"""The cell as a user with ROS 2 installed runs it (issue 8): the scripts start every node
+through `ros2 run` (tests/bin/ros2, a double with ros2run's signal behaviour), and each
+test checks a fault the cell must survive: Ctrl-C, a second or leftover cell, a foreign
+publisher, a node that inherits SIGINT ignored, bad parameters, back-to-back runs.
+
+Every test owns a fresh ROS_DOMAIN_ID (ros_helpers.new_domain) with localhost discovery.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from ros_helpers import PARAMS, REPO, Probe, exe, new_domain, node_args, ros_env
+
+pytestmark = pytest.mark.timeout(240)
+SCRIPTS = REPO / "scripts"
+SHM = Path("/dev/shm")
+
+
+def _fastdds_shm() -> set[str]:
+    return {p.name for p in SHM.iterdir() if p.name.startswith("fastrtps_") and
+            "_port" not in p.name and not p.name.startswith("fastrtps_port")}
+
+
+def _procs_with(text: str) -> list[str]:
+    """Command lines of live processes mentioning `text` (a run folder, a domain's state)."""
+    ps = subprocess.run(["ps", "-eo", "stat=,args="], capture_output=True, text=True).stdout
+    return [ln for ln in ps.splitlines() if text in ln and not ln.lstrip().startswith("Z")
+            and "ps -eo" not in ln]
+
+
+def _script(name: str, *args: str, domain: int, timeout: float = 180
+            ) -> subprocess.CompletedProcess:
+    return subprocess.run([str(SCRIPTS / name), *args], env=ros_env(domain, ros2=True),
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def _e_max(out: Path) -> list[list[float]]:
+    return [it["e_max_deg"] for it in json.loads((out / "summary.json").read_text())
+            ["iterations"]]
+
+
+def test_back_to_back_runs_through_ros2_run_are_identical_and_leave_nothing(tmp_path):
+    """Two runs on one domain, each `ros2 run`-started node stopped by SIGINT to its group:
+    identical errors, exit 0, no process and no Fast DDS shared-memory file left over."""
+    domain = new_domain()
+    shm_before = _fastdds_shm()
+    outs = [tmp_path / "with space" / f"run {k}" for k in (1, 2)]
+    for out in outs:
+        res = _script("run_experiment.sh", "--iterations", "2", "--out", str(out),
+                      domain=domain)
+        assert res.returncode == 0, res.stderr
+        assert "nodes needed" not in res.stderr  # SIGINT was enough: no SIGTERM/SIGKILL
+        assert _procs_with(str(out)) == []
+        for log in (out / "logs").glob("*.log"):
+            assert "Traceback" not in log.read_text(), log
+        doc = json.loads((out / "summary.json").read_text())
+        assert doc["status"] == "complete" and doc["complete"] is True
+    assert _e_max(outs[0]) == _e_max(outs[1])  # bit for bit: no state carried over
+    assert _fastdds_shm() - shm_before == set()
+
+
+def _start_run(out: Path, domain: int, iterations: int, background: bool
+               ) -> subprocess.Popen:
+    """run_experiment.sh as from a terminal (its own process group, like a foreground job)
+    or as `cmd &` from a non-interactive bash (SIGINT inherited as ignored)."""
+    cmd = [str(SCRIPTS / "run_experiment.sh"), "--iterations", str(iterations), "--out",
+           str(out)]
+    if background:
+        cmd = ["bash", "-c", '"$@" & wait $!', "bash", *cmd]
+    return subprocess.Popen(cmd, env=ros_env(domain, ros2=True), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+
+
+@pytest.mark.parametrize("background", [False, True], ids=["terminal", "background"])
+def test_ctrl_c_mid_run_stops_every_node_and_keeps_finished_iterations(tmp_path, background):
+    domain = new_domain()
+    out = tmp_path / "run"
+    p = _start_run(out, domain, 20, background)
+    lines = []
+    for line in p.stdout:
+        lines.append(line)
+        if line.startswith("iteration  2/"):
+            break
+    else:
+        pytest.fail("no second iteration:\n" + "".join(lines))
+    t0 = time.monotonic()
+    if background:  # `kill -INT` of the launcher itself (Ctrl-C cannot reach it)
+        launcher = [int(x) for x in subprocess.run(
+            ["pgrep", "-s", str(p.pid), "-f", "scara_control.cell"],
+            capture_output=True, text=True).stdout.split()]
+        assert len(launcher) == 1
+        os.kill(launcher[0], signal.SIGINT)
+    else:  # Ctrl-C: SIGINT to the terminal's foreground process group
+        os.killpg(p.pid, signal.SIGINT)
+    rest = p.communicate(timeout=60)[0]
+    elapsed = time.monotonic() - t0
+    text = "".join(lines) + rest
+    assert p.returncode == 130, text
+    assert elapsed < 8.0, text  # SIGINT reaches every node: no 5 s SIGTERM escalation
+    assert "nodes needed" not in text, text
+    assert _procs_with(str(out)) == []
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["status"] == "interrupted" and doc["complete"] is False
+    assert doc["interrupted"].startswith("SIGINT during iteration")
+    done = len(doc["iterations"])
+    assert done >= 2 and doc["iterations_planned"] == 20
+    bags = sorted(b.name for b in (out / "bags").iterdir() if not b.name.startswith("."))
+    assert bags == [f"iteration_{k:02d}" for k in range(1, done + 1)]  # complete bags only
+    assert not any((out / "bags" / ".partial").glob("*"))
+
+
+def test_node_with_sigint_ignored_still_stops_cleanly_on_sigint(tmp_path):
+    """A node started by a non-interactive shell's `cmd &` inherits SIGINT as ignored; it
+    must still shut down cleanly (exit 130, no traceback) on SIGINT."""
+    domain = new_domain()
+    probe = Probe(domain)
+    log = open(tmp_path / "plant.log", "w")
+    p = subprocess.Popen([exe("scara_sim", "plant"), *node_args("plant")],
+                         env=ros_env(domain), stdout=log, stderr=subprocess.STDOUT,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        probe.wait_for(lambda: "/plant/start" in dict(
+            probe.node.get_service_names_and_types()), 60, "the plant's services")
+        status = Path(f"/proc/{p.pid}/status").read_text()
+        ign = int(next(ln for ln in status.splitlines() if ln.startswith("SigIgn")).split()[1],
+                  16)
+        assert not ign & (1 << (signal.SIGINT - 1))  # the node took SIGINT back
+        t0 = time.monotonic()
+        p.send_signal(signal.SIGINT)
+        assert p.wait(10) == 130
+        assert time.monotonic() - t0 < 3.0
+    finally:
+        if p.poll() is None:
+            p.kill()
+        probe.close()
+        log.close()
+    assert "Traceback" not in (tmp_path / "plant.log").read_text()
+
+
+def test_second_cell_and_foreign_publisher_refused(tmp_path):
+    """start_cell.sh through ros2 run; a second start, a run on the same domain and a run
+    beside a foreign /joint_torque_cmd publisher are refused with the reason; stop_cell.sh
+    leaves nothing."""
+    domain = new_domain()
+    state = REPO / "runs" / f"cell_{domain}"
+    res = _script("start_cell.sh", domain=domain, timeout=120)
+    try:
+        assert res.returncode == 0, res.stderr
+        again = _script("start_cell.sh", domain=domain, timeout=60)
+        assert again.returncode == 2
+        in_use = (f"ROS_DOMAIN_ID={domain} is in use by a cell started here (start_cell: "
+                  f"{state}): scripts/stop_cell.sh, or use another ROS_DOMAIN_ID")
+        assert in_use in again.stderr
+        run = _script("run_experiment.sh", "--iterations", "1", "--out",
+                      str(tmp_path / "r"), domain=domain, timeout=120)
+        assert run.returncode == 2, run.stderr
+        assert in_use in run.stderr
+        assert not (tmp_path / "r").exists()  # refused before anything was made
+    finally:
+        stop = _script("stop_cell.sh", domain=domain, timeout=60)
+    assert stop.returncode == 0 and "cell stopped (3 nodes" in stop.stdout, stop.stdout
+    assert "needed" not in stop.stdout
+    assert _procs_with(str(state)) == []
+    from scara_control.cell import DomainClaim
+
+    assert not DomainClaim(domain).path.exists()
+    assert _script("stop_cell.sh", domain=domain, timeout=60).stdout.startswith(
+        "no cell running")
+    # a foreign publisher on the command topic: refused before the first iteration
+    from sensor_msgs.msg import JointState
+
+    from scara_common.ros_io import STREAM_QOS
+
+    probe = Probe(domain, "intruder")
+    probe.node.create_publisher(JointState, "/joint_torque_cmd", STREAM_QOS)
+    try:
+        time.sleep(0.5)
+        run = _script("run_experiment.sh", "--iterations", "1", "--out",
+                      str(tmp_path / "f"), domain=domain, timeout=120)
+    finally:
+        probe.close()
+    said = run.stdout + run.stderr  # the coordinator's own lines go to the terminal
+    assert run.returncode == 1, said
+    assert "/joint_torque_cmd published by /controller, /intruder" in said, said
+    assert _procs_with(str(tmp_path / "f")) == []
+
+
+@pytest.mark.parametrize("sets,node,name", [  # node: the one that would refuse it
+    (["--set", "friction.viscous=-1.0"], "plant", "friction.viscous"),
+    (["--set", "path.travel=2.0"], "trajectory", "path.travel"),
+    (["--memory", "{tmp}/a file/memory.npz"], "controller", "memory.file"),
+])
+def test_bad_parameter_fails_fast_with_the_nodes_reason(tmp_path, sets, node, name):
+    out = tmp_path / "run"
+    (tmp_path / "a file").write_text("not a folder")
+    sets = [s.format(tmp=tmp_path) for s in sets]
+    t0 = time.monotonic()
+    res = _script("run_experiment.sh", "--iterations", "1", "--out", str(out), *sets,
+                  domain=new_domain(), timeout=120)
+    elapsed = time.monotonic() - t0
+    assert res.returncode == 2, res.stderr
+    assert f"[run_experiment] error: parameter '{name}'" in res.stderr, res.stderr
+    assert elapsed < 15, res.stderr  # checked by the launcher before any node starts
+    assert not (out / "logs" / f"{node}.log").exists()
+
+
+def test_params_copy_of_the_run_is_what_the_nodes_read(tmp_path):
+    """The run's params/ are the source files unchanged plus overrides.yaml (last)."""
+    out = tmp_path / "run"
+    res = _script("run_experiment.sh", "--iterations", "1", "--out", str(out), "--set",
+                  "friction.viscous=0.06", "--periodic", domain=new_domain())
+    assert res.returncode == 0, res.stderr
+    for f in PARAMS.glob("*.yaml"):
+        assert (out / "params" / f.name).read_text() == f.read_text()
+    import yaml
+
+    over = yaml.safe_load((out / "params" / "overrides.yaml").read_text())
+    assert over == {"plant": {"ros__parameters": {
+        "friction": {"viscous": 0.06}, "disturbance": {"periodic": {"enabled": True}}}}}
+    scen = json.loads((out / "summary.json").read_text())["scenario"]
+    assert scen["overrides"] == {"friction.viscous": 0.06,
+                                 "disturbance.periodic.enabled": True}

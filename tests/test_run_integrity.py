@@ -1,0 +1,304 @@
+"""ROS-free checks of what keeps a run trustworthy: the stream record, the CDR header
+reader, the launcher's options and run folders, and process-group stops (issue 8)."""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from scara_control.recording import ForeignMessageError, RunRecord
+
+START, DT, N = 5_000_000_000, 1_000_000, 4
+
+
+def _full_run(rec: RunRecord) -> None:
+    for n in range(N):
+        t = START + n * DT
+        rec.add("/joint_states", t, "s-1", b"js")
+        rec.add("/clock", t, "", b"c")
+        rec.add("/reference", t, "", b"r")
+        if n < N - 1:
+            rec.add("/joint_torque_cmd", t, "s-1", b"u")
+
+
+def test_run_record_accepts_exactly_one_run():
+    rec = RunRecord("s-1", START, DT, N)
+    rec.add("/joint_states", START - DT, "", b"idle")  # held state between runs: ignored
+    assert not rec.complete()
+    _full_run(rec)
+    assert rec.complete() and rec.ignored == 1
+    assert [t for t, _ in rec.messages["/clock"]] == [START + n * DT for n in range(N)]
+    assert rec.counts() == ("/joint_states 4/4, /clock 4/4, /reference 4/4, "
+                            "/joint_torque_cmd 3/3")
+
+
+@pytest.mark.parametrize("topic,stamp,frame,message", [
+    ("/joint_states", START, "s-0", "/joint_states: a message of run 's-0' during run 's-1'"),
+    ("/joint_torque_cmd", START, "", "/joint_torque_cmd: a message of run '' during run"),
+    ("/joint_states", START + DT, "s-1", "sample 0 stamped 5001000000 ns, expected "
+     "5000000000 ns: a duplicate, a gap or another publisher"),
+    ("/reference", START - DT, "", "/reference: sample 0 stamped 4999000000 ns"),
+])
+def test_run_record_refuses_foreign_messages(topic, stamp, frame, message):
+    rec = RunRecord("s-1", START, DT, N)
+    with pytest.raises(ForeignMessageError, match=message.replace("(", r"\(")):
+        rec.add(topic, stamp, frame, b"x")
+
+
+def test_run_record_refuses_a_message_after_the_end():
+    rec = RunRecord("s-1", START, DT, N)
+    _full_run(rec)
+    with pytest.raises(ForeignMessageError, match=r"/joint_torque_cmd: message 4 of a "
+                       r"4-sample run \(stamp 5003000000 ns\): a duplicate"):
+        rec.add("/joint_torque_cmd", START + 3 * DT, "s-1", b"u")
+
+
+def test_run_record_needs_a_real_run():
+    with pytest.raises(ValueError, match="at least 2 samples and dt > 0, got 1 samples"):
+        RunRecord("s-1", START, DT, 1)
+
+
+@pytest.mark.parametrize("sec,nsec,frame", [(0, 0, ""), (1797432059, 653427305, "s-12"),
+                                            (-3, 999_999_999, "run with spaces é")])
+def test_cdr_header_agrees_with_rclpy_deserialization(sec, nsec, frame):
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    from scara_common.ros_io import cdr_header, cdr_time
+
+    js = JointState(name=["j1"], position=[1.0], effort=[2.0, 3.0])
+    js.header.stamp.sec, js.header.stamp.nanosec, js.header.frame_id = sec, nsec, frame
+    assert cdr_header(serialize_message(js)) == (sec * 10**9 + nsec, frame)
+    clk = Clock()
+    clk.clock.sec, clk.clock.nanosec = sec, nsec
+    assert cdr_time(serialize_message(clk)) == sec * 10**9 + nsec
+
+
+# -- launcher options -----------------------------------------------------------------
+def _cell(argv, env=None, capsys=None):
+    from scara_control import cell
+
+    old = dict(os.environ)
+    try:
+        os.environ.update(env or {})
+        return cell.main(argv)
+    finally:
+        os.environ.clear()
+        os.environ.update(old)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+@pytest.mark.parametrize("text", ["abc", "-1", "233", "1.5"])
+def test_domain_id_refused_with_its_value(text):
+    from scara_control.cell import CellLaunchError, domain_id
+
+    with pytest.raises(CellLaunchError, match=f"ROS_DOMAIN_ID='{text}' is not a number "
+                       "from 0 to 232"):
+        domain_id({"ROS_DOMAIN_ID": text})
+    assert domain_id({}) == 0 and domain_id({"ROS_DOMAIN_ID": "232"}) == 232
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["run", "--set", "friction.viscous"], "--set expects NAME=VALUE, got 'friction.viscous'"),
+    (["run", "--set", "path.duration=[1, "], "--set path.duration: '\\[1, ' is not a YAML"),
+    (["run", "--set", "frobnicate.x=1"], "unknown parameter 'frobnicate.x' \\(no node of the "
+     "cell has 'frobnicate' parameters\\)"),
+    (["run", "--controller", "bogus"], "controller"),
+    (["run", "--iterations", "0"], "--iterations must be at least 1, got 0"),
+    (["replay", "/nonexistent/bag", "--rate", "0"], "--rate must be positive, got 0.0"),
+])
+def test_bad_options_exit_2_before_anything_starts(argv, message, capsys, tmp_path):
+    rc = _cell(argv + (["--out", str(tmp_path / "o")] if argv[0] == "run" else []),
+               {"ROS_DOMAIN_ID": "3"})
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert re.search(message, err), err
+    assert not (tmp_path / "o").exists()  # refused before the run folder was made
+
+
+def test_option_without_value_is_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as exc:
+        _cell(["run", "--iterations"])
+    assert exc.value.code == 2
+    assert "argument --iterations: expected one argument" in capsys.readouterr().err
+
+
+def test_bad_domain_refused_by_the_launcher(capsys, tmp_path):
+    assert _cell(["run", "--out", str(tmp_path / "o")], {"ROS_DOMAIN_ID": "abc"}) == 2
+    assert "ROS_DOMAIN_ID='abc' is not a number from 0 to 232" in capsys.readouterr().err
+
+
+def test_run_folder_reuse_refused_unless_forced(tmp_path):
+    from scara_control.cell import CellLaunchError, prepare_run_dir
+
+    run = tmp_path / "a run"
+    (run / "bags").mkdir(parents=True)
+    (run / "summary.json").write_text("{}")
+    with pytest.raises(CellLaunchError, match="exists and is not empty: choose another "
+                       "folder, or --force to replace that run"):
+        prepare_run_dir(str(run), force=False)
+    assert prepare_run_dir(str(run), force=True) == run and not any(run.iterdir())
+    other = tmp_path / "home"
+    (other / "thesis.tex").parent.mkdir()
+    (other / "thesis.tex").write_text("precious")
+    with pytest.raises(CellLaunchError, match="does not look like a run folder"):
+        prepare_run_dir(str(other), force=True)
+    assert (other / "thesis.tex").read_text() == "precious"
+    a, b = prepare_run_dir(None, False), prepare_run_dir(None, False)
+    try:
+        assert a != b and a.is_dir() and b.is_dir()  # unique default names
+    finally:
+        a.rmdir()
+        b.rmdir()
+
+
+def test_truncated_bag_refused_by_replay(tmp_path, capsys):
+    from scara_control.bag import BagWriter
+
+    bag = tmp_path / "bags" / "iteration_01"
+    with BagWriter(bag) as w:
+        w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+        for k in range(50):
+            w.write("/clock", k * 1_000_000, b"\x00\x01\x00\x00" + bytes(8))
+    mcap = bag / "iteration_01.mcap"
+    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
+    assert _cell(["replay", str(bag)], {"ROS_DOMAIN_ID": "3"}) == 2
+    assert "is unreadable (truncated or damaged?)" in capsys.readouterr().err
+
+
+# -- process groups ---------------------------------------------------------------------
+WRAPPER = r"""
+import signal, subprocess, sys
+# ros2run's way: Popen the node, swallow KeyboardInterrupt, wait; forward nothing
+child = subprocess.Popen([sys.executable, "-c", sys.argv[1]])
+while child.returncode is None:
+    try:
+        child.communicate()
+    except KeyboardInterrupt:
+        pass
+sys.exit(child.returncode)
+"""
+NODE = r"""
+import signal, sys, time
+signal.signal(signal.SIGINT, lambda s, f: sys.exit(130))
+print("up", flush=True)
+time.sleep(60)
+"""
+
+
+def test_stop_groups_reaches_the_node_behind_a_wrapper():
+    """SIGINT to the group reaches a node behind a ros2run-like wrapper: no escalation,
+    no orphan."""
+    from scara_control.cell import group_alive, stop_groups
+
+    p = subprocess.Popen([sys.executable, "-c", WRAPPER, NODE], start_new_session=True,
+                         stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "up"
+    info = stop_groups([p.pid], reap=p.poll)
+    assert p.wait(5) == 130 and info["escalated"] == [] and not group_alive(p.pid)
+
+
+def test_stop_groups_escalates_for_a_node_that_ignores_sigint():
+    from scara_control.cell import group_alive, stop_groups
+
+    stubborn = "import signal,time; signal.signal(signal.SIGINT, signal.SIG_IGN); " \
+               "print('up', flush=True); time.sleep(60)"
+    p = subprocess.Popen([sys.executable, "-c", stubborn], start_new_session=True,
+                         stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "up"
+    t0 = time.monotonic()
+    info = stop_groups([p.pid], grace=0.3, reap=p.poll)
+    assert info["escalated"] == ["SIGTERM"] and p.wait(5) == -signal.SIGTERM
+    assert time.monotonic() - t0 < 0.3 + 2.0 and not group_alive(p.pid)
+
+
+# -- results that survive -------------------------------------------------------------
+def test_disk_full_names_the_iteration(monkeypatch, capsys, tmp_path):
+    from scara_control import coordinator_node
+
+    class Full:
+        k, out, reference = 4, tmp_path, None
+        saved: list = []
+
+        def run_all(self):
+            raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "x.mcap"))
+
+        def finish_failed(self, reason):
+            self.saved.append(reason)
+            return 1
+
+    coord = Full()
+    assert coordinator_node._spin(coord) == 1
+    assert coord.saved == [f"disk full while writing iteration 4: No space left on device "
+                           f"({tmp_path / 'x.mcap'})"]
+
+
+def test_atomic_write_keeps_the_old_file_on_failure(tmp_path, monkeypatch):
+    from scara_common import files
+
+    target = tmp_path / "summary.json"
+    files.atomic_write_text(target, json.dumps({"iterations": [1, 2, 3]}))
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(files.os, "fsync", full)
+    with pytest.raises(OSError, match="No space left"):
+        files.atomic_write_text(target, json.dumps({"iterations": [1, 2, 3, 4]}))
+    assert json.loads(target.read_text()) == {"iterations": [1, 2, 3]}
+    assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]  # no temporary left
+
+
+def test_interrupted_coordinator_keeps_what_it_has(tmp_path, capsys):
+    from scara_control import coordinator_node
+
+    class Coord:
+        k, saved = 3, []
+
+        def save_partial(self, status, reason):
+            self.saved.append((status, reason))
+
+    c = Coord()
+    assert coordinator_node._interrupted(c, signal.SIGINT) == 130
+    assert c.saved == [("interrupted", "SIGINT during iteration 3")]
+
+
+SWALLOWED = r"""
+import os, signal, sys, time
+from scara_common.ros_io import Interrupted, check_interrupted, install_stop_handlers
+
+install_stop_handlers()
+
+
+class Obj:
+    def __del__(self):  # a signal landing here raises into nothing ("Exception ignored")
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)
+
+
+o = Obj()
+del o
+print("survived the swallowed raise", flush=True)
+try:
+    check_interrupted()
+except Interrupted as exc:
+    sys.exit(128 + exc.signum)
+"""
+
+
+def test_a_swallowed_stop_signal_is_raised_again():
+    res = subprocess.run([sys.executable, "-c", SWALLOWED], capture_output=True, text=True,
+                         timeout=30)
+    assert "survived the swallowed raise" in res.stdout, res.stderr
+    assert "Exception ignored" in res.stderr
+    assert res.returncode == 130
