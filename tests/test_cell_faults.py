@@ -83,6 +83,7 @@ def _start_run(out: Path, domain: int, iterations: int, background: bool
 def test_ctrl_c_mid_run_stops_every_node_and_keeps_finished_iterations(tmp_path, background):
     domain = new_domain()
     out = tmp_path / "run"
+    shm_before = _fastdds_shm()
     p = _start_run(out, domain, 20, background)
     lines = []
     for line in p.stdout:
@@ -115,6 +116,7 @@ def test_ctrl_c_mid_run_stops_every_node_and_keeps_finished_iterations(tmp_path,
     bags = sorted(b.name for b in (out / "bags").iterdir() if not b.name.startswith("."))
     assert bags == [f"iteration_{k:02d}" for k in range(1, done + 1)]  # complete bags only
     assert not any((out / "bags" / ".partial").glob("*"))
+    assert _fastdds_shm() - shm_before == set()
 
 
 def test_node_with_sigint_ignored_still_stops_cleanly_on_sigint(tmp_path):
@@ -151,6 +153,7 @@ def test_second_cell_and_foreign_publisher_refused(tmp_path):
     leaves nothing."""
     domain = new_domain()
     state = REPO / "runs" / f"cell_{domain}"
+    shm_before = _fastdds_shm()
     res = _script("start_cell.sh", domain=domain, timeout=120)
     try:
         assert res.returncode == 0, res.stderr
@@ -172,6 +175,7 @@ def test_second_cell_and_foreign_publisher_refused(tmp_path):
     from scara_control.cell import DomainClaim
 
     assert not DomainClaim(domain).path.exists()
+    assert _fastdds_shm() - shm_before == set()
     assert _script("stop_cell.sh", domain=domain, timeout=60).stdout.startswith(
         "no cell running")
     # a foreign publisher on the command topic: refused before the first iteration
@@ -213,11 +217,15 @@ def test_bad_parameter_fails_fast_with_the_nodes_reason(tmp_path, sets, node, na
 
 
 def test_params_copy_of_the_run_is_what_the_nodes_read(tmp_path):
-    """The run's params/ are the source files unchanged plus overrides.yaml (last)."""
+    """The user's entry point with overrides and --batch: the run's params/ are the source
+    files unchanged plus overrides.yaml (read last), and the batch engine reading the same
+    files gives the same errors."""
     out = tmp_path / "run"
     res = _script("run_experiment.sh", "--iterations", "1", "--out", str(out), "--set",
-                  "friction.viscous=0.06", "--periodic", domain=new_domain())
+                  "friction.viscous=0.06", "--periodic", "--batch", domain=new_domain())
     assert res.returncode == 0, res.stderr
+    assert res.stderr.strip().splitlines()[-1] == f"[run_experiment] run folder: {out}"
+    assert "max |difference| of the errors 0.00e+00 deg" in res.stdout
     for f in PARAMS.glob("*.yaml"):
         assert (out / "params" / f.name).read_text() == f.read_text()
     import yaml
@@ -228,3 +236,48 @@ def test_params_copy_of_the_run_is_what_the_nodes_read(tmp_path):
     scen = json.loads((out / "summary.json").read_text())["scenario"]
     assert scen["overrides"] == {"friction.viscous": 0.06,
                                  "disturbance.periodic.enabled": True}
+
+
+def test_kill_9_of_a_node_mid_run_is_named_at_once(tmp_path):
+    """kill -9 of the plant behind `ros2 run`: the launcher names the node within about a
+    second, stops the rest and marks the summary failed; finished iterations are kept."""
+    domain = new_domain()
+    out = tmp_path / "run"
+    p = _start_run(out, domain, 20, background=False)
+    lines = []
+    for line in p.stdout:
+        lines.append(line)
+        if line.startswith("iteration  2/"):
+            break
+    node = [int(x) for x in subprocess.run(["pgrep", "-f", "lib/scara_sim/plant "],
+                                          capture_output=True, text=True).stdout.split()
+            if str(out) in Path(f"/proc/{x}/cmdline").read_text(errors="replace")]
+    assert len(node) == 1
+    t0 = time.monotonic()
+    os.kill(node[0], signal.SIGKILL)
+    rest = p.communicate(timeout=60)[0]
+    elapsed = time.monotonic() - t0
+    assert p.returncode == 1, rest
+    assert "[run_experiment] node /plant killed by SIGKILL (exit 247 from ros2 run) during " \
+           "the run" in rest, rest
+    assert elapsed < 8.0, rest
+    assert _procs_with(str(out)) == []
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["status"] == "failed" and "node /plant killed by SIGKILL" in doc["failed"]
+    assert len(doc["iterations"]) >= 2
+
+
+def test_replay_script_through_ros2_run_leaves_nothing(tmp_path):
+    from scara_control.bag import BagWriter
+
+    bag = tmp_path / "bags" / "iteration_01"
+    with BagWriter(bag) as w:
+        w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+        for k in range(20):
+            w.write("/clock", k * 1_000_000, b"\x00\x01\x00\x00" + k.to_bytes(4, "little")
+                    + bytes(4))
+    shm_before = _fastdds_shm()
+    res = _script("replay.sh", str(bag), "--rate", "10", domain=new_domain(), timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert _procs_with(str(bag)) == []
+    assert _fastdds_shm() - shm_before == set()

@@ -200,14 +200,13 @@ def test_replay_reproduces_bag(experiment, tmp_path):
     assert elapsed >= content.duration_ns / 1e9 / 2 * 0.9
 
 
-def _drain(probe, quiet: float = 0.2) -> None:
-    """Spin until no callback ran for `quiet` seconds."""
-    last = time.monotonic()
+def _drain(probe, states: list, quiet: float = 0.3) -> None:
+    """Spin until no run sample arrived for `quiet` seconds (held-state samples still come)."""
+    last, n = time.monotonic(), len(states)
     while time.monotonic() - last < quiet:
-        before = time.monotonic()
         probe.spin(0.02)
-        if time.monotonic() - before < 0.019:
-            last = time.monotonic()
+        if len(states) != n:
+            last, n = time.monotonic(), len(states)
 
 
 def _set(probe, node: str, **values) -> None:
@@ -260,23 +259,35 @@ def test_reset_mid_iteration_and_invalid_commands(tmp_path, batch):
     sub = probe.node.create_subscription(
         JointState, "/joint_states", lambda m: m.header.frame_id and states.append(m),
         STREAM_QOS)
+    idle: list = []
+    probe.node.create_subscription(
+        JointState, "/joint_states", lambda m: m.header.frame_id or idle.append(m), STREAM_QOS)
     bad = probe.node.create_publisher(JointState, "/joint_torque_cmd", STREAM_QOS)
     try:
         probe.wait_for(lambda: probe.node.count_publishers("/planned_path") > 0 and
                        sub.get_publisher_count() > 0, 60, "the trajectory and plant nodes")
-        time.sleep(0.5)
+        probe.wait_for(lambda: len(idle) > 0, 10, "the held state")
+        idle.clear()
+        t_end = time.monotonic() + 1.0
+        while time.monotonic() < t_end:
+            probe.spin(0.01)
+        # ~10 Hz of wall time, the held start pose, one sim time (the clock stands still)
+        assert 7 <= len(idle) <= 12, len(idle)
+        assert len({(m.header.stamp.sec, m.header.stamp.nanosec) for m in idle}) == 1
+        np.testing.assert_array_equal(np.array([m.position for m in idle]),
+                                      np.tile(ref.q[0], (len(idle), 1)))
         _drive_iteration(probe, states, 1, "t-1")
         probe.wait_for(lambda: len(states) >= 100, 30, "100 samples")
         assert probe.call(Trigger, "/plant/reset").success  # mid-iteration
-        _drain(probe)
+        _drain(probe, states)
         n_aborted = len(states)
         time.sleep(0.5)
-        _drain(probe)
+        _drain(probe, states)
         assert len(states) == n_aborted < N  # the run stopped at the reset
         _drive_iteration(probe, states, 1, "t-2")
         probe.wait_for(lambda: len(states) >= N, 30, "a full iteration")
         time.sleep(0.3)
-        _drain(probe)
+        _drain(probe, states)
         assert len(states) == N and {s.header.frame_id for s in states} == {"t-2"}
         q = np.array([s.position for s in states])
         e_max_deg = np.degrees(np.max(np.abs(ref.q - q), axis=0))
@@ -291,7 +302,7 @@ def test_reset_mid_iteration_and_invalid_commands(tmp_path, batch):
                 msg.header.stamp = states[-1].header.stamp
             bad.publish(msg)
             time.sleep(0.5)
-            _drain(probe)
+            _drain(probe, states)
             assert len(states) < N, k  # the run was aborted
     finally:
         probe.close()
@@ -429,22 +440,3 @@ def test_restarted_cell_resumes_learning(tmp_path, batch):
     it = json.loads((tmp_path / "run2" / "summary.json").read_text())["iterations"][0]
     assert np.max(np.abs(np.array(it["e_max_deg"]) - batch[2].e_max_deg)) < 1e-9
     assert np.max(np.abs(np.array(it["e_max_deg"]) - batch[0].e_max_deg)) > 1e-6
-
-
-def test_run_experiment_script(tmp_path):
-    """The user's entry point: params copy with overrides, four nodes, batch comparison,
-    clean-up of every process it started."""
-    out = tmp_path / "run"
-    res = subprocess.run([str(PARAMS.parent / "scripts" / "run_experiment.sh"), "--iterations",
-                          "1", "--out", str(out), "--periodic", "--batch"],
-                         env=ros_env(new_domain()), capture_output=True, text=True, timeout=180)
-    assert res.returncode == 0, res.stderr
-    assert res.stderr.strip().splitlines()[-1] == f"[run_experiment] run folder: {out}"
-    assert "max |difference| of the errors 0.00e+00 deg" in res.stdout
-    scen = (out / "params" / "scenario.yaml").read_text()
-    assert "enabled: true" in scen
-    assert json.loads((out / "summary.json").read_text())["engine"] == "ros"
-    for log in (out / "logs").glob("*.log"):
-        assert "Traceback" not in log.read_text(), log
-    ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
-    assert str(out) not in ps  # no node of this run left behind

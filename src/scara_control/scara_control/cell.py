@@ -190,10 +190,15 @@ class NodeProcess:
 
 
 def describe_exit(rc: int) -> str:
+    """A node's exit status in words. `ros2 run` passes on a killed child's negative code
+    as its own exit status, 256 - signal (SIGKILL: 247)."""
     if rc < 0:
         return f"killed by {signal.Signals(-rc).name}"
     if rc > 128 and rc - 128 in signal.valid_signals():
         return f"stopped by {signal.Signals(rc - 128).name} (exit {rc})"
+    if 256 - 64 < rc < 256 and 256 - rc in (signal.SIGKILL, signal.SIGSEGV, signal.SIGABRT,
+                                             signal.SIGBUS, signal.SIGTERM):
+        return f"killed by {signal.Signals(256 - rc).name} (exit {rc} from ros2 run)"
     return f"exit {rc}"
 
 

@@ -175,8 +175,11 @@ class Coordinator:
                             "(scripts/stop_cell.sh), or use another ROS_DOMAIN_ID")
 
     def _wait_future(self, fut: Any, what: str) -> Any:
-        self.loop.executor.spin_until_future_complete(fut, timeout_sec=self.service_timeout)
-        check_interrupted()
+        end = time.monotonic() + self.service_timeout
+        while not fut.done() and time.monotonic() < end:
+            # short waits: a stop signal is handled between them, never after the timeout
+            self.loop.executor.spin_once(timeout_sec=0.05)
+            check_interrupted()
         if not fut.done():
             missing = self._missing_nodes()
             raise CellError(f"{what}: no answer in {self.service_timeout:g} s"
