@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -302,3 +303,20 @@ def test_a_swallowed_stop_signal_is_raised_again():
     assert "survived the swallowed raise" in res.stdout, res.stderr
     assert "Exception ignored" in res.stderr
     assert res.returncode == 130
+
+
+def test_a_group_of_only_zombies_is_not_alive():
+    """A node that exited but was not reaped yet (its parent gone, a container's init slow to
+    reap) must not hold up a stop until SIGTERM/SIGKILL."""
+    from scara_control.cell import group_alive
+
+    p = subprocess.Popen(["true"], start_new_session=True)
+    end = time.monotonic() + 5
+    while time.monotonic() < end:  # wait for it to exit, without reaping it
+        state = Path(f"/proc/{p.pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        if state == "Z":
+            break
+        time.sleep(0.01)
+    assert state == "Z" and not group_alive(p.pid)
+    p.wait()
+    assert not group_alive(p.pid)

@@ -91,13 +91,28 @@ def node_command(name: str, args: Sequence[str]) -> list[str]:
 
 # -- processes ------------------------------------------------------------------------
 def group_alive(pgid: int) -> bool:
+    """Whether process group `pgid` has a member that is not a zombie. (A zombie has exited;
+    when its parent is gone, only init reaps it, and a container's init may never do.)"""
     try:
         os.killpg(pgid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:
         return True
-    return True
+    proc = Path("/proc")
+    if not proc.is_dir():
+        return True
+    for entry in proc.iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rfind(")") + 2:].split()  # after "pid (comm) "
+        if len(fields) > 2 and int(fields[2]) == pgid and fields[0] != "Z":
+            return True
+    return False
 
 
 def stop_groups(pgids: Sequence[int], grace: float = GRACE_S,
