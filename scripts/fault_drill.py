@@ -226,7 +226,7 @@ class Drill:
     def bad_params(self) -> None:
         for node, sets in (("plant", ["--set", "friction.viscous=-1.0"]),
                            ("trajectory", ["--set", "path.travel=2.0"]),
-                           ("controller", ["--set", "fuzzy.kp_max=-1.0"]),
+                           ("controller", ["--set", "fuzzy.kp_max=-600.0"]),
                            ("coordinator", ["--set", "run_timeout=-1.0"])):
             env = self.next_domain()
             out = self.out(f"bad {node}")

@@ -172,7 +172,7 @@ def test_second_cell_and_foreign_publisher_refused(tmp_path):
     assert stop.returncode == 0 and "cell stopped (3 nodes" in stop.stdout, stop.stdout
     assert "needed" not in stop.stdout
     assert _procs_with(str(state)) == []
-    from scara_control.cell import DomainClaim
+    from scara_control.domains import DomainClaim
 
     assert not DomainClaim(domain).path.exists()
     assert _fastdds_shm() - shm_before == set()
@@ -201,6 +201,7 @@ def test_second_cell_and_foreign_publisher_refused(tmp_path):
     (["--set", "friction.viscous=-1.0"], "plant", "friction.viscous"),
     (["--set", "path.travel=2.0"], "trajectory", "path.travel"),
     (["--memory", "{tmp}/a file/memory.npz"], "controller", "memory.file"),
+    (["--set", "run_timeout=-1.0"], "coordinator", "run_timeout"),
 ])
 def test_bad_parameter_fails_fast_with_the_nodes_reason(tmp_path, sets, node, name):
     out = tmp_path / "run"

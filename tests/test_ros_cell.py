@@ -440,3 +440,24 @@ def test_restarted_cell_resumes_learning(tmp_path, batch):
     it = json.loads((tmp_path / "run2" / "summary.json").read_text())["iterations"][0]
     assert np.max(np.abs(np.array(it["e_max_deg"]) - batch[2].e_max_deg)) < 1e-9
     assert np.max(np.abs(np.array(it["e_max_deg"]) - batch[0].e_max_deg)) > 1e-6
+
+
+def test_namespace_and_remap_move_the_topics(tmp_path):
+    """Relative names: a namespace and a remap given on the command line move the node's
+    topics and services (two cells can share a domain in namespaces of their own)."""
+    domain = new_domain()
+    probe = Probe(domain)
+    node = Proc([exe("scara_traj", "trajectory"), *node_args("trajectory"),
+                 "-r", "__ns:=/cell_a", "-r", "planned_path_cartesian:=path_xyz"],
+                ros_env(domain), tmp_path / "trajectory.log")
+    try:
+        probe.wait_for(lambda: "/cell_a/planned_path" in dict(
+            probe.node.get_topic_names_and_types()), 60, "/cell_a/planned_path")
+        probe.wait_for(lambda: "/cell_a/trajectory/reset" in dict(
+            probe.node.get_service_names_and_types()), 30, "/cell_a/trajectory/reset")
+        topics = dict(probe.node.get_topic_names_and_types())
+    finally:
+        node.stop()
+        probe.close()
+    assert "/cell_a/path_xyz" in topics and "/cell_a/reference" in topics
+    assert not {"/planned_path", "/reference", "/cell_a/planned_path_cartesian"} & set(topics)

@@ -101,7 +101,8 @@ def _cell(argv, env=None, capsys=None):
 
 @pytest.mark.parametrize("text", ["abc", "-1", "233", "1.5"])
 def test_domain_id_refused_with_its_value(text):
-    from scara_control.cell import CellLaunchError, domain_id
+    from scara_control.domains import domain_id
+    from scara_control.processes import CellLaunchError
 
     with pytest.raises(CellLaunchError, match=f"ROS_DOMAIN_ID='{text}' is not a number "
                        "from 0 to 232"):
@@ -140,7 +141,8 @@ def test_bad_domain_refused_by_the_launcher(capsys, tmp_path):
 
 
 def test_run_folder_reuse_refused_unless_forced(tmp_path):
-    from scara_control.cell import CellLaunchError, prepare_run_dir
+    from scara_control.processes import CellLaunchError
+    from scara_control.run_folder import prepare_run_dir
 
     run = tmp_path / "a run"
     (run / "bags").mkdir(parents=True)
@@ -200,7 +202,7 @@ time.sleep(60)
 def test_stop_groups_reaches_the_node_behind_a_wrapper():
     """SIGINT to the group reaches a node behind a ros2run-like wrapper: no escalation,
     no orphan."""
-    from scara_control.cell import group_alive, stop_groups
+    from scara_control.processes import group_alive, stop_groups
 
     p = subprocess.Popen([sys.executable, "-c", WRAPPER, NODE], start_new_session=True,
                          stdout=subprocess.PIPE, text=True)
@@ -210,7 +212,7 @@ def test_stop_groups_reaches_the_node_behind_a_wrapper():
 
 
 def test_stop_groups_escalates_for_a_node_that_ignores_sigint():
-    from scara_control.cell import group_alive, stop_groups
+    from scara_control.processes import group_alive, stop_groups
 
     stubborn = "import signal,time; signal.signal(signal.SIGINT, signal.SIG_IGN); " \
                "print('up', flush=True); time.sleep(60)"
@@ -282,14 +284,14 @@ install_stop_handlers()
 
 
 class Obj:
-    def __del__(self):  # a signal landing here raises into nothing ("Exception ignored")
+    def __del__(self):  # where a raising handler's exception would be lost
         os.kill(os.getpid(), signal.SIGINT)
         time.sleep(0.05)
 
 
 o = Obj()
 del o
-print("survived the swallowed raise", flush=True)
+print("went on after the signal", flush=True)
 try:
     check_interrupted()
 except Interrupted as exc:
@@ -297,18 +299,21 @@ except Interrupted as exc:
 """
 
 
-def test_a_swallowed_stop_signal_is_raised_again():
+def test_a_stop_signal_is_never_lost():
+    """The nodes' handler only records the signal (one raised from a handler is lost in a
+    __del__, or becomes a SystemError inside rclpy's C++ callbacks: both seen); the loops'
+    check_interrupted raises it where it is safe."""
     res = subprocess.run([sys.executable, "-c", SWALLOWED], capture_output=True, text=True,
                          timeout=30)
-    assert "survived the swallowed raise" in res.stdout, res.stderr
-    assert "Exception ignored" in res.stderr
-    assert res.returncode == 130
+    assert "went on after the signal" in res.stdout, res.stderr
+    assert res.returncode == 130 and "Traceback" not in res.stderr and \
+        "Exception ignored" not in res.stderr, res.stderr
 
 
 def test_a_group_of_only_zombies_is_not_alive():
     """A node that exited but was not reaped yet (its parent gone, a container's init slow to
     reap) must not hold up a stop until SIGTERM/SIGKILL."""
-    from scara_control.cell import group_alive
+    from scara_control.processes import group_alive
 
     p = subprocess.Popen(["true"], start_new_session=True)
     end = time.monotonic() + 5

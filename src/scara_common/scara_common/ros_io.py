@@ -166,25 +166,25 @@ _PENDING: list[int] = []  # the stop signal received, if any
 
 
 def check_interrupted() -> None:
-    """Raise `Interrupted` again if a stop signal arrived. The handler's own raise can be
-    swallowed when it lands in a `__del__` or a callback that catches everything (seen
-    with rclpy's Future.__del__); the spin loops call this, so no stop is ever lost."""
+    """Raise `Interrupted` if a stop signal arrived. The nodes' loops call this between
+    waits of at most 50 ms (LeanLoop.spin_once, the coordinator's service waits)."""
     if _PENDING:
         raise Interrupted(_PENDING[0])
 
 
 def install_stop_handlers() -> None:
-    """SIGINT and SIGTERM both raise `Interrupted` once (later ones are ignored), and are
-    remembered for `check_interrupted`.
+    """SIGINT and SIGTERM are recorded (later ones ignored) for `check_interrupted`.
 
-    Restores SIGINT even when it was inherited as ignored (a background child of a
-    non-interactive shell), so that a node always stops cleanly on either signal.
+    The handler does not raise: an exception raised from a signal handler lands wherever
+    the main thread happens to be, and inside rclpy's C++ callbacks (a message being built
+    during `take_response`) or a `__del__` it becomes a SystemError or is swallowed (both
+    seen here). Restores SIGINT even when it was inherited as ignored (a background child of
+    a non-interactive shell), so that a node always stops cleanly on either signal.
     """
     def handler(signum: int, frame: Any) -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         _PENDING.append(signum)
-        raise Interrupted(signum)
 
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
@@ -220,6 +220,7 @@ def run_node(tag: str, args: list[str] | None, build: Callable[[Any], Any],
         except start_errors as exc:
             print(f"[{tag}] parameter error: {exc}", file=sys.stderr, flush=True)
             return 2
+        check_interrupted()
         return spin(obj) or 0
     except Interrupted as stop:
         if on_interrupt is not None and obj is not None:

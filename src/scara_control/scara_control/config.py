@@ -135,6 +135,25 @@ class ParamFiles:
 
 
 @dataclass(frozen=True)
+class CoordinatorConfig:
+    """The iteration coordinator's parameters (params/coordinator.yaml)."""
+
+    iterations: int = param(15, "iterations to run", "", 1, 100_000)
+    out_dir: str = param("", "run folder ('' = runs/ros_<time>_<pid> in the working "
+                         "directory)")
+    params_dir: str = param("", "folder of the experiment's params files (for summary.json's "
+                            "scenario block; '' = the installed defaults)")
+    startup_timeout: float = param(60.0, "wait for the other nodes at start", "s", 0.1,
+                                   3600.0)
+    service_timeout: float = param(10.0, "wait for one service answer", "s", 0.1, 3600.0)
+    run_timeout: float = param(10.0, "wait for the next sample of a run before giving up",
+                               "s", 0.1, 3600.0)
+    record: bool = param(True, "write one bag per iteration")
+    mode: str = param("lockstep", "the plant's mode, for the report",
+                      choices=("lockstep", "realtime"))
+
+
+@dataclass(frozen=True)
 class ExperimentConfig:
     """Everything a run needs except the plant model itself (built by the engine)."""
 

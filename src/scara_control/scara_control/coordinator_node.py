@@ -38,12 +38,11 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from scara_common.config import ParameterError
 from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop, cdr_header,
                                  cdr_time, check_interrupted, publisher_names, run_node)
 from scara_common.ros_params import make_node
 from scara_control.bag import BagWriter, QosInfo
-from scara_control.config import load_experiment
+from scara_control.config import CoordinatorConfig, load_experiment
 from scara_control.engine import format_table, scenario_dict
 from scara_control.metrics import iteration_errors, tracking_errors, write_errors, write_summary
 from scara_control.recording import ForeignMessageError, RunRecord
@@ -82,26 +81,16 @@ class Coordinator:
     def __init__(self, context: Any) -> None:
         node, p = make_node("coordinator", context)
         self.node = node
-        self.iterations = p.declare_value("iterations", 15, "iterations to run", 1, 100_000)
-        out = p.declare_value("out_dir", "", "run folder ('' = runs/ros_<time>_<pid> in the "
-                              "working directory)")
-        self.out = Path(out) if out else Path.cwd() / "runs" / time.strftime(
+        cfg = p.declare_config(CoordinatorConfig)
+        self.iterations = cfg.iterations
+        self.out = Path(cfg.out_dir) if cfg.out_dir else Path.cwd() / "runs" / time.strftime(
             f"ros_%Y%m%d_%H%M%S_{os.getpid()}")
-        self.params_dir = Path(p.declare_value(
-            "params_dir", "", "folder of the experiment's params files (for summary.json's "
-            "scenario block; '' = the installed defaults)"))
-        self.startup_timeout = p.declare_value("startup_timeout", 60.0, "wait for the other "
-                                               "nodes at start [s]", 0.1, 3600.0)
-        self.service_timeout = p.declare_value("service_timeout", 10.0, "wait for one service "
-                                               "answer [s]", 0.1, 3600.0)
-        self.run_timeout = p.declare_value("run_timeout", 10.0, "wait for the next sample of "
-                                           "a run before giving up [s]", 0.1, 3600.0)
-        self.record = p.declare_value("record", True, "write one bag per iteration")
-        self.mode = p.declare_value("mode", "lockstep", "the plant's mode (lockstep or "
-                                    "realtime), for the report")
-        if self.mode not in ("lockstep", "realtime"):
-            raise ParameterError(f"parameter 'mode' = {self.mode!r} is not one of: "
-                                 "lockstep, realtime")
+        self.params_dir = Path(cfg.params_dir)
+        self.startup_timeout = cfg.startup_timeout
+        self.service_timeout = cfg.service_timeout
+        self.run_timeout = cfg.run_timeout
+        self.record = cfg.record
+        self.mode = cfg.mode
         p.check_unknown()
         folder = None if str(self.params_dir) in ("", ".") else self.params_dir
         self.experiment = load_experiment(None, self.iterations, params_dir=folder)

@@ -14,7 +14,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from scara_control.replay import ReplayError, read_bag, wall_offsets
 from scara_common.config import ParameterError
-from scara_common.ros_io import run_node
+from scara_common.ros_io import check_interrupted, run_node
 from scara_common.ros_params import make_node
 
 
@@ -56,20 +56,22 @@ class ReplayNode:
         end = time.monotonic() + 10.0
         while self.wait and time.monotonic() < end and sum(
                 p.get_subscription_count() for p in self.pubs.values()) < self.wait:
+            check_interrupted()
             time.sleep(0.01)
         offsets = wall_offsets(self.content, self.rate)
         log = self.node.get_logger()
         while self.node.context.ok():
             start = time.monotonic()
             for (topic, _, data), due in zip(self.content.messages, offsets):
-                delay = start + due - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
+                while (delay := start + due - time.monotonic()) > 0:
+                    check_interrupted()  # a pause in the recording: stay responsive
+                    time.sleep(min(delay, 0.05))
                 self.pubs[topic].publish(data)
             log.info(f"replayed {len(self.content.messages)} messages in "
                      f"{time.monotonic() - start:.3f} s")
             if not self.loop:
                 break
+        check_interrupted()
         time.sleep(0.5)  # let reliable readers fetch the last samples
         return 0
 

@@ -96,7 +96,8 @@ class PlantNode:
         try:
             self.reference = ref = parse_planned_path(msg)
         except ConvertError as exc:
-            self.node.get_logger().error(f"planned path refused: {exc}")
+            self.node.get_logger().error(f"planned path refused: {exc}",
+                                         throttle_duration_sec=1.0)
             return
         scen = self.scenario
         dist = (Disturbance(scen.disturbance, ref.t, ref.q, ref.dq, scen.seed)
@@ -229,7 +230,7 @@ class PlantNode:
         self._publish()
 
     def _abort(self, reason: str) -> None:
-        self.node.get_logger().error(f"run aborted: {reason}")
+        self.node.get_logger().error(f"run aborted: {reason}", throttle_duration_sec=1.0)
         self.running = False
         self.report["aborted"] = reason
 

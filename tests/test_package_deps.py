@@ -1,0 +1,81 @@
+"""ament conventions of the four packages: every import is a declared dependency, and the
+import graph has layers (scara_common at the bottom, no import upwards, no cycle)."""
+
+from __future__ import annotations
+
+import ast
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+LAYERS = ["scara_common", "scara_sim", "scara_traj", "scara_control"]  # bottom first
+# import name -> the rosdep key package.xml declares for it
+KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
+        "matplotlib": "python3-matplotlib", "pinocchio": "pinocchio",
+        "skfuzzy": "python3-scikit-fuzzy-pip", "rosbags": "python3-rosbags-pip",
+        "mcap": "python3-mcap"}
+ROS = {"rclpy", "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "std_msgs", "std_srvs",
+       "geometry_msgs",
+       "nav_msgs", "trajectory_msgs", "rosgraph_msgs", "ament_index_python"}
+
+
+def _imports(pkg: str) -> dict[str, set[str]]:
+    """{top-level module imported: {files importing it}} over the package's modules (lazy
+    imports inside functions included)."""
+    out: dict[str, set[str]] = {}
+    for f in sorted((SRC / pkg / pkg).rglob("*.py")):
+        for node in ast.walk(ast.parse(f.read_text(), str(f))):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            for n in names:
+                out.setdefault(n.split(".")[0], set()).add(f.name)
+    return out
+
+
+def _declared(pkg: str) -> set[str]:
+    root = ET.parse(SRC / pkg / "package.xml").getroot()
+    return {e.text.strip() for tag in ("exec_depend", "depend") for e in root.iter(tag)
+            if e.text}
+
+
+@pytest.mark.parametrize("pkg", LAYERS)
+def test_every_import_is_a_declared_dependency(pkg):
+    declared = _declared(pkg)
+    missing = []
+    for mod, files in sorted(_imports(pkg).items()):
+        if mod in sys.stdlib_module_names or mod == pkg or mod == "__future__":
+            continue
+        key = KEYS.get(mod, mod if (mod in ROS or mod in LAYERS) else None)
+        if key is None:
+            missing.append(f"{mod} (no rosdep key known; used in {sorted(files)})")
+        elif key not in declared:
+            missing.append(f"{key} (for 'import {mod}' in {sorted(files)})")
+    assert missing == [], f"{pkg}/package.xml lacks: {missing}"
+
+
+@pytest.mark.parametrize("pkg", LAYERS)
+def test_no_import_upwards(pkg):
+    below = LAYERS[:LAYERS.index(pkg)]
+    above = set(LAYERS) - set(below) - {pkg}
+    used = set(_imports(pkg)) & above
+    assert used == set(), f"{pkg} imports the higher layer(s) {sorted(used)}"
+
+
+def test_declared_scara_dependencies_follow_the_layers():
+    for pkg in LAYERS:
+        deps = _declared(pkg) & set(LAYERS)
+        assert deps <= set(LAYERS[:LAYERS.index(pkg)]), (pkg, deps)
+
+
+@pytest.mark.parametrize("pkg", LAYERS)
+def test_no_stale_python_dependency(pkg):
+    used = {KEYS[m] for m in _imports(pkg) if m in KEYS}
+    stale = {d for d in _declared(pkg) if d.startswith("python3-") and d != "python3-pytest"
+             } - used
+    assert stale == set(), f"{pkg}/package.xml declares unused {sorted(stale)}"
