@@ -55,7 +55,7 @@ def test_back_to_back_runs_through_ros2_run_are_identical_and_leave_nothing(tmp_
     outs = [tmp_path / "with space" / f"run {k}" for k in (1, 2)]
     for out in outs:
         res = _script("run_experiment.sh", "--iterations", "2", "--out", str(out),
-                      domain=domain)
+                      domain=domain)  # 2: the second iteration uses the learnt memory
         assert res.returncode == 0, res.stderr
         assert "nodes needed" not in res.stderr  # SIGINT was enough: no SIGTERM/SIGKILL
         assert _procs_with(str(out)) == []

@@ -152,3 +152,16 @@ def test_leaving_the_workspace_raises(params) -> None:  # noqa: ANN001
     with pytest.raises(ValueError, match="singularity|assembly mode|forward kinematics"):
         for _ in range(2000):
             x = plant.step(x, np.array([-60.0, -60.0, -60.0, -60.0]), 1e-3)
+
+
+def test_published_torque_is_the_clipped_one(params) -> None:  # noqa: ANN001
+    """/joint_states effort is PlantSimulator.last_torque: the torque the plant applied over
+    the step (clipped at limits.torque), not the command."""
+    from scara_sim.simulator import PlantSimulator
+
+    plant = Plant(config=PlantConfig(limits=LimitsConfig(torque=5.0)), params=params)
+    sim = PlantSimulator(plant, None, None, 1e-3)
+    sim.reset(np.concatenate([plant.model.kin.inverse(POSE), np.zeros(4)]), 1)
+    assert np.array_equal(sim.last_torque, np.zeros(4))
+    sim.step(np.array([50.0, -50.0, 1.0, 2.0]))
+    assert np.array_equal(sim.last_torque, [5.0, -5.0, 1.0, 2.0])

@@ -22,6 +22,7 @@ import os
 import shutil
 import signal
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -147,7 +148,12 @@ def cmd_run(args: argparse.Namespace, env: dict[str, str]) -> int:
     domain = domain_id(env)
     sets = _sets(args)
     source = Path(args.params).absolute() if args.params else params_dir()
-    claim = DomainClaim(domain).claim("run_experiment", f"launcher pid {os.getpid()}")
+    def check_first() -> None:  # every node's configuration, before anything starts
+        with tempfile.TemporaryDirectory() as tmp:
+            check_params(write_params(Path(tmp), source, sets), args.iterations)
+
+    claim = DomainClaim(domain).claim("run_experiment", f"launcher pid {os.getpid()}",
+                                      meanwhile=check_first)
     try:
         return _run(args, env, domain, sets, source, claim)
     finally:
@@ -160,7 +166,6 @@ def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[
     out = prepare_run_dir(args.out, args.force)
     claim.note(str(out))
     params = write_params(out, source, sets)
-    check_params(params, args.iterations)
     (out / "logs").mkdir(exist_ok=True)
     mode = "realtime" if args.realtime else "lockstep"
     launcher = Launcher(tag, env, claim)

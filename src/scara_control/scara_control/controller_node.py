@@ -163,7 +163,7 @@ class ControllerNode:
         self.armed = False
         self.diverged = why
         self.timing = {"diverged": why}
-        self.node.get_logger().error(f"run stopped: {why}", throttle_duration_sec=1.0)
+        self.node.get_logger().error(f"run stopped: {why}")  # once per run
 
     def _on_state(self, msg: JointState) -> None:
         if not self.armed or not msg.header.frame_id:

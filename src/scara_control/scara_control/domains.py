@@ -6,6 +6,7 @@ import fcntl
 import json
 import os
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -115,7 +116,10 @@ class DomainClaim:
             out.append(launcher)
         return out
 
-    def claim(self, kind: str, where: str, graph_wait: float = 1.5) -> "DomainClaim":
+    def claim(self, kind: str, where: str, graph_wait: float = 1.5,
+              meanwhile: Callable[[], Any] | None = None) -> "DomainClaim":
+        """Claim the domain; `meanwhile()` runs while the graph is looked at (a second or
+        two of waiting for discovery), and its exception, if any, wins."""
         self.path.parent.mkdir(parents=True, exist_ok=True)
         with open(self.path.with_suffix(".lock"), "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)
@@ -126,7 +130,16 @@ class DomainClaim:
                     f"({old.get('kind', '?')}: {old.get('where', '?')}): "
                     + ("scripts/stop_cell.sh" if old.get("kind") == "start_cell" else
                        "wait for it or stop it") + ", or use another ROS_DOMAIN_ID")
-            others = cell_nodes_on(self.domain, graph_wait)
+            seen: list[str] = []
+            look = threading.Thread(target=lambda: seen.extend(
+                cell_nodes_on(self.domain, graph_wait)), daemon=True)
+            look.start()
+            try:
+                if meanwhile is not None:
+                    meanwhile()
+            finally:
+                look.join()
+            others = sorted(seen)
             if others:
                 raise CellLaunchError(
                     f"ROS_DOMAIN_ID={self.domain} already has a cell ({', '.join(others)}): "

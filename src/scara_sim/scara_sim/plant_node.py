@@ -230,7 +230,7 @@ class PlantNode:
         self._publish()
 
     def _abort(self, reason: str) -> None:
-        self.node.get_logger().error(f"run aborted: {reason}", throttle_duration_sec=1.0)
+        self.node.get_logger().error(f"run aborted: {reason}")  # once per run
         self.running = False
         self.report["aborted"] = reason
 
