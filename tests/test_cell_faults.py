@@ -237,10 +237,22 @@ def test_params_copy_of_the_run_is_what_the_nodes_read(tmp_path):
     scen = json.loads((out / "summary.json").read_text())["scenario"]
     assert scen["overrides"] == {"friction.viscous": 0.06,
                                  "disturbance.periodic.enabled": True}
+    # the nodes used them: the batch engine given the same overrides directly (not through
+    # the run's files) gives the same errors, and the plain defaults do not
+    from scara_control.config import load_experiment
+    from scara_control.engine import build_setup, run
+
+    def batch(overrides):
+        exp = load_experiment(iterations=1, params_dir=PARAMS, overrides=overrides)
+        return list(run(build_setup(exp)).errors[0].e_max_deg)
+
+    assert _e_max(out)[0] == batch(scen["overrides"]) != batch({})
 
 
-def test_kill_9_of_a_node_mid_run_is_named_at_once(tmp_path):
-    """kill -9 of the plant behind `ros2 run`: the launcher names the node within about a
+@pytest.mark.parametrize("node,exe_path", [("plant", "lib/scara_sim/plant "),
+                                           ("coordinator", "lib/scara_control/coordinator ")])
+def test_kill_9_of_a_node_mid_run_is_named_at_once(tmp_path, node, exe_path):
+    """kill -9 of a node behind `ros2 run`: the launcher names the node within about a
     second, stops the rest and marks the summary failed; finished iterations are kept."""
     domain = new_domain()
     out = tmp_path / "run"
@@ -250,22 +262,23 @@ def test_kill_9_of_a_node_mid_run_is_named_at_once(tmp_path):
         lines.append(line)
         if line.startswith("iteration  2/"):
             break
-    node = [int(x) for x in subprocess.run(["pgrep", "-f", "lib/scara_sim/plant "],
-                                          capture_output=True, text=True).stdout.split()
-            if str(out) in Path(f"/proc/{x}/cmdline").read_text(errors="replace")]
-    assert len(node) == 1
+    pid = [int(x) for x in subprocess.run(["pgrep", "-f", exe_path],
+                                         capture_output=True, text=True).stdout.split()
+           if str(out) in Path(f"/proc/{x}/cmdline").read_text(errors="replace")]
+    assert len(pid) == 1
     t0 = time.monotonic()
-    os.kill(node[0], signal.SIGKILL)
+    os.kill(pid[0], signal.SIGKILL)
     rest = p.communicate(timeout=60)[0]
     elapsed = time.monotonic() - t0
     assert p.returncode == 1, rest
-    assert "[run_experiment] node /plant killed by SIGKILL (exit 247 from ros2 run) during " \
-           "the run" in rest, rest
+    assert f"[run_experiment] node /{node} killed by SIGKILL (exit 247 from ros2 run) " \
+           "during the run" in rest, rest
     assert elapsed < 8.0, rest
     assert _procs_with(str(out)) == []
     doc = json.loads((out / "summary.json").read_text())
-    assert doc["status"] == "failed" and "node /plant killed by SIGKILL" in doc["failed"]
+    assert doc["status"] == "failed" and f"node /{node} killed by SIGKILL" in doc["failed"]
     assert len(doc["iterations"]) >= 2
+    assert not (out / "bags" / ".partial").exists()
 
 
 def test_replay_script_through_ros2_run_leaves_nothing(tmp_path):

@@ -132,6 +132,7 @@ def _mark_failed(out: Path, reason: str) -> None:
     """summary.json: status failed with `reason` (the coordinator wrote the rest)."""
     from scara_common.files import atomic_write_text
 
+    shutil.rmtree(out / "bags" / ".partial", ignore_errors=True)  # the unfinished bag
     path = out / "summary.json"
     try:
         doc = json.loads(path.read_text())
@@ -194,6 +195,10 @@ def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[
                 _mark_failed(out, f"{death} during the run")
         else:
             rc = coord.wait()
+            if rc not in (0, 1, 2):  # not its own verdict: killed, or a crash
+                death = f"node /coordinator {describe_exit(rc)}"
+                rc = _report_death(tag, coord, "during the run")
+                _mark_failed(out, death)
     except Stop as stop:
         log(tag, f"{stop} received: stopping the coordinator, then the cell")
         if coord is not None:
