@@ -123,18 +123,24 @@ class Drill:
                  f"fastrtps_* {shm[0]} before, {shm[-1]} after (min {min(shm)}, max "
                  f"{max(shm)})", sum(secs) / len(secs), identical=same, shm=shm)
 
+    @staticmethod
+    def start_until(out: Path, env: dict[str, str], k: int) -> subprocess.Popen:
+        """A 20-iteration run in its own process group, once iteration k has been printed."""
+        p = subprocess.Popen([str(SCRIPTS / "run_experiment.sh"), "--iterations", "20",
+                              "--out", str(out)], env=env, text=True, stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, start_new_session=True)
+        for line in p.stdout or ():
+            if line.startswith(f"iteration {k:2d}/"):
+                break
+        return p
+
     def ctrl_c(self, ros2: bool) -> None:
         env = self.next_domain()
         if not ros2:
             env["PATH"] = os.pathsep.join(p for p in env["PATH"].split(os.pathsep)
                                           if not (Path(p) / "ros2").exists())
         out = self.out(f"ctrl-c {'ros2' if ros2 else 'plain'}")
-        p = subprocess.Popen([str(SCRIPTS / "run_experiment.sh"), "--iterations", "20",
-                              "--out", str(out)], env=env, text=True, stdout=subprocess.PIPE,
-                             stderr=subprocess.STDOUT, start_new_session=True)
-        for line in p.stdout or ():
-            if line.startswith("iteration  3/"):
-                break
+        p = self.start_until(out, env, 3)
         t0 = time.monotonic()
         os.killpg(p.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
         text = p.communicate(timeout=60)[0]
@@ -148,12 +154,7 @@ class Drill:
     def kill9(self, node: str) -> None:
         env = self.next_domain()
         out = self.out(f"kill9 {node}")
-        p = subprocess.Popen([str(SCRIPTS / "run_experiment.sh"), "--iterations", "20",
-                              "--out", str(out)], env=env, text=True, stdout=subprocess.PIPE,
-                             stderr=subprocess.STDOUT, start_new_session=True)
-        for line in p.stdout or ():
-            if line.startswith("iteration  2/"):
-                break
+        p = self.start_until(out, env, 2)
         pids = subprocess.run(["pgrep", "-f", f"lib/{NODES[node]} "], capture_output=True,
                               text=True).stdout.split()
         mine = [int(x) for x in pids if str(out) in Path(f"/proc/{x}/cmdline").read_text(

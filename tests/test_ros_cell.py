@@ -338,15 +338,18 @@ def test_bad_parameter_stops_node(tmp_path, node, fname, old, new, name):
     pkg = {"plant": "scara_sim", "trajectory": "scara_traj", "controller": "scara_control"}
     res = subprocess.run([exe(pkg[node], node), *node_args(node, params)], timeout=60,
                          env=ros_env(new_domain()), capture_output=True, text=True)
-    assert res.returncode != 0
-    assert name in res.stderr, res.stderr
+    assert res.returncode == 2, res.stderr
+    assert f"[{node}] parameter error: " in res.stderr and name in res.stderr, res.stderr
 
 
 def test_missing_parameter_file_stops_node(tmp_path):
     res = subprocess.run([exe("scara_sim", "plant"), "--ros-args", "--params-file",
                           str(tmp_path / "nope.yaml")], timeout=60,
                          env=ros_env(new_domain()), capture_output=True, text=True)
-    assert res.returncode != 0
+    assert res.returncode == 2, res.stderr
+    assert "[plant] parameter error: failed to initialize rcl: Couldn't parse params file: " \
+           f"'--params-file {tmp_path / 'nope.yaml'}'" in res.stderr, res.stderr
+    assert "Traceback" not in res.stderr
 
 
 def test_killing_controller_stops_coordinator(tmp_path):

@@ -325,3 +325,56 @@ def test_a_group_of_only_zombies_is_not_alive():
     assert state == "Z" and not group_alive(p.pid)
     p.wait()
     assert not group_alive(p.pid)
+
+
+def test_a_flood_on_a_hot_topic_does_not_starve_the_rest():
+    """LeanLoop serves hot subscriptions first; a foreign publisher flooding one (another
+    process, as fast as it can for 2 s) must not keep timers and other subscriptions
+    waiting (a plant once waited 54 s for its planned path behind 100 Hz of commands)."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    from std_msgs.msg import Empty
+
+    from ros_helpers import new_domain, ros_env
+    from scara_common.ros_io import STREAM_QOS, LeanLoop
+
+    domain = new_domain()
+    flood = subprocess.Popen([sys.executable, "-c", FLOOD], env=ros_env(domain),
+                             stdout=subprocess.PIPE, text=True)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = rclpy.create_node("lean", context=ctx)
+        loop = LeanLoop(node)
+        hot, ticks = [], []
+        loop.add_hot(Empty, "flood", hot.append, STREAM_QOS)
+        node.create_timer(0.05, lambda: ticks.append(time.monotonic()))
+        end = time.monotonic() + 20
+        while not hot and time.monotonic() < end:
+            loop.spin_once()
+        ticks.clear()
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 1.0:
+            loop.spin_once()
+        assert len(hot) > 1000, len(hot)  # the flood was served, and was a flood
+        assert len(ticks) >= 14, len(ticks)  # ~20 ticks of a 20 Hz timer in 1 s
+        node.destroy_node()
+    finally:
+        ctx.try_shutdown()
+        flood.kill()
+        flood.wait()
+
+
+FLOOD = r"""
+import time, rclpy
+from std_msgs.msg import Empty
+from scara_common.ros_io import STREAM_QOS
+rclpy.init()
+node = rclpy.create_node("flood")
+pub = node.create_publisher(Empty, "flood", STREAM_QOS)
+end = time.monotonic() + 30
+while time.monotonic() < end:
+    for _ in range(50):
+        pub.publish(Empty())
+    time.sleep(0.001)
+"""

@@ -71,8 +71,17 @@ def publisher_names(node: Node, topic: str) -> list[str]:
     return sorted(out)
 
 
+OTHERS_PERIOD = 0.02  # [s] longest time the executor's entities wait behind hot messages
+
+
 class LeanLoop:
-    """Spin `node`: hot subscriptions via a wait set, everything else via an executor."""
+    """Spin `node`: hot subscriptions via a wait set, everything else via an executor.
+
+    The wait set is rclpy's C-extension one (`rclpy.impl.implementation_singleton`, what
+    rclpy's own `wait_for_message` and executors use; no underscore attribute of an rclpy
+    object is touched). Kept for a measured reason: 4,100-4,800 lockstep round trips/s
+    between two processes here against 1,400-1,500/s with `SingleThreadedExecutor`.
+    """
 
     def __init__(self, node: Node, idle_timeout: float = 0.05, batch_period: float = 0.0
                  ) -> None:
@@ -81,6 +90,7 @@ class LeanLoop:
         self.node = node
         self.batch_period = batch_period
         self._last_wake = 0.0
+        self._last_others = 0.0
         self.executor = SingleThreadedExecutor(context=node.context)
         self.executor.add_node(node)
         self.hot: list[tuple[Any, Callable[[Any], None]]] = []
@@ -139,7 +149,12 @@ class LeanLoop:
                 handler(got[0])
                 handled += 1
         services_ready = ws.get_ready_entities("service")
-        if services_ready or not ready:
+        now = time.monotonic()
+        # the executor's entities (timers, other subscriptions) also get a turn at least
+        # every OTHERS_PERIOD: a flood on a hot topic (a foreign publisher) must not starve
+        # them (it kept a plant from its planned path for 54 s)
+        if services_ready or not ready or now - self._last_others > OTHERS_PERIOD:
+            self._last_others = now
             self._others(len(services_ready))
         return handled
 
@@ -214,7 +229,11 @@ def run_node(tag: str, args: list[str] | None, build: Callable[[Any], Any],
     obj: Any = None
     ctx: Any = None
     try:
-        ctx = init_context(args if args is not None else sys.argv)
+        try:
+            ctx = init_context(args if args is not None else sys.argv)
+        except _rclpy.RCLError as exc:  # a bad --ros-args, an unreadable --params-file
+            print(f"[{tag}] parameter error: {exc}", file=sys.stderr, flush=True)
+            return 2
         try:
             obj = build(ctx)
         except start_errors as exc:
