@@ -214,7 +214,7 @@ def test_bad_parameter_fails_fast_with_the_nodes_reason(tmp_path, sets, node, na
     assert res.returncode == 2, res.stderr
     assert f"[run_experiment] error: parameter '{name}'" in res.stderr, res.stderr
     assert elapsed < 15, res.stderr  # checked by the launcher before any node starts
-    assert not (out / "logs" / f"{node}.log").exists()
+    assert not out.exists()  # refused before the run folder or any node
 
 
 def test_params_copy_of_the_run_is_what_the_nodes_read(tmp_path):
