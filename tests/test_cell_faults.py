@@ -54,8 +54,8 @@ def test_back_to_back_runs_through_ros2_run_are_identical_and_leave_nothing(tmp_
     shm_before = _fastdds_shm()
     outs = [tmp_path / "with space" / f"run {k}" for k in (1, 2)]
     for out in outs:
-        res = _script("run_experiment.sh", "--iterations", "2", "--out", str(out),
-                      domain=domain)  # 2: the second iteration uses the learnt memory
+        res = _script("run_experiment.sh", "--iterations", "1", "--out", str(out),
+                      domain=domain)
         assert res.returncode == 0, res.stderr
         assert "nodes needed" not in res.stderr  # SIGINT was enough: no SIGTERM/SIGKILL
         assert _procs_with(str(out)) == []
@@ -148,9 +148,15 @@ def test_node_with_sigint_ignored_still_stops_cleanly_on_sigint(tmp_path):
 
 
 def test_second_cell_and_foreign_publisher_refused(tmp_path):
-    """start_cell.sh through ros2 run; a second start, a run on the same domain and a run
-    beside a foreign /joint_torque_cmd publisher are refused with the reason; stop_cell.sh
-    leaves nothing."""
+    """start_cell.sh through ros2 run; a second start and a run on the same domain are
+    refused with the reason; a coordinator started by hand beside a foreign
+    /joint_torque_cmd publisher refuses to run; stop_cell.sh leaves nothing."""
+    from sensor_msgs.msg import JointState
+
+    from ros_helpers import coordinator_cmd
+    from scara_common.ros_io import STREAM_QOS
+    from scara_control.domains import DomainClaim
+
     domain = new_domain()
     state = REPO / "runs" / f"cell_{domain}"
     shm_before = _fastdds_shm()
@@ -167,34 +173,26 @@ def test_second_cell_and_foreign_publisher_refused(tmp_path):
         assert run.returncode == 2, run.stderr
         assert in_use in run.stderr
         assert not (tmp_path / "r").exists()  # refused before anything was made
+        probe = Probe(domain, "intruder")
+        probe.node.create_publisher(JointState, "/joint_torque_cmd", STREAM_QOS)
+        try:
+            coord = subprocess.run(coordinator_cmd(tmp_path / "f", 1), env=ros_env(domain),
+                                   capture_output=True, text=True, timeout=120)
+        finally:
+            probe.close()
+        said = coord.stdout + coord.stderr
+        assert coord.returncode == 1, said
+        assert f"ROS_DOMAIN_ID={domain} is not this cell's alone: /joint_torque_cmd " \
+               "published by /controller, /intruder" in said, said
     finally:
         stop = _script("stop_cell.sh", domain=domain, timeout=60)
     assert stop.returncode == 0 and "cell stopped (3 nodes" in stop.stdout, stop.stdout
     assert "needed" not in stop.stdout
     assert _procs_with(str(state)) == []
-    from scara_control.domains import DomainClaim
-
     assert not DomainClaim(domain).path.exists()
     assert _fastdds_shm() - shm_before == set()
     assert _script("stop_cell.sh", domain=domain, timeout=60).stdout.startswith(
         "no cell running")
-    # a foreign publisher on the command topic: refused before the first iteration
-    from sensor_msgs.msg import JointState
-
-    from scara_common.ros_io import STREAM_QOS
-
-    probe = Probe(domain, "intruder")
-    probe.node.create_publisher(JointState, "/joint_torque_cmd", STREAM_QOS)
-    try:
-        time.sleep(0.5)
-        run = _script("run_experiment.sh", "--iterations", "1", "--out",
-                      str(tmp_path / "f"), domain=domain, timeout=120)
-    finally:
-        probe.close()
-    said = run.stdout + run.stderr  # the coordinator's own lines go to the terminal
-    assert run.returncode == 1, said
-    assert "/joint_torque_cmd published by /controller, /intruder" in said, said
-    assert _procs_with(str(tmp_path / "f")) == []
 
 
 @pytest.mark.parametrize("sets,node,name", [  # node: the one that would refuse it

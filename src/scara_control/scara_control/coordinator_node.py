@@ -8,7 +8,9 @@ run, collect its samples (lockstep; `recording.RunRecord` refuses anything that 
 run's own), have the controller learn, compute the errors from the recorded /joint_states
 (e = q_d - q, as the batch engine), publish them on /iteration_errors, write the iteration's
 rosbag2 MCAP bag and then summary.json and errors.csv (both atomically, `complete: false`
-until the last iteration), print one progress line.
+until the last iteration), print one progress line. (Over 350 lines: the graph checks, the
+iteration protocol and the results share one lifecycle and its state; the ROS-free parts
+live in recording, bag and metrics.)
 
 Exit codes: 0 done; 1 the cell failed (the reason in summary.json's `failed`); 2 a
 parameter error; 128 + signal number when stopped by SIGINT / SIGTERM (`interrupted`).
