@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import time
@@ -193,6 +194,7 @@ def test_second_cell_and_foreign_publisher_refused(tmp_path):
     assert _fastdds_shm() - shm_before == set()
     assert _script("stop_cell.sh", domain=domain, timeout=60).stdout.startswith(
         "no cell running")
+    shutil.rmtree(state)  # the cell's logs and params (runs/ is the user's)
 
 
 @pytest.mark.parametrize("sets,node,name", [  # node: the one that would refuse it
@@ -213,6 +215,19 @@ def test_bad_parameter_fails_fast_with_the_nodes_reason(tmp_path, sets, node, na
     assert f"[run_experiment] error: parameter '{name}'" in res.stderr, res.stderr
     assert elapsed < 15, res.stderr  # checked by the launcher before any node starts
     assert not out.exists()  # refused before the run folder or any node
+
+
+def test_start_cell_with_a_bad_parameter_starts_nothing():
+    from scara_control.domains import DomainClaim
+
+    domain = new_domain()
+    res = _script("start_cell.sh", "--set", "friction.viscous=-1.0", domain=domain,
+                  timeout=60)
+    assert res.returncode == 2, res.stderr
+    assert "[start_cell] error: parameter 'friction.viscous' = -1.0 is below its minimum " \
+           "0.0" in res.stderr, res.stderr
+    assert not DomainClaim(domain).path.exists()
+    assert _procs_with(f"cell_{domain}/") == []
 
 
 def test_params_copy_of_the_run_is_what_the_nodes_read(tmp_path):

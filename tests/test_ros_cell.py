@@ -276,6 +276,15 @@ def test_reset_mid_iteration_and_invalid_commands(tmp_path, batch):
         assert len({(m.header.stamp.sec, m.header.stamp.nanosec) for m in idle}) == 1
         np.testing.assert_array_equal(np.array([m.position for m in idle]),
                                       np.tile(ref.q[0], (len(idle), 1)))
+        # configuration is read-only: `ros2 param set` is refused, not accepted and ignored
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        from rcl_interfaces.srv import SetParameters
+
+        for node, name in (("plant", "friction.viscous"), ("controller", "controller.kp0")):
+            value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.06)
+            res = probe.call(SetParameters, f"/{node}/set_parameters", SetParameters.Request(
+                parameters=[Parameter(name=name, value=value)])).results[0]
+            assert not res.successful and "read-only" in res.reason, (node, res)
         _drive_iteration(probe, states, 1, "t-1")
         probe.wait_for(lambda: len(states) >= 100, 30, "100 samples")
         assert probe.call(Trigger, "/plant/reset").success  # mid-iteration

@@ -378,3 +378,47 @@ while time.monotonic() < end:
         pub.publish(Empty())
     time.sleep(0.001)
 """
+
+
+def test_a_stale_claim_is_taken_over_and_a_live_one_refused(tmp_path, monkeypatch):
+    """A record left by a crash (its processes gone) never blocks a domain; one whose
+    processes live does, naming them; release removes only our own record."""
+    from scara_control import domains
+    from scara_control.domains import DomainClaim
+    from scara_control.processes import CellLaunchError
+
+    monkeypatch.setattr(domains, "registry_dir", lambda: tmp_path)
+    monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait: [])
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    stale = DomainClaim(7)
+    stale.path.write_text(json.dumps({"kind": "start_cell", "where": "old", "launcher": 0,
+                                      "pgids": [dead.pid]}))
+    claim = DomainClaim(7).claim("run_experiment", "here")
+    assert claim.read()["launcher"] == os.getpid()
+    live = subprocess.Popen(["sleep", "30"], start_new_session=True)
+    try:
+        claim.add(live.pid)
+        claim.detach()  # as start_cell.sh leaves it
+        with pytest.raises(CellLaunchError, match=r"ROS_DOMAIN_ID=7 is in use by a cell "
+                           r"started here \(run_experiment: here\): wait for it or stop it"):
+            DomainClaim(7).claim("start_cell", "there")
+    finally:
+        live.kill()
+        live.wait()
+    DomainClaim(7).claim("start_cell", "there").release()
+    assert not claim.path.exists()
+
+
+def test_a_cell_on_the_graph_is_refused(tmp_path, monkeypatch):
+    from scara_control import domains
+    from scara_control.domains import DomainClaim
+    from scara_control.processes import CellLaunchError
+
+    monkeypatch.setattr(domains, "registry_dir", lambda: tmp_path)
+    monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait: ["/plant"])
+    checked = []
+    with pytest.raises(CellLaunchError, match=r"ROS_DOMAIN_ID=8 already has a cell "
+                       r"\(/plant\): stop it, or use another ROS_DOMAIN_ID"):
+        DomainClaim(8).claim("run_experiment", "here", meanwhile=lambda: checked.append(1))
+    assert checked == [1] and not DomainClaim(8).path.exists()

@@ -143,18 +143,21 @@ def _mark_failed(out: Path, reason: str) -> None:
     atomic_write_text(path, json.dumps(doc, indent=2, allow_nan=True) + "\n")
 
 
+def _check_first(source: Path, sets: dict[str, Any], iterations: int) -> None:
+    """Every node's configuration from the params plus `sets`, before anything starts."""
+    with tempfile.TemporaryDirectory() as tmp:
+        check_params(write_params(Path(tmp), source, sets), iterations)
+
+
 def cmd_run(args: argparse.Namespace, env: dict[str, str]) -> int:
     if args.iterations < 1:
         raise CellLaunchError(f"--iterations must be at least 1, got {args.iterations}")
     domain = domain_id(env)
     sets = _sets(args)
     source = Path(args.params).absolute() if args.params else params_dir()
-    def check_first() -> None:  # every node's configuration, before anything starts
-        with tempfile.TemporaryDirectory() as tmp:
-            check_params(write_params(Path(tmp), source, sets), args.iterations)
-
     claim = DomainClaim(domain).claim("run_experiment", f"launcher pid {os.getpid()}",
-                                      meanwhile=check_first)
+                                      meanwhile=lambda: _check_first(source, sets,
+                                                                     args.iterations))
     try:
         return _run(args, env, domain, sets, source, claim)
     finally:
@@ -249,7 +252,8 @@ def cmd_start(args: argparse.Namespace, env: dict[str, str]) -> int:
     sets = _sets(args)
     source = Path(args.params).absolute() if args.params else params_dir()
     state = state_dir(domain)
-    claim = DomainClaim(domain).claim("start_cell", str(state))
+    claim = DomainClaim(domain).claim("start_cell", str(state),
+                                      meanwhile=lambda: _check_first(source, sets, 1))
     launcher = Launcher(tag, env, claim)
     try:
         state.mkdir(parents=True, exist_ok=True)
