@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ros_helpers import (PARAMS, Cell, Probe, Proc, coordinator_cmd, exe, new_domain,
+from ros_helpers import (PARAMS, REPO, Cell, Probe, Proc, coordinator_cmd, exe, new_domain,
                          node_args, ros_env)
 
 pytestmark = pytest.mark.timeout(240)
@@ -407,29 +407,38 @@ def test_summary_reports_timing(experiment):
         assert t["plant"]["mode"] == "lockstep" and t["plant"]["refused"] == 0
 
 
-def test_realtime_mode_reports_late_steps(tmp_path):
-    """Free-running at 1 kHz: the run completes with its late steps counted, or the late
-    steps make the loop diverge and the plant (step failure) or the controller (error limit)
-    stops it with a reason (on this machine they make the loop diverge)."""
-    domain = new_domain()
-    cell = Cell(domain, tmp_path / "logs", extra={"plant": ["-p", "mode:=realtime"]})
+def test_realtime_mode_equals_lockstep_until_a_late_step(tmp_path):
+    """Free-running at 1/dt of wall time (5 ms steps, gains a one-sample delay does not
+    destabilise): an iteration with no late step so far is the lockstep run bit for bit;
+    once a step was late (the command missed its tick), the errors differ and the late
+    steps are counted. Which condition holds depends on this machine's jitter; each has one
+    outcome."""
+    from scara_control.config import load_experiment
+    from scara_control.engine import build_setup, run
+
+    sets = {"controller.name": "pd_ilc", "path.dt": 0.005,
+            "controller.kp0": [2000.0] * 4, "controller.kd0": [40.0] * 4}
     out = tmp_path / "run"
-    try:
-        res = subprocess.run(coordinator_cmd(out, 1, extra=["-p", "mode:=realtime"]),
-                             env=ros_env(domain), capture_output=True, text=True, timeout=120)
-    finally:
-        cell.stop()
-    if res.returncode == 0:
-        t = json.loads((out / "summary.json").read_text())["timing"][0]["plant"]
-        assert t["mode"] == "realtime" and t["steps"] == N - 1
-        assert 0 <= t["late_steps"] <= N - 1 and "p99" in t["tick_lateness_us"]
-        assert "late steps" in res.stdout
-    elif "the controller stopped the run" in res.stderr:
-        # the controller's divergence guard can stop the run before the plant fails
-        assert "exceeds controller.stability.divergence_limit" in res.stderr, res.stderr
-    else:
-        assert "the plant aborted the run" in res.stderr and "late steps" in res.stderr, \
-            res.stderr
+    args = ["--realtime", "--iterations", "2", "--out", str(out)]
+    for k, v in sets.items():
+        args += ["--set", f"{k}={v}"]
+    res = subprocess.run([str(REPO / "scripts" / "run_experiment.sh"), *args],
+                         env=ros_env(new_domain()), capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0, res.stderr
+    doc = json.loads((out / "summary.json").read_text())
+    batch = run(build_setup(load_experiment(iterations=2, params_dir=PARAMS,
+                                            overrides=sets))).errors
+    late_so_far = 0
+    for it, t, b in zip(doc["iterations"], doc["timing"], batch):
+        assert t["plant"]["mode"] == "realtime" and t["plant"]["steps"] == 50
+        late_so_far += t["plant"]["late_steps"]
+        assert "p99" in t["plant"]["tick_lateness_us"]
+        if late_so_far == 0:
+            assert it["e_max_deg"] == list(b.e_max_deg), (it, t)
+        else:
+            assert it["e_max_deg"] != list(b.e_max_deg), (it, t)
+    assert res.stdout.count("late steps") == 2
 
 
 def test_restarted_cell_resumes_learning(tmp_path, batch):
