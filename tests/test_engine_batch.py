@@ -106,3 +106,30 @@ def test_default_law_cuts_error_over_three_iterations(full_ref, plant):
     r2, r3 = rms[1] / rms[0], rms[2] / rms[0]
     assert np.all(r2 <= 0.47) and np.all(r2 >= 0.30)
     assert np.all(r3 <= 0.30) and np.all(r3 >= 0.19)
+
+
+def test_cli_set_takes_every_nodes_parameters(tmp_path, capsys):
+    """One override path: the engine's --set takes plant (friction, model), path and
+    controller names, as the scripts do, and they change the run."""
+    import json
+
+    from scara_control import engine
+
+    def run_with(*sets):
+        out = tmp_path / f"r{len(list(tmp_path.iterdir()))}"
+        args = ["--iterations", "1", "--out", str(out)]
+        for s in sets:
+            args += ["--set", s]
+        assert engine.main(args) == 0
+        return json.loads((out / "summary.json").read_text())
+
+    base = run_with()
+    fric = run_with("friction.viscous=0.06")
+    slow = run_with("path.duration=0.3", "model.bar_inertia=lumped")
+    assert fric["scenario"]["overrides"] == {"friction.viscous": 0.06}
+    assert fric["iterations"][0]["e_max_deg"] != base["iterations"][0]["e_max_deg"]
+    assert base["samples"] == 251 and slow["samples"] == 301
+    assert engine.main(["--iterations", "1", "--out", str(tmp_path / "x"), "--set",
+                        "nope.x=1"]) == 2
+    assert "unknown parameter 'nope.x' (no node of the cell has 'nope' parameters)" in \
+        capsys.readouterr().err
