@@ -86,3 +86,30 @@ def test_plant_step_depends_only_on_its_own_trajectory(params) -> None:  # noqa:
     assert np.array_equal(xa, xb)
     b.reset()  # forgets the tree state: the step from xb is then rebuilt from x
     assert np.array_equal(b.step(xb, tau, 1e-3), Plant(None, cfg, params).step(xb, tau, 1e-3))
+
+
+def test_surface_table_disk_cache_is_a_fresh_build(tmp_path, monkeypatch) -> None:
+    """The on-disk cache (one file per key) gives the fresh build bit for bit, is read
+    without rebuilding, and a damaged file is rebuilt, not trusted."""
+    from scara_control.fuzzy import surface
+
+    monkeypatch.setenv("SCARA_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(surface, "_TABLES", {})
+    sched = FuzzyScheduler(FuzzyConfig(surface_resolution=4))
+    fresh = build_surface_table(MamdaniInference(sched.rules, sched.sets,
+                                                 sched.config.output_points), 4)
+    first = surface_table(sched.inference, 4)
+    (f,) = tmp_path.glob("surface_*.npz")
+    monkeypatch.setattr(surface, "_TABLES", {})
+    monkeypatch.setattr(surface, "build_surface_table", lambda *a: pytest.fail("rebuilt"))
+    loaded = surface_table(sched.inference, 4)
+    for t in (first, loaded):
+        assert np.array_equal(t.planes, fresh.planes) and np.array_equal(t.main, fresh.main)
+    assert not loaded.planes.flags.writeable
+    f.write_bytes(f.read_bytes()[:100])  # damaged
+    monkeypatch.setattr(surface, "_TABLES", {})
+    monkeypatch.setattr(surface, "build_surface_table", build_surface_table)
+    again = surface_table(sched.inference, 4)
+    assert np.array_equal(again.planes, fresh.planes)
+    other = surface_table(sched.inference, 5)  # another key, another file
+    assert other.planes.shape != fresh.planes.shape and len(list(tmp_path.glob("*.npz"))) == 2

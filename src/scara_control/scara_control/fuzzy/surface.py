@@ -7,7 +7,11 @@ on triangles whose edges follow the surface's kinks (src/scara_control/docs/fuzz
 
 from __future__ import annotations
 
+import hashlib
+import os
+import zipfile
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -53,14 +57,62 @@ _TABLES: dict[tuple[Any, ...], SurfaceTable] = {}  # built once per process and 
 
 
 def surface_table(inference: MamdaniInference, res: int) -> SurfaceTable:
-    """`build_surface_table`, cached per process: the key holds everything the table
-    depends on, the build is deterministic and the table read-only, so a cached table is
-    the one a fresh build gives (tested)."""
+    """`build_surface_table`, cached per process and on disk (`cache_dir()`): the key holds
+    everything the table depends on (rules, sets, output points, resolution and the source
+    of the fuzzy modules), the build is deterministic and the table read-only, so a cached
+    table is the one a fresh build gives, bit for bit (tested). Saves the ~1.7 s build at
+    every controller start; an unreadable cache file is rebuilt."""
     key = (inference.rules, inference.sets, inference.output_points, res)
     hit = _TABLES.get(key)
     if hit is None:
-        hit = _TABLES[key] = build_surface_table(inference, res)
+        path = cache_dir() / f"surface_{_digest(key)}.npz"
+        hit = _load(path, res)
+        if hit is None:
+            hit = build_surface_table(inference, res)
+            _save(path, hit)
+        _TABLES[key] = hit
     return hit
+
+
+def cache_dir() -> Path:
+    """$SCARA_CACHE_DIR, else $XDG_CACHE_HOME/scara_cell, else ~/.cache/scara_cell."""
+    if os.environ.get("SCARA_CACHE_DIR"):
+        return Path(os.environ["SCARA_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "scara_cell"
+
+
+def _digest(key: tuple[Any, ...]) -> str:
+    h = hashlib.sha256(repr(key).encode())
+    h.update(np.__version__.encode())
+    for mod in ("inference.py", "rules.py", "surface.py"):
+        h.update((Path(__file__).parent / mod).read_bytes())
+    return h.hexdigest()[:32]
+
+
+def _load(path: Path, res: int) -> SurfaceTable | None:
+    try:
+        with np.load(path) as f:
+            planes, main = f["planes"], f["main"]
+        n = (int(2 * HALF_WIDTH) * res) ** 2
+        if planes.shape == (2 * n, 6) and main.shape == (n,) and np.isfinite(planes).all():
+            planes.setflags(write=False)
+            main.setflags(write=False)
+            return SurfaceTable(res, planes, main)
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        pass
+    return None
+
+
+def _save(path: Path, table: SurfaceTable) -> None:
+    """Write atomically; a cache that cannot be written is no error."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.npz")
+        np.savez(tmp, planes=table.planes, main=table.main)
+        os.replace(tmp, path)
+    except OSError:
+        pass
 
 
 def build_surface_table(inference: MamdaniInference, res: int) -> SurfaceTable:
