@@ -174,17 +174,27 @@ def test_second_cell_and_foreign_publisher_refused(tmp_path):
         assert run.returncode == 2, run.stderr
         assert in_use in run.stderr
         assert not (tmp_path / "r").exists()  # refused before anything was made
+        # `ros2 topic pub /joint_torque_cmd ...`: refused by the coordinator's graph check
+        # when discovery has shown it the publisher, else by the plant at its first message
         probe = Probe(domain, "intruder")
-        probe.node.create_publisher(JointState, "/joint_torque_cmd", STREAM_QOS)
+        pub = probe.node.create_publisher(JointState, "/joint_torque_cmd", STREAM_QOS)
+        coord = subprocess.Popen(coordinator_cmd(tmp_path / "f", 3), env=ros_env(domain),
+                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         try:
-            coord = subprocess.run(coordinator_cmd(tmp_path / "f", 1), env=ros_env(domain),
-                                   capture_output=True, text=True, timeout=120)
+            end = time.monotonic() + 120
+            while coord.poll() is None and time.monotonic() < end:
+                pub.publish(JointState(effort=[0.0] * 4))
+                probe.spin(0.01)
         finally:
             probe.close()
-        said = coord.stdout + coord.stderr
+            if coord.poll() is None:
+                coord.kill()
+        said = coord.communicate(timeout=30)[0]
         assert coord.returncode == 1, said
-        assert f"ROS_DOMAIN_ID={domain} is not this cell's alone: /joint_torque_cmd " \
-               "published by /controller, /intruder" in said, said
+        assert (f"ROS_DOMAIN_ID={domain} is not this cell's alone: /joint_torque_cmd "
+                "published by /controller, /intruder" in said) or \
+            ("the plant aborted the run: refused a command of run ''" in said and
+             "publishers of /joint_torque_cmd: /controller, /intruder" in said), said
     finally:
         stop = _script("stop_cell.sh", domain=domain, timeout=60)
     assert stop.returncode == 0 and "cell stopped (3 nodes" in stop.stdout, stop.stdout
