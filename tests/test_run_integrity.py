@@ -422,3 +422,20 @@ def test_a_cell_on_the_graph_is_refused(tmp_path, monkeypatch):
                        r"\(/plant\): stop it, or use another ROS_DOMAIN_ID"):
         DomainClaim(8).claim("run_experiment", "here", meanwhile=lambda: checked.append(1))
     assert checked == [1] and not DomainClaim(8).path.exists()
+
+
+def test_nodes_get_the_cell_dds_profile_unless_the_user_has_one(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    from scara_control.processes import node_env
+
+    env = node_env({"PATH": "/bin"})
+    profile = Path(env["FASTRTPS_DEFAULT_PROFILES_FILE"])
+    ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    lease = ET.parse(profile).getroot().find(".//f:leaseAnnouncement", ns)
+    assert int(lease.find("f:sec", ns).text) == 0
+    assert int(lease.find("f:nanosec", ns).text) == 250_000_000
+    mine = {"PATH": "/bin", "FASTDDS_DEFAULT_PROFILES_FILE": str(tmp_path / "mine.xml")}
+    assert node_env(mine) == mine
+    other = {"PATH": "/bin", "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}
+    assert node_env(other) == other

@@ -34,7 +34,7 @@ from scara_control.run_folder import (check_params, prepare_run_dir, ros_args, s
                                       write_params)
 from scara_control.processes import (CellLaunchError, Launcher, NodeProcess, Stop, check_stop,
                                      describe_exit, group_alive, install_stop_signals,
-                                     stop_groups)
+                                     node_env, stop_groups)
 
 
 def log(tag: str, text: str) -> None:
@@ -339,6 +339,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env["PYTHONUNBUFFERED"] = "1"
+    env = node_env(env)
+    os.environ.update(env)  # this process's own graph looks use the same profile
     tag = {"run": "run_experiment", "start": "start_cell", "stop": "stop_cell",
            "replay": "replay"}[args.command]
     try:

@@ -43,6 +43,24 @@ class Stop(Exception):
         self.signum = signum
 
 
+DDS_PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def node_env(env: dict[str, str]) -> dict[str, str]:
+    """The nodes' environment: `env`, plus the cell's Fast DDS profile (scara_common's
+    fastdds_cell.xml: announcements every 250 ms) when the RMW is Fast DDS and the user
+    names no profile file of their own."""
+    import scara_common
+
+    rmw = env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") or "rmw_fastrtps_cpp"
+    if rmw != "rmw_fastrtps_cpp" or any(env.get(v) for v in DDS_PROFILE_VARS):
+        return dict(env)
+    profile = Path(scara_common.__file__).resolve().parent / "fastdds_cell.xml"
+    if not profile.is_file():
+        return dict(env)
+    return {**env, "FASTRTPS_DEFAULT_PROFILES_FILE": str(profile)}
+
+
 def install_dir() -> Path:
     root = source_root()
     if root is None:
