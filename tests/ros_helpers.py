@@ -60,7 +60,9 @@ def ros_env(domain: int, ros2: bool = False) -> dict[str, str]:
                PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
     path = [p for p in env.get("PATH", "").split(os.pathsep) if p != str(FAKE_ROS2_BIN)]
     env["PATH"] = os.pathsep.join(([str(FAKE_ROS2_BIN)] if ros2 else []) + path)
-    return env
+    from scara_control.processes import node_env
+
+    return node_env(env)  # the cell's DDS profile, as the launcher gives its nodes
 
 
 def exe(pkg: str, name: str) -> str:
