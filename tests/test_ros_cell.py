@@ -407,16 +407,16 @@ def test_summary_reports_timing(experiment):
         assert t["plant"]["mode"] == "lockstep" and t["plant"]["refused"] == 0
 
 
-def test_realtime_mode_equals_lockstep_until_a_late_step(tmp_path):
-    """Free-running at 1/dt of wall time (5 ms steps, gains a one-sample delay does not
-    destabilise): an iteration with no late step so far is the lockstep run bit for bit;
-    once a step was late (the command missed its tick), the errors differ and the late
-    steps are counted. Which condition holds depends on this machine's jitter; each has one
-    outcome."""
+def test_realtime_mode_equals_lockstep_unless_a_step_is_late(tmp_path):
+    """Free-running at 1/dt of wall time (5 ms steps, moderate PD gains, no learning, so an
+    iteration depends on its own late steps only): an iteration without a late step is the
+    lockstep run bit for bit; one with a late step (a command that missed its tick) has
+    other errors, and its late steps are counted. Which condition holds depends on this
+    machine's jitter; each has one outcome."""
     from scara_control.config import load_experiment
     from scara_control.engine import build_setup, run
 
-    sets = {"controller.name": "pd_ilc", "path.dt": 0.005,
+    sets = {"controller.name": "feedforward_pd", "path.dt": 0.005,
             "controller.kp0": [2000.0] * 4, "controller.kd0": [40.0] * 4}
     out = tmp_path / "run"
     args = ["--realtime", "--iterations", "2", "--out", str(out)]
@@ -425,16 +425,15 @@ def test_realtime_mode_equals_lockstep_until_a_late_step(tmp_path):
     res = subprocess.run([str(REPO / "scripts" / "run_experiment.sh"), *args],
                          env=ros_env(new_domain()), capture_output=True, text=True,
                          timeout=120)
-    assert res.returncode == 0, res.stderr
+    assert res.returncode == 0, res.stdout + res.stderr
     doc = json.loads((out / "summary.json").read_text())
     batch = run(build_setup(load_experiment(iterations=2, params_dir=PARAMS,
                                             overrides=sets))).errors
-    late_so_far = 0
     for it, t, b in zip(doc["iterations"], doc["timing"], batch):
-        assert t["plant"]["mode"] == "realtime" and t["plant"]["steps"] == 50
-        late_so_far += t["plant"]["late_steps"]
-        assert "p99" in t["plant"]["tick_lateness_us"]
-        if late_so_far == 0:
+        plant = t["plant"]
+        assert plant["mode"] == "realtime" and plant["steps"] == 50
+        assert "p99" in plant["tick_lateness_us"]
+        if plant["late_steps"] == 0:
             assert it["e_max_deg"] == list(b.e_max_deg), (it, t)
         else:
             assert it["e_max_deg"] != list(b.e_max_deg), (it, t)
