@@ -439,3 +439,20 @@ def test_nodes_get_the_cell_dds_profile_unless_the_user_has_one(tmp_path):
     assert node_env(mine) == mine
     other = {"PATH": "/bin", "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}
     assert node_env(other) == other
+
+
+def test_a_claim_naming_a_reused_pid_is_stale(tmp_path, monkeypatch):
+    """The record's launcher pid now belongs to another program: not a cell, not in use."""
+    from scara_control import domains
+    from scara_control.domains import DomainClaim
+
+    monkeypatch.setattr(domains, "registry_dir", lambda: tmp_path)
+    monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait: [])
+    other = subprocess.Popen(["sleep", "30"])
+    try:
+        DomainClaim(9).path.write_text(json.dumps({"kind": "run_experiment", "where": "x",
+                                                   "launcher": other.pid, "pgids": []}))
+        DomainClaim(9).claim("run_experiment", "here").release()
+    finally:
+        other.kill()
+        other.wait()

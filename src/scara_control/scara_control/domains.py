@@ -172,10 +172,15 @@ class DomainClaim:
 
 
 def _pid_alive(pid: int) -> bool:
+    """Whether `pid` is a live launcher (a reused pid of another program is not)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:
         return True
-    return True
+    try:
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return True  # no /proc: trust the pid
+    return b"scara_control.cell" in cmdline
