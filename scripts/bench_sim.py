@@ -19,9 +19,11 @@ import pinocchio as pin
 from scara_sim.dynamics import ClosedChainDynamics, ModelConfig
 from scara_sim.stepper import ConstraintStepper
 from scara_sim.lumped import LumpedDynamics
-from scara_sim.params import REPO_ROOT, load_robot_params
+from scara_sim.params import load_robot_params
 from scara_sim.plant import (IntegratorConfig, Plant, PlantConfig, free_motion,
                              load_plant_config)
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
 
 POSE = np.array([0.02, -0.03, -0.55, 0.3])
 DTH = np.array([0.5, -0.3, 0.2, 0.4])

@@ -14,8 +14,10 @@ from typing import Callable
 import numpy as np
 
 from scara_sim.kinematics import Kinematics
-from scara_sim.params import REPO_ROOT, load_robot_params
+from scara_sim.params import load_robot_params
 from scara_traj.path import PathConfig, PickPath, make_reference
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
 
 REPEATS = 7
 
