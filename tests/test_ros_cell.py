@@ -76,9 +76,11 @@ def experiment(tmp_path_factory):
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         end = time.monotonic() + 180
+        next_look = 0.0
         while coord.poll() is None and time.monotonic() < end:
             probe.spin(0.005)
-            if not graph and len(states) > 10:
+            if time.monotonic() > next_look:  # the graph seen over the run (discovery lags)
+                next_look = time.monotonic() + 0.1
                 graph.update({n: t for n, t in probe.node.get_topic_names_and_types()})
         if coord.poll() is None:
             coord.kill()
@@ -471,8 +473,9 @@ def test_namespace_and_remap_move_the_topics(tmp_path):
                  "-r", "__ns:=/cell_a", "-r", "planned_path_cartesian:=path_xyz"],
                 ros_env(domain), tmp_path / "trajectory.log")
     try:
-        probe.wait_for(lambda: "/cell_a/planned_path" in dict(
-            probe.node.get_topic_names_and_types()), 60, "/cell_a/planned_path")
+        want = {"/cell_a/planned_path", "/cell_a/path_xyz", "/cell_a/reference"}
+        probe.wait_for(lambda: want <= set(dict(probe.node.get_topic_names_and_types())),
+                       60, f"{sorted(want)}")
         probe.wait_for(lambda: "/cell_a/trajectory/reset" in dict(
             probe.node.get_service_names_and_types()), 30, "/cell_a/trajectory/reset")
         topics = dict(probe.node.get_topic_names_and_types())
