@@ -269,12 +269,16 @@ def test_reset_mid_iteration_and_invalid_commands(tmp_path, batch):
         probe.wait_for(lambda: probe.node.count_publishers("/planned_path") > 0 and
                        sub.get_publisher_count() > 0, 60, "the trajectory and plant nodes")
         probe.wait_for(lambda: len(idle) > 0, 10, "the held state")
+        t_end = time.monotonic() + 0.3
+        while time.monotonic() < t_end:  # drain what is queued
+            probe.spin(0.01)
         idle.clear()
-        t_end = time.monotonic() + 1.0
+        t_end = time.monotonic() + 2.0
         while time.monotonic() < t_end:
             probe.spin(0.01)
-        # ~10 Hz of wall time, the held start pose, one sim time (the clock stands still)
-        assert 7 <= len(idle) <= 12, len(idle)
+        # ~10 Hz of wall time (measured 9.65 Hz with ros2 topic hz), the held start pose,
+        # one sim time (the clock stands still)
+        assert 16 <= len(idle) <= 22, len(idle)
         assert len({(m.header.stamp.sec, m.header.stamp.nanosec) for m in idle}) == 1
         np.testing.assert_array_equal(np.array([m.position for m in idle]),
                                       np.tile(ref.q[0], (len(idle), 1)))
