@@ -439,10 +439,12 @@ def test_realtime_mode_equals_lockstep_unless_a_step_is_late(tmp_path):
         plant = t["plant"]
         assert plant["mode"] == "realtime" and plant["steps"] == 50
         assert "p99" in plant["tick_lateness_us"]
+        ros = [it[k] for k in ("e_max_deg", "e_rms_deg", "e_ave_deg")]
+        lock = [list(getattr(b, k)) for k in ("e_max_deg", "e_rms_deg", "e_ave_deg")]
         if plant["late_steps"] == 0:
-            assert it["e_max_deg"] == list(b.e_max_deg), (it, t)
-        else:
-            assert it["e_max_deg"] != list(b.e_max_deg), (it, t)
+            assert ros == lock, (it, t)
+        else:  # a late step changes at least one sample (E_max may stay: it is a max)
+            assert ros != lock, (it, t)
     assert res.stdout.count("late steps") == 2
 
 
