@@ -24,10 +24,11 @@ import time
 from pathlib import Path
 from typing import Any
 
+from scara_control.processes import PACKAGES
+
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ROOT / "scripts"
-NODES = {"plant": "scara_sim/plant", "trajectory": "scara_traj/trajectory",
-         "controller": "scara_control/controller", "coordinator": "scara_control/coordinator"}
+NODES = ("plant", "trajectory", "controller", "coordinator")
 
 
 def shm_count() -> int:
@@ -155,7 +156,8 @@ class Drill:
         env = self.next_domain()
         out = self.out(f"kill9 {node}")
         p = self.start_until(out, env, 2)
-        pids = subprocess.run(["pgrep", "-f", f"lib/{NODES[node]} "], capture_output=True,
+        pids = subprocess.run(["pgrep", "-f", f"lib/{PACKAGES[node]}/{node} "],
+                              capture_output=True,
                               text=True).stdout.split()
         mine = [int(x) for x in pids if str(out) in Path(f"/proc/{x}/cmdline").read_text(
             errors="replace").replace("\0", " ")]

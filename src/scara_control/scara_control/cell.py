@@ -30,8 +30,8 @@ from typing import Any, Callable, Sequence
 from scara_common.config import ParameterError
 from scara_common.paths import params_dir
 from scara_control.domains import CELL_NODES, DomainClaim, domain_id, wait_for_nodes
-from scara_control.run_folder import (check_params, prepare_run_dir, ros_args, state_dir,
-                                      write_params)
+from scara_control.overrides import ros_args
+from scara_control.run_folder import check_params, prepare_run_dir, state_dir, write_params
 from scara_control.processes import (CellLaunchError, Launcher, NodeProcess, Stop, check_stop,
                                      describe_exit, group_alive, install_stop_signals,
                                      node_env, stop_groups)
@@ -107,8 +107,7 @@ def _sets(args: argparse.Namespace) -> dict[str, Any]:
     return sets
 
 
-def _wait_up(launcher: Launcher, coord: NodeProcess | None, until: Callable[[], bool],
-             tag: str) -> NodeProcess | None:
+def _wait_up(launcher: Launcher, until: Callable[[], bool]) -> NodeProcess | None:
     """Poll until `until()`; returns a cell node that died meanwhile (or None)."""
     while not until():
         check_stop()
@@ -188,7 +187,7 @@ def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[
             *ros_args(params, "coordinator"), "-p", f"iterations:={args.iterations}",
             "-p", f"out_dir:={out}", "-p", f"mode:={mode}", "-p", f"params_dir:={params}"],
             out / "logs" / "coordinator.log", tee=True)
-        dead = _wait_up(launcher, coord, lambda: coord.poll() is not None, tag)
+        dead = _wait_up(launcher, lambda: coord.poll() is not None)
         if dead is not None:
             started = any("cell up" in ln for ln in coord.lines)
             death = f"node /{dead.name} {describe_exit(dead.poll() or 0)}"

@@ -108,7 +108,7 @@ def stop_groups(pgids: Sequence[int], grace: float = GRACE_S,
                 reap: Callable[[], Any] = lambda: None) -> dict[str, Any]:
     """SIGINT to each process group, SIGTERM after `grace` s, SIGKILL after KILL_S more;
     returns which escalations were needed and how long the stop took. `reap()` collects
-    the exit status of our own children (a zombie still counts as a group member)."""
+    the exit status of our own children (so none lingers as a zombie)."""
     t0 = time.monotonic()
     used: list[str] = []
     for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, KILL_S),
@@ -215,7 +215,6 @@ class Launcher:
         self.env = env
         self.claim = claim
         self.procs: list[NodeProcess] = []
-        self.stop_info: dict[str, Any] = {}
 
     def start(self, name: str, args: Sequence[str], log_path: Path | None,
               tee: bool = False) -> NodeProcess:
@@ -237,7 +236,6 @@ class Launcher:
                            reap=lambda: [p.poll() for p in todo])
         for p in todo:
             p.wait()
-        self.stop_info = info
         return info
 
 

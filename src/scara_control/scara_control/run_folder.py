@@ -71,12 +71,6 @@ def check_params(params: Path, iterations: int) -> None:
           "", strict=True)
 
 
-def ros_args(params: Path, node: str) -> list[str]:
-    from scara_control.overrides import ros_args as args
-
-    return args(params, node)
-
-
 def state_dir(domain: int) -> Path:
     """Params and logs of a start_cell.sh cell."""
     return (source_root() or Path.cwd()) / "runs" / f"cell_{domain}"
