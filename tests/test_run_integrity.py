@@ -456,3 +456,18 @@ def test_a_claim_naming_a_reused_pid_is_stale(tmp_path, monkeypatch):
     finally:
         other.kill()
         other.wait()
+
+
+def test_a_runs_params_folder_reproduces_its_overrides(tmp_path):
+    """--params <run>/params: the copy keeps that run's --set values, new ones win, and the
+    nodes' layered parameters are the first run's (independently: the flat overrides)."""
+    from scara_control.overrides import node_params, read_overrides, write_run_params
+
+    src = Path(__file__).resolve().parents[1] / "params"
+    first = tmp_path / "first"
+    write_run_params(src, first, {"friction.viscous": 0.06, "path.duration": 0.3})
+    again = tmp_path / "again"
+    write_run_params(first, again, {"path.duration": 0.4})
+    assert read_overrides(again) == {"friction.viscous": 0.06, "path.duration": 0.4}
+    assert node_params(again, "plant")["friction.viscous"] == 0.06
+    assert node_params(again, "trajectory")["path.duration"] == 0.4

@@ -95,8 +95,10 @@ def _nest(flat: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def write_run_params(src: Path, dst: Path, overrides: Mapping[str, Any]) -> Path:
-    """Copy the params files of `src` unchanged into `dst` and write `dst/overrides.yaml`."""
-    routed = route(overrides)
+    """Copy the params files of `src` unchanged into `dst` and write `dst/overrides.yaml`:
+    the overrides `src` already has (a run's params/ given as --params) with `overrides`
+    over them, so a run reproduced from another run's params is that run."""
+    routed = route({**read_overrides(src), **overrides})
     dst.mkdir(parents=True, exist_ok=True)
     for name in FILES:
         f = src / f"{name}.yaml"
