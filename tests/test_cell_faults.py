@@ -175,7 +175,8 @@ def test_second_cell_and_foreign_publisher_refused(tmp_path):
         assert in_use in run.stderr
         assert not (tmp_path / "r").exists()  # refused before anything was made
         # `ros2 topic pub /joint_torque_cmd ...`: refused by the coordinator's graph check
-        # when discovery has shown it the publisher, else by the plant at its first message
+        # when discovery has shown it the publisher, else at its first message in a run, by
+        # the plant or the coordinator's record of the run (whichever takes it first)
         probe = Probe(domain, "intruder")
         pub = probe.node.create_publisher(JointState, "/joint_torque_cmd", STREAM_QOS)
         coord = subprocess.Popen(coordinator_cmd(tmp_path / "f", 3), env=ros_env(domain),
@@ -194,7 +195,8 @@ def test_second_cell_and_foreign_publisher_refused(tmp_path):
         assert (f"ROS_DOMAIN_ID={domain} is not this cell's alone: /joint_torque_cmd "
                 "published by /controller, /intruder" in said) or \
             ("the plant aborted the run: refused a command of run ''" in said and
-             "publishers of /joint_torque_cmd: /controller, /intruder" in said), said
+             "publishers of /joint_torque_cmd: /controller, /intruder" in said) or \
+            ("refused /joint_torque_cmd: a message of run '' during run" in said), said
     finally:
         stop = _script("stop_cell.sh", domain=domain, timeout=60)
     assert stop.returncode == 0 and "cell stopped (3 nodes" in stop.stdout, stop.stdout
