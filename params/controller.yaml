@@ -1,6 +1,6 @@
 # Control laws (src/scara_control/README.md). SI units. Read by the controller node and the
 # batch engine (scara_control.config.load_experiment). Valid controller.name values:
-# fuzzy_adaptive_ilc, d_ilc, pd_ilc, ocl_pd_ilc, feedforward_pd.
+# fuzzy_adaptive_ilc, d_ilc, pd_ilc, ocl_pd_ilc, noilc, feedforward_pd.
 controller:
   ros__parameters:
     controller:
@@ -8,6 +8,8 @@ controller:
       kp0: [24000.0, 24000.0, 24000.0, 24000.0]   # Kp0, Eq. 26 [N m/rad]
       kd0: [120.0, 120.0, 120.0, 120.0]           # Kd0, Eq. 26 [N m s/rad]
       feedforward: true        # model torque feedforward of Figure 8 (nominal model)
+      feedforward_sampling: start  # tau_ff held over [t_n, t_n+1]: 'start' sample or the
+                                   # 'average' of both ends (docs/results.md measures both)
       fuzzy_enabled: true      # Kp = Kp0 + dKp, Kd = Kd0 + dKd (Eq. 8)
       adaptive:
         enabled: true          # zeta gamma_k term (Eq. 9-10)
@@ -35,6 +37,9 @@ controller:
         backbone: true         # fuzzy adaptive ILC carries Eq. 6 (README)
         backbone_gain: 0.2541  # Eq. 6-7a scale c of the backbone (= PD-type, computed)
         q_cutoff: 26.6         # backbone Q filter [Hz]: nominal loop's lowest natural freq.
+      noilc:                   # norm-optimal ILC (README, 'Norm-optimal ILC')
+        weights: [1.0, 1.0, 1.0, 1.0]  # W: joint position-error weights
+        w_rel: 1.0e-3          # rule: w = w_rel ||W^1/2 G||_2^2
       stability:
         action: error          # unstable discrete loop: error | warn | ignore
         delay: 0               # extra samples of delay assumed by the check
@@ -68,3 +73,5 @@ controller:
       m_2: 1.0161              # 1.14 x 0.8914
       g: 9.81
       platform_gap: 0.0
+      ee_inertia: 8.0e-6       # 0.8 x the plant's 1e-5: end-effector inertia, used by noilc
+                               # only (the paper's Eq. 3a has none) [kg m^2]

@@ -41,7 +41,7 @@ def ctrl_of(exp, ref, nominal, **changes):
 def test_unknown_controller_lists_valid_names(exp):
     with pytest.raises(UnknownControllerError,
                        match="unknown controller 'p_ilc'; valid names: fuzzy_adaptive_ilc, "
-                       "d_ilc, pd_ilc, ocl_pd_ilc, feedforward_pd"):
+                       "d_ilc, pd_ilc, ocl_pd_ilc, noilc, feedforward_pd"):
         build_controller_config({"controller.name": "p_ilc"})
     with pytest.raises(UnknownControllerError, match="unknown controller 'x'"):
         load_experiment(overrides={"controller.name": "x"})

@@ -133,3 +133,12 @@ def test_cli_set_takes_every_nodes_parameters(tmp_path, capsys):
                         "nope.x=1"]) == 2
     assert "unknown parameter 'nope.x' (no node of the cell has 'nope' parameters)" in \
         capsys.readouterr().err
+
+
+def test_set_reads_exponent_floats_as_numbers():
+    """'1e-3' is a string to YAML 1.1 (PyYAML) but a float to YAML 1.2 and to users."""
+    from scara_control.overrides import parse_sets
+
+    got = parse_sets(["a.x=1e-3", "a.y=-2.5E+4", "a.z=1.0e-3", "a.s=e5", "a.t='1e-3x'"])
+    assert got == {"a.x": 1e-3, "a.y": -2.5e4, "a.z": 1e-3, "a.s": "e5", "a.t": "1e-3x"}
+    assert isinstance(got["a.x"], float)

@@ -70,6 +70,28 @@ def test_lumped_bars_match_the_paper_model(params, equiv) -> None:  # noqa: ANN0
         assert e1.potential == pytest.approx(e2.potential, rel=1e-9)
 
 
+def test_lumped_model_with_end_effector_inertia_matches_pinocchio(params) -> None:  # noqa: ANN001
+    """LumpedDynamics(ee_inertia=I) against Pinocchio's tree with the same end-effector
+    inertia: the screw-reflected rotation term of M, C dtheta and the kinetic energy."""
+    inertia = 1.0e-5
+    pin_model = ClosedChainDynamics(params, ModelConfig(bar_inertia="lumped",
+                                                        ee_inertia=inertia))
+    lumped = LumpedDynamics(params, ee_inertia=inertia)
+    paper = LumpedDynamics(params)
+    for th, dth, ddth in _states(lumped.kin, 10, 5):
+        assert _rel(pin_model.mass_matrix(th), lumped.mass_matrix(th)) < 1e-9
+        assert _rel(pin_model.bias(th, dth), lumped.bias(th, dth)) < 1e-9
+        assert _rel(pin_model.inverse(th, dth, ddth), lumped.inverse(th, dth, ddth)) < 1e-9
+        assert pin_model.energy(th, dth).kinetic == pytest.approx(
+            lumped.energy(th, dth).kinetic, rel=1e-9)
+        # the term is large: the paper's model is far off without it
+        assert _rel(pin_model.mass_matrix(th), paper.mass_matrix(th)) > 0.05
+        c = lumped.coriolis_matrix(th, dth)
+        assert np.allclose(c @ dth, lumped.bias(th, dth) - lumped.gravity(th), atol=1e-12)
+    with pytest.raises(ValueError, match=r"ee_inertia must be finite and >= 0, got -1\.0"):
+        LumpedDynamics(params, ee_inertia=-1.0)
+
+
 def test_uniform_bars_differ_from_the_paper_model(params) -> None:  # noqa: ANN001
     """Real rod inertia (no end-effector inertia): a few percent, figures in the README."""
     lumped = LumpedDynamics(params)

@@ -57,7 +57,7 @@ def parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", prog="scripts/run_experiment.sh",
                          help="one experiment over the four-node graph")
     run.add_argument("--controller", metavar="NAME", help="fuzzy_adaptive_ilc (default), "
-                     "d_ilc, pd_ilc, ocl_pd_ilc, feedforward_pd")
+                     "d_ilc, pd_ilc, ocl_pd_ilc, noilc, feedforward_pd")
     run.add_argument("--iterations", type=int, default=15, metavar="N")
     run.add_argument("--out", metavar="DIR", help="run folder (default runs/ros_<date>_"
                      "<time>_<pid>); refused when it exists and is not empty")

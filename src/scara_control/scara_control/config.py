@@ -17,7 +17,8 @@ from scara_common.config import ParameterError, build, param
 from scara_sim.disturbance import ScenarioConfig
 from scara_sim.params import PARAMS_DIR, RobotParams
 
-CONTROLLER_NAMES = ("fuzzy_adaptive_ilc", "d_ilc", "pd_ilc", "ocl_pd_ilc", "feedforward_pd")
+CONTROLLER_NAMES = ("fuzzy_adaptive_ilc", "d_ilc", "pd_ilc", "ocl_pd_ilc", "noilc",
+                    "feedforward_pd")
 
 
 class UnknownControllerError(ParameterError):
@@ -82,6 +83,17 @@ class IlcConfig:
 
 
 @dataclass(frozen=True)
+class NoilcConfig:
+    """Norm-optimal ILC (`noilc`): u_k+1 = u_k + L e_k, L = (G^T W G + w I)^-1 G^T W on the
+    nominal model's lifted closed loop (src/scara_control/README.md, 'Norm-optimal ILC')."""
+
+    weights: list[float] = param([1.0] * 4, "W: weight of each joint's position error", "",
+                                 0.0)
+    w_rel: float = param(1.0e-3, "input weight w = w_rel * ||W^1/2 G||_2^2 (the rule for w)",
+                         "", 1e-12, 1e6)
+
+
+@dataclass(frozen=True)
 class StabilityConfig:
     action: str = param("error", "unstable discrete PD loop: 'error', 'warn' or 'ignore'", "",
                         choices=("error", "warn", "ignore"))
@@ -98,10 +110,14 @@ class ControllerConfig:
     kp0: list[float] = param([2.4e4] * 4, "Kp0 (Eq. 26)", "N m/rad", 0.0)
     kd0: list[float] = param([120.0] * 4, "Kd0 (Eq. 26)", "N m s/rad", 0.0)
     feedforward: bool = param(True, "model torque feedforward of Figure 8 on/off")
+    feedforward_sampling: str = param(
+        "start", "torque feedforward held over [t_n, t_n+1]: the 'start' sample or the "
+        "'average' of its two ends (trapezoid)", "", choices=("start", "average"))
     fuzzy_enabled: bool = param(True, "fuzzy gain tuning Kp = Kp0 + dKp (Eq. 8) on/off")
     adaptive: AdaptiveConfig = field(default_factory=AdaptiveConfig)
     robust: RobustConfig = field(default_factory=RobustConfig)
     ilc: IlcConfig = field(default_factory=IlcConfig)
+    noilc: NoilcConfig = field(default_factory=NoilcConfig)
     stability: StabilityConfig = field(default_factory=StabilityConfig)
 
     def __post_init__(self) -> None:
@@ -110,7 +126,8 @@ class ControllerConfig:
                            ("robust.d", self.robust.d, 4),
                            ("ilc.d_gamma_d", self.ilc.d_gamma_d, 4),
                            ("ilc.pd_gamma_p", self.ilc.pd_gamma_p, 4),
-                           ("ilc.pd_gamma_d", self.ilc.pd_gamma_d, 4)):
+                           ("ilc.pd_gamma_d", self.ilc.pd_gamma_d, 4),
+                           ("noilc.weights", self.noilc.weights, 4)):
             if len(v) != n:
                 raise ParameterError(f"parameter 'controller.{name}' needs {n} entries, "
                                      f"got {len(v)}")
@@ -121,6 +138,25 @@ def build_controller_config(flat: Mapping[str, Any]) -> ControllerConfig:
     if "controller.name" in flat:
         check_controller_name(str(flat["controller.name"]))
     return build(ControllerConfig, flat, "controller.")
+
+
+@dataclass(frozen=True)
+class NominalExtras:
+    """'nominal.*' beyond RobotParams: what the model-based law (`noilc`) adds to Eq. 2-3."""
+
+    ee_inertia: float = param(8.0e-6, "the controller's end-effector inertia about z (Eq. 3a "
+                              "leaves it out; used by noilc only)", "kg m^2", 0.0, 1.0)
+
+
+NOMINAL_EXTRA_NAMES = tuple(f"nominal.{n}" for n in ("ee_inertia",))
+
+
+def build_nominal(flat: Mapping[str, Any]) -> tuple[RobotParams, NominalExtras]:
+    """The controller's nominal model parameters from flat 'nominal.*' params."""
+    base = {k: v for k, v in flat.items() if k not in NOMINAL_EXTRA_NAMES}
+    extra = {k: v for k, v in flat.items() if k in NOMINAL_EXTRA_NAMES}
+    return (build(RobotParams, base, "nominal.", require_all=True),
+            build(NominalExtras, extra, "nominal."))
 
 
 @dataclass(frozen=True)
@@ -167,6 +203,7 @@ class ExperimentConfig:
     plant: Any = None  # scara_sim.plant.PlantConfig
     path: Any = None  # scara_traj.path.PathConfig
     overrides: Mapping[str, Any] = field(default_factory=dict)
+    nominal_extras: NominalExtras = field(default_factory=NominalExtras)
 
 
 def _only(flat: Mapping[str, Any], heads: set[str], where: str) -> dict[str, Any]:
@@ -204,7 +241,7 @@ def load_experiment(files: ParamFiles | None = None, iterations: int = 15,
     _only(ctrl, {"controller", "fuzzy", "nominal", "memory"}, "the controller")
     controller = build_controller_config(ctrl)
     fuzzy = build(FuzzyConfig, ctrl, "fuzzy.")
-    nominal = build(RobotParams, ctrl, "nominal.", require_all=True)
+    nominal, extras = build_nominal(ctrl)
     scen_heads = {f.name for f in fields(ScenarioConfig)}
     plant_heads = {f.name for f in fields(PlantConfig)}
     extra = {"mode", "idle_rate", "reset_state"}
@@ -217,4 +254,4 @@ def load_experiment(files: ParamFiles | None = None, iterations: int = 15,
     _only(traj, {"robot", "path"}, "the trajectory")
     path = build(PathConfig, traj, "path.")
     return ExperimentConfig(controller, fuzzy, nominal, scenario, iterations, files, robot,
-                            plant_cfg, path, {**read_overrides(folder), **overrides})
+                            plant_cfg, path, {**read_overrides(folder), **overrides}, extras)

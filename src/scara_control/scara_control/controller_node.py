@@ -24,14 +24,13 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from scara_control.config import ControllerConfig, check_controller_name
-from scara_control.controllers import make_controller
+from scara_control.config import ControllerConfig, NominalExtras, check_controller_name
+from scara_control.controllers import make_controller, nominal_model
 from scara_control.fuzzy import FuzzyConfig
 from scara_control.memory import ILCMemory, check_memory_file
 from scara_common.config import ParameterError, field_names
 from scara_common.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, run_node, stamp_ns
 from scara_common.ros_params import make_node
-from scara_sim.lumped import LumpedDynamics
 from scara_sim.params import RobotParams
 
 JOINTS = ["joint1", "joint2", "joint3", "joint4"]
@@ -71,6 +70,7 @@ class ControllerNode:
         self.config = p.declare_config(ControllerConfig, "controller.")
         self.fuzzy = p.declare_config(FuzzyConfig, "fuzzy.")
         self.nominal = p.declare_config(RobotParams, "nominal.")
+        self.nominal_extras = p.declare_config(NominalExtras, "nominal.")
         self.memory_file = p.declare_value("memory.file", "", "ILC memory file (.npz) "
                                            "loaded at start if present, saved after ~/learn")
         check_memory_file(self.memory_file)
@@ -101,7 +101,8 @@ class ControllerNode:
     def _on_path(self, msg: JointTrajectory) -> None:
         from scara_traj.ros_convert import reference_from_msg
         ref = reference_from_msg(msg)
-        self.ctrl = make_controller(self.config, ref, LumpedDynamics(self.nominal), self.fuzzy)
+        model = nominal_model(self.config.name, self.nominal, self.nominal_extras)
+        self.ctrl = make_controller(self.config, ref, model, self.fuzzy)
         self.samples, self.dt = ref.n_samples, ref.dt
         self.limit = self.config.stability.divergence_limit
         log = self.node.get_logger()

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from scara_control.config import ControllerConfig, check_controller_name
+from scara_control.config import ControllerConfig, NominalExtras, check_controller_name
 from scara_control.memory import ILCMemory
 
 Array = NDArray[np.float64]
@@ -30,6 +30,7 @@ class Controller:
     """Base: model torque feedforward (Figure 8) + PD feedback with gains Kp0, Kd0."""
 
     name = "feedforward_pd"
+    model_based = False  # True: the nominal model includes nominal.ee_inertia
 
     def __init__(self, config: ControllerConfig, reference: Any, nominal: Any) -> None:
         self.config = config
@@ -46,6 +47,8 @@ class Controller:
         if config.feedforward:  # omega_k(t) of Eq. 9 read as Figure 8's model feedforward
             self.tau_ff = np.array([nominal.inverse(q, dq, a) for q, dq, a in
                                     zip(self.q_d, self.dq_d, self.ddq_d)])
+            if config.feedforward_sampling == "average":  # mean over [t_n, t_n+1]
+                self.tau_ff[:-1] = 0.5 * (self.tau_ff[:-1] + self.tau_ff[1:])
         else:
             self.tau_ff = np.zeros((self.samples, 4))
         self.memory = ILCMemory.zeros(self.name, self.samples, self._memory_shapes())
@@ -160,6 +163,35 @@ class OpenClosedPDIlc(DTypeIlc):
         ilc = self.config.ilc
         return (np.diag((1.0 - ilc.ocl_alpha) * self.kp0),
                 np.diag((1.0 - ilc.ocl_beta) * self.kd0))
+
+
+class NormOptimalIlc(DTypeIlc):
+    """Norm-optimal ILC on the PD loop: u_k+1(0..N-2) = u_k + L e_k(1..N-1), with
+    L = (G^T W G + w I)^-1 G^T W from the NOMINAL model's lifted loop (lifted.py), built
+    once at construction; the update is one matrix-vector product per iteration."""
+
+    name = "noilc"
+    model_based = True
+
+    def __init__(self, config: ControllerConfig, reference: Any, nominal: Any) -> None:
+        import time
+
+        from scara_control.gain_design import lifted_response
+        from scara_control.lifted import norm_optimal_gain, position_rows
+
+        super().__init__(config, reference, nominal)
+        t0 = time.perf_counter()
+        g = lifted_response(nominal, self.q_d, self.dq_d, self.ddq_d, self.kp0, self.kd0,
+                            self.dt)
+        lifted_seconds = time.perf_counter() - t0
+        nc = config.noilc
+        self.gain = norm_optimal_gain(position_rows(g), np.array(nc.weights), nc.w_rel)
+        self.build_seconds = {"lifted_model": lifted_seconds,
+                              "learning_gain": self.gain.build_seconds}
+
+    def _learn(self) -> None:
+        e = np.where(self.observed[1:, None], self.e[1:], 0.0)
+        self.memory.get("u")[:-1] += (self.gain.learning @ e.reshape(-1)).reshape(-1, 4)
 
 
 class FuzzyAdaptiveIlc(Controller):
@@ -302,7 +334,18 @@ def q_filter(u: Array, cutoff: float, dt: float) -> Array:
 
 
 CONTROLLERS: dict[str, type[Controller]] = {
-    c.name: c for c in (FuzzyAdaptiveIlc, DTypeIlc, PDTypeIlc, OpenClosedPDIlc, FeedforwardPD)}
+    c.name: c for c in (FuzzyAdaptiveIlc, DTypeIlc, PDTypeIlc, OpenClosedPDIlc,
+                        NormOptimalIlc, FeedforwardPD)}
+
+
+def nominal_model(name: str, params: Any, extras: NominalExtras | None = None) -> Any:
+    """The controller's own model for law `name`: Eq. 2-3 (LumpedDynamics) with the
+    paper's parameters; a model-based law (noilc) adds nominal.ee_inertia."""
+    from scara_sim.lumped import LumpedDynamics
+
+    cls = CONTROLLERS[check_controller_name(name)]
+    inertia = (extras or NominalExtras()).ee_inertia if cls.model_based else 0.0
+    return LumpedDynamics(params, ee_inertia=inertia)
 
 
 def make_controller(config: ControllerConfig, reference: Any, nominal: Any,

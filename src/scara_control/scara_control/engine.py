@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from scara_control.config import CONTROLLER_NAMES, ExperimentConfig, load_experiment
-from scara_control.controllers import Controller, make_controller
+from scara_control.controllers import Controller, make_controller, nominal_model
 from scara_control.metrics import (IterationErrors, iteration_errors, tracking_errors,
                                    write_errors, write_summary)
 from scara_control.overrides import parse_sets
@@ -29,7 +29,6 @@ from scara_control.stability import StabilityReport, check_controller, enforce
 from scara_common.config import to_dict
 from scara_sim.disturbance import Disturbance, Sensor
 from scara_sim.kinematics import Kinematics
-from scara_sim.lumped import LumpedDynamics
 from scara_sim.plant import Plant
 from scara_sim.simulator import PlantSimulator
 from scara_traj.path import make_reference
@@ -91,8 +90,8 @@ def build_setup(config: ExperimentConfig, reference: Any = None, plant: Plant | 
     sensor = (Sensor(scen.sensor, scen.seed, reference.n_samples)
               if scen.sensor.any_enabled else None)
     sim = PlantSimulator(plant, dist, sensor, reference.dt)
-    ctrl = make_controller(config.controller, reference, LumpedDynamics(config.nominal),
-                           config.fuzzy)
+    nominal = nominal_model(config.controller.name, config.nominal, config.nominal_extras)
+    ctrl = make_controller(config.controller, reference, nominal, config.fuzzy)
     return Setup(config, reference, ctrl, sim, plant)
 
 
@@ -156,7 +155,7 @@ def run(setup: Setup, iterations: int | None = None,
 def scenario_dict(config: ExperimentConfig) -> dict[str, Any]:
     """The scenario block of summary.json: disturbances, sensor, seed, model mismatch."""
     return {**to_dict(config.scenario), "controller_config": to_dict(config.controller),
-            "nominal": to_dict(config.nominal),
+            "nominal": {**to_dict(config.nominal), **to_dict(config.nominal_extras)},
             "robot": to_dict(config.robot), "plant": to_dict(config.plant),
             "path": to_dict(config.path), "overrides": dict(config.overrides),
             "files": {k: str(v) for k, v in to_dict(config.files).items()}}

@@ -10,6 +10,7 @@ reads the same files in the same order with the same overrides (`node_params`), 
 from __future__ import annotations
 
 import dataclasses
+import re
 import shutil
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -49,6 +50,9 @@ def node_heads() -> dict[str, set[str]]:
     }
 
 
+_EXP_FLOAT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
+
+
 def parse_sets(items: Sequence[str]) -> dict[str, Any]:
     """{'NAME': value} of `NAME=YAML` items; ParameterError for a malformed one."""
     out: dict[str, Any] = {}
@@ -58,7 +62,10 @@ def parse_sets(items: Sequence[str]) -> dict[str, Any]:
         if not sep or not name:
             raise ParameterError(f"--set expects NAME=VALUE, got {item!r}")
         try:
-            out[name] = yaml.safe_load(text)
+            value = yaml.safe_load(text)
+            if isinstance(value, str) and _EXP_FLOAT.match(value.strip()):
+                value = float(value)  # YAML 1.1 reads '1e-3' as a string; 1.2 as a float
+            out[name] = value
         except yaml.YAMLError as exc:
             first = str(exc).splitlines()[0]
             raise ParameterError(f"--set {name}: {text!r} is not a YAML value ({first})"

@@ -15,6 +15,11 @@ Reading of Eq. (2)-(3) (documented in src/scara_sim/README.md):
 
 Linear in the parameters (Property 3): tau = Y(theta, dtheta, ddtheta) p with
 p = (m_1 + 2 m_l, m_2 + 2 m_l, (m_b/3 + m_l) b^2, (m_b/2 + m_l) b g).
+
+Beyond the paper: `ee_inertia` I_e (default 0, the paper's model) adds the end-effector's
+rotation about z, which Eq. 3a's diag[1, 1, 1, 0] leaves out: T += 1/2 I_e phidot^2 with
+phidot = J_phi thdot (the screw reflects I_e by (2 pi / h)^2 onto the platforms' relative
+height). It enters M, C dtheta and the energy, not the regressor Y (the paper's 4 parameters).
 """
 
 from __future__ import annotations
@@ -58,6 +63,8 @@ class LumpedTerms:
     pose: Array  # (x, y, z, phi)
     jac: tuple[Array, Array]  # J_1, J_2 as 3x4 (upper, lower sub-platform velocity maps)
     drift: tuple[Array, Array]  # Jdot_j dtheta: platform accelerations at ddtheta = 0
+    phi_row: Array  # J_phi (4,): phidot = J_phi thdot
+    phi_drift: float  # Jdot_phi thdot (0 without dtheta)
 
 
 class LumpedDynamics:
@@ -69,10 +76,14 @@ class LumpedDynamics:
     measure (Hadamard ratio of A_h) before SingularConfigurationError.
     """
 
-    def __init__(self, params: RobotParams, max_cond: float = 1.0e3) -> None:
+    def __init__(self, params: RobotParams, max_cond: float = 1.0e3,
+                 ee_inertia: float = 0.0) -> None:
         if not isinstance(params, RobotParams):
             raise TypeError(f"params must be a RobotParams, got {type(params).__name__}")
+        if not (np.isfinite(ee_inertia) and ee_inertia >= 0.0):
+            raise ValueError(f"ee_inertia must be finite and >= 0, got {ee_inertia!r}")
         self.params = params
+        self.ee_inertia = float(ee_inertia)
         self.kin = Kinematics(params, max_cond=max_cond)
         self.base = LumpedParameters.from_robot(params)
         self._s = [np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, -self.kin.screw]]),
@@ -113,14 +124,15 @@ class LumpedDynamics:
         j1, j2 = self._s[0] @ jac, self._s[1] @ jac
         if dtheta is None:
             z = np.zeros(3)
-            return LumpedTerms(pose, (j1, j2), (z, z))
+            return LumpedTerms(pose, (j1, j2), (z, z), jac[3], 0.0)
         # pose acceleration at ddtheta = 0 (second derivative of the closure):
         # A Xdd0 = (C - B) . Bdd0 - |Cdot - Bdot|^2, Bdd0 = -b thdot^2 radial
         xdot = jac @ dtheta
         rel = self._sel @ xdot - tang * dtheta[:, None]
         xdd0 = a_inv @ (-p.b * dtheta * dtheta * np.einsum("ij,ij->i", d, radial)
                         - np.einsum("ij,ij->i", rel, rel))
-        return LumpedTerms(pose, (j1, j2), (self._s[0] @ xdd0, self._s[1] @ xdd0))
+        return LumpedTerms(pose, (j1, j2), (self._s[0] @ xdd0, self._s[1] @ xdd0), jac[3],
+                           float(xdd0[3]))
 
     def platform_jacobians(self, theta: Array) -> tuple[Array, Array]:
         """(J_1, J_2) of Eq. (3d)/(3e), each padded to 4x4 (zero last row)."""
@@ -141,7 +153,10 @@ class LumpedDynamics:
     def _mass(self, t: LumpedTerms) -> Array:
         b = self.base
         j1, j2 = t.jac
-        return b.mu_1 * j1.T @ j1 + b.mu_2 * j2.T @ j2 + b.inertia_b * np.eye(4)
+        m = b.mu_1 * j1.T @ j1 + b.mu_2 * j2.T @ j2 + b.inertia_b * np.eye(4)
+        if self.ee_inertia:
+            m += self.ee_inertia * np.outer(t.phi_row, t.phi_row)
+        return m
 
     def coriolis_matrix(self, theta: Array, dtheta: Array) -> Array:
         """C(theta, dtheta) = sum_j J_j^T M_j Jdot_j (Eq. 2b), 4x4."""
@@ -166,7 +181,8 @@ class LumpedDynamics:
         jac_dot = np.linalg.solve(a, b_dot - a_dot @ jac)
         j1, j2 = t.jac
         return (self.base.mu_1 * j1.T @ (self._s[0] @ jac_dot)
-                + self.base.mu_2 * j2.T @ (self._s[1] @ jac_dot))
+                + self.base.mu_2 * j2.T @ (self._s[1] @ jac_dot)
+                + self.ee_inertia * np.outer(t.phi_row, jac_dot[3]))
 
     def gravity(self, theta: Array) -> Array:
         """G(theta): corrected Eq. (2c), see the module docstring."""
@@ -188,7 +204,10 @@ class LumpedDynamics:
     def _bias(self, theta: Array, t: LumpedTerms) -> Array:
         b = self.base
         (j1, j2), (a1, a2) = t.jac, t.drift
-        return b.mu_1 * j1.T @ a1 + b.mu_2 * j2.T @ a2 + self._gravity(theta, t)
+        out = b.mu_1 * j1.T @ a1 + b.mu_2 * j2.T @ a2 + self._gravity(theta, t)
+        if self.ee_inertia:
+            out += self.ee_inertia * t.phi_drift * t.phi_row
+        return out
 
     def forward(self, theta: Array, dtheta: Array, tau: Array) -> Array:
         """ddtheta = M^-1 (tau - C dtheta - G)."""
@@ -214,7 +233,7 @@ class LumpedDynamics:
         b, p = self.base, self.params
         z_2 = t.pose[2]
         z_1 = z_2 + p.platform_gap - self.kin.screw * t.pose[3]
-        kinetic = 0.5 * float(dtheta @ self._mass(t) @ dtheta)
+        kinetic = 0.5 * float(dtheta @ self._mass(t) @ dtheta)  # includes 1/2 I_e phidot^2
         potential = float(p.g * (b.mu_1 * z_1 + b.mu_2 * z_2)
                           + b.gravity_b * np.sum(np.sin(theta)))
         return Energy(kinetic, potential)
@@ -228,7 +247,8 @@ class LumpedDynamics:
         """Y (4x4) with Y @ parameter_vector() == inverse(theta, dtheta, ddtheta).
 
         Columns: J_1^T (J_1 ddtheta + Jdot_1 dtheta + g k), the same for J_2, ddtheta and
-        cos(theta). g is taken from the params (known, not identified).
+        cos(theta). g is taken from the params (known, not identified). With ee_inertia > 0,
+        inverse() = Y p + I_e J_phi^T (J_phi ddtheta + Jdot_phi dtheta).
         """
         theta = check_vector(theta, "theta")
         dtheta = check_vector(dtheta, "dtheta")
