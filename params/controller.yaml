@@ -39,7 +39,8 @@ controller:
         q_cutoff: 26.6         # backbone Q filter [Hz]: nominal loop's lowest natural freq.
       noilc:                   # norm-optimal ILC (README, 'Norm-optimal ILC')
         weights: [1.0, 1.0, 1.0, 1.0]  # W: joint position-error weights
-        w_rel: 1.0e-3          # rule: w = w_rel ||W^1/2 G||_2^2
+        w_rel: 1.0e-4          # rule: w = (0.01 ||W^1/2 G||_2)^2: modes down to 1 % of the
+                               # strongest learn at least half their error per iteration
       stability:
         action: error          # unstable discrete loop: error | warn | ignore
         delay: 0               # extra samples of delay assumed by the check
@@ -54,7 +55,7 @@ controller:
       kp_max: 2000.0
       kd_min: -80.0            # dKd range [N m s/rad]
       kd_max: 120.0
-      mapping: linear
+      mapping: zero_centred    # Table 2: ZO at the centre of each domain (docs/fuzzy.md)
       outside: saturate
       output_points: 601
       evaluation: surface      # precomputed surface, linear on kink-following triangles;

@@ -87,7 +87,7 @@ def test_inputs_outside_saturate_at_the_edge(mapping: str, evaluation: str) -> N
 
 def test_single_fired_set_centroids_match_closed_form() -> None:
     """Independent of scikit-fuzzy: one fully fired rule gives the set's own centroid."""
-    cfg = FuzzyConfig(output_points=6001, evaluation="exact")
+    cfg = FuzzyConfig(output_points=6001, evaluation="exact", mapping="linear")
     sched = FuzzyScheduler(cfg)
     mid_e = 0.5 * (np.array(cfg.e_min) + cfg.e_max)
     mid_d = 0.5 * (np.array(cfg.de_min) + cfg.de_max)
@@ -110,7 +110,8 @@ def test_zero_centred_gives_no_correction_at_zero_error(evaluation: str) -> None
     g = sched.gains(np.zeros(4), np.zeros(4))
     np.testing.assert_allclose(g.d_kp, 0.0, atol=1e-9)
     np.testing.assert_allclose(g.d_kd, 0.0, atol=1e-9)
-    lin = FuzzyScheduler(FuzzyConfig(evaluation=evaluation)).gains(np.zeros(4), np.zeros(4))
+    lin = FuzzyScheduler(FuzzyConfig(evaluation=evaluation, mapping="linear")).gains(
+        np.zeros(4), np.zeros(4))
     # de = 0 is NM in "linear"
     assert np.all(lin.d_kp > 1000.0) and np.all(lin.d_kd < 0.0)
 

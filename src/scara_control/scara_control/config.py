@@ -89,7 +89,7 @@ class NoilcConfig:
 
     weights: list[float] = param([1.0] * 4, "W: weight of each joint's position error", "",
                                  0.0)
-    w_rel: float = param(1.0e-3, "input weight w = w_rel * ||W^1/2 G||_2^2 (the rule for w)",
+    w_rel: float = param(1.0e-4, "input weight w = w_rel * ||W^1/2 G||_2^2 (the rule for w)",
                          "", 1e-12, 1e6)
 
 

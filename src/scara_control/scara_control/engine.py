@@ -48,7 +48,10 @@ class IterationRecord:
     errors: IterationErrors
     e: Array
     de: Array
-    tau: Array  # applied command (N-1, 4)
+    tau: Array  # command (N-1, 4)
+    x: Array | None = None  # true plant state [q, dq] per sample (N, 8)
+    tau_applied: Array | None = None  # torque that acted over each step (N-1, 4): clipped
+                                      # command + disturbance
 
 
 @dataclass
@@ -110,13 +113,13 @@ def run_iteration(ctrl: Controller, sim: PlantSimulator, reference: Any, iterati
     """One pass of the path: the loop every engine (batch or ROS) must reproduce."""
     n_s = reference.n_samples
     q_meas, dq_meas = np.empty((n_s, 4)), np.empty((n_s, 4))
-    taus = np.empty((n_s - 1, 4))
+    taus, applied, x_true = np.empty((n_s - 1, 4)), np.empty((n_s - 1, 4)), np.empty((n_s, 8))
     sim.reset(np.concatenate([reference.q[0], reference.dq[0]]), iteration)
     ctrl.reset_iteration()
     limit = ctrl.config.stability.divergence_limit
     for n in range(n_s - 1):
         q, dq = sim.measure()
-        q_meas[n], dq_meas[n] = q, dq
+        q_meas[n], dq_meas[n], x_true[n] = q, dq, sim.state
         err = float(np.max(np.abs(reference.q[n] - q)))
         if err > limit:
             raise DivergenceError(f"iteration {iteration}, sample {n}: |e| = {err:.3g} rad "
@@ -128,12 +131,13 @@ def run_iteration(ctrl: Controller, sim: PlantSimulator, reference: Any, iterati
         except ValueError as exc:
             raise DivergenceError(f"iteration {iteration}, sample {n}: plant step failed "
                                   f"({exc})") from exc
+        applied[n] = sim.last_torque
     q, dq = sim.measure()
-    q_meas[-1], dq_meas[-1] = q, dq
+    q_meas[-1], dq_meas[-1], x_true[-1] = q, dq, sim.state
     ctrl.observe(n_s - 1, q, dq)
     ctrl.end_iteration()
     e, de = tracking_errors(reference.q, reference.dq, q_meas, dq_meas)
-    return IterationRecord(iteration_errors(iteration, e, de), e, de, taus)
+    return IterationRecord(iteration_errors(iteration, e, de), e, de, taus, x_true, applied)
 
 
 def run(setup: Setup, iterations: int | None = None,

@@ -181,7 +181,7 @@ class FuzzyConfig:
     kd_min: float = param(-80.0, "lower end of the dKd output range", "N m s/rad")
     kd_max: float = param(120.0, "upper end of the dKd output range", "N m s/rad")
     mapping: str = param(
-        "linear", "physical <-> fuzzy domain map: 'linear' (interval ends to -3, 3) or "
+        "zero_centred", "physical <-> fuzzy domain map: 'linear' (interval ends to -3, 3) or "
         "'zero_centred' (0 -> 0, separate factors either side)", "",
         choices=("linear", "zero_centred"))
     outside: str = param(
