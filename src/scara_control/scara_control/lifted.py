@@ -70,18 +70,26 @@ def norm_optimal_gain(g_pos: Array, weights: Array, w_rel: float) -> NormOptimal
     if wts.shape != (4,) or np.any(wts < 0.0) or not np.any(wts > 0.0):
         raise ValueError(f"weights must be 4 values >= 0, not all 0, got {wts.tolist()}")
     wdiag = np.tile(wts, n // 4)
-    root = np.sqrt(wdiag)[:, None] * g_pos
-    sv = np.linalg.svd(root, compute_uv=False)
-    w = float(w_rel * sv[0] ** 2)
     gtw = g_pos.T * wdiag  # G^T W
-    learning = np.linalg.solve(gtw @ g_pos + w * np.eye(n), gtw)
-    contraction = float(np.linalg.norm(np.eye(n) - g_pos @ learning, 2))
+    gram = gtw @ g_pos
+    sv2 = np.clip(np.linalg.eigvalsh(gram), 0.0, None)  # singular values^2 of W^1/2 G
+    w = float(w_rel * sv2[-1])
+    gram[np.diag_indices(n)] += w
+    learning = np.linalg.solve(gram, gtw)
+    contraction = _norm2(np.eye(n) - g_pos @ learning)
     if contraction > 1.0 + MONOTONE_TOL:
         raise NonMonotoneError(
             f"noilc: the nominal lifted loop is not monotone: ||I - G L||_2 = "
             f"{contraction:.4f} > 1 (controller.noilc.weights {wts.tolist()}, w = {w:.4g})")
-    return NormOptimalGain(learning, w, contraction, float(np.mean(sv ** 2 > w)),
-                           float(sv[0]), float(sv[-1]), time.perf_counter() - t0)
+    return NormOptimalGain(learning, w, contraction, float(np.mean(sv2 > w)),
+                           float(np.sqrt(sv2[-1])), float(np.sqrt(sv2[0])),
+                           time.perf_counter() - t0)
+
+
+def _norm2(a: Array) -> float:
+    """Largest singular value (LAPACK; ARPACK's svds was 15x slower on the clustered
+    spectrum of I - G L)."""
+    return float(np.linalg.norm(a, 2))
 
 
 def learning_gain_matrix(gamma: Array) -> Array:
