@@ -26,6 +26,7 @@ from scara_common.files import atomic_write_text
 
 SAMPLING_DTS = (1e-3, 5e-4, 2.5e-4, 1e-4)
 SAMPLING_ITERATIONS = 40
+PAPER_FINAL_MAX = 0.7e-4  # deg, the paper's final error (Table 4, Figure 13)
 FLOOR_DTS = (1e-3, 5e-4)  # the lifted G is (8 S x 4 S): 0.25 ms would need 256 MB
 # the paper's model structure (Eq. 2-3): point-mass bars, no end-effector inertia, no friction
 PAPER_PLANT = {"model.bar_inertia": "lumped", "model.ee_inertia": 0.0,
@@ -42,7 +43,11 @@ PLANTS = ("default", "paper")  # 'paper': PAPER_PLANT + exact masses
 
 
 def plant_overrides(name: str) -> dict[str, Any]:
-    return {} if name == "default" else {**PAPER_PLANT, **exact_masses()}
+    return {} if name == "default" else {**PAPER_PLANT, **NO_EE, **exact_masses()}
+
+
+# no end-effector inertia in the plant, nor in noilc's model (the paper's laws never have it)
+NO_EE = {"model.ee_inertia": 0.0, "nominal.ee_inertia": 0.0}
 
 
 @dataclass(frozen=True)
@@ -67,15 +72,18 @@ def runs() -> list[Run]:
     out.append(Run("floor_d_ilc_default", "d_ilc", {}))
     exact = exact_masses()
     steps = [("default", {}), ("exact masses", exact),
-             ("exact masses, plant ee_inertia 0", {**exact, "model.ee_inertia": 0.0}),
+             ("exact masses, plant ee_inertia 0", {**exact, **NO_EE}),
              ("exact masses, ee_inertia 0, no friction",
-              {**exact, "model.ee_inertia": 0.0, "friction.viscous": 0.0,
-               "friction.coulomb": 0.0}),
+              {**exact, **NO_EE, "friction.viscous": 0.0, "friction.coulomb": 0.0}),
              ("paper plant (also lumped bars), exact masses", plant_overrides("paper"))]
     for law in ("fuzzy_adaptive_ilc", "pd_ilc", "noilc"):
         for i, (_, ov) in enumerate(steps):
             out.append(Run(f"mismatch_{law}_{i}", law, ov))
     for key, law, ov in READINGS:
+        if ov == "paper":
+            ov = plant_overrides("paper")
+        elif isinstance(ov, tuple):
+            ov = {**plant_overrides(ov[0]), **ov[1]}
         out.append(Run(f"reading_{key}", law, ov))
     for w in NOILC_W:
         out.append(Run(f"noilc_w_{w:g}", "noilc", {"controller.noilc.w_rel": w}))
@@ -100,6 +108,9 @@ READINGS = (
     ("fuzzy_ff_average", "fuzzy_adaptive_ilc", {"controller.feedforward_sampling": "average"}),
     ("pd_ff_average", "pd_ilc", {"controller.feedforward_sampling": "average"}),
     ("noilc_ff_average", "noilc", {"controller.feedforward_sampling": "average"}),
+    ("pd_paper_plant_ff_start", "pd_ilc", "paper"),
+    ("pd_paper_plant_ff_average", "pd_ilc",
+     ("paper", {"controller.feedforward_sampling": "average"})),
 )
 NOILC_W = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)
 
@@ -267,9 +278,16 @@ def section(data: dict[str, Any], fig_rel: str) -> str:
         cells = [_mx(d[f"sampling_{law}_{plant}_{ms}ms"]) for law in
                  ("fuzzy_adaptive_ilc", "pd_ilc") for plant in PLANTS]
         samp.append(f"| {ms} | " + " | ".join(cells) + " |")
-    best_fz = min((max(d[f"sampling_fuzzy_adaptive_ilc_paper_{dt * 1e3:g}ms"]["e_max_final"]),
-                   dt) for dt in SAMPLING_DTS
-                  if not d[f"sampling_fuzzy_adaptive_ilc_paper_{dt * 1e3:g}ms"]["diverged"])
+    fz_paper = {dt: d[f"sampling_fuzzy_adaptive_ilc_paper_{dt * 1e3:g}ms"]
+                for dt in SAMPLING_DTS}
+    ok = {dt: max(r["e_max_final"]) for dt, r in fz_paper.items() if not r["diverged"]}
+    best_fz = min((v, dt) for dt, v in ok.items())
+    meets = [dt for dt, v in ok.items() if v <= PAPER_FINAL_MAX]
+    meets_text = (f"it first meets the paper's {PAPER_FINAL_MAX:g} deg at dt = "
+                  f"{max(meets) * 1e3:g} ms" if meets else
+                  f"it does not meet the paper's {PAPER_FINAL_MAX:g} deg at any dt tried")
+    fz_def = [d[f"sampling_fuzzy_adaptive_ilc_default_{dt * 1e3:g}ms"] for dt in
+              (SAMPLING_DTS[0], SAMPLING_DTS[-1])]
     mism = "\n".join(
         f"| {lab} | " + " | ".join(_mx(d[f"mismatch_{law}_{i}"]) for law in
                                    ("fuzzy_adaptive_ilc", "pd_ilc", "noilc")) + " |"
@@ -298,6 +316,8 @@ def section(data: dict[str, Any], fig_rel: str) -> str:
         "sampling_rows": "\n".join(samp),
         "best_fz": _f(best_fz[0]), "best_fz_dt": f"{best_fz[1] * 1e3:g}",
         "fz_paper_1ms": _mx(d["sampling_fuzzy_adaptive_ilc_paper_1ms"]),
+        "meets_text": meets_text, "fz_def_1": _mx(fz_def[0]), "fz_def_last": _mx(fz_def[1]),
+        "dt_last": f"{SAMPLING_DTS[-1] * 1e3:g}",
         "mismatch_rows": mism, "reading_rows": read, "w_rows": "\n".join(wrows),
         "npn": _mx(npn), "npn_first": _mx(npn, "e_max_first"), "inter_rows": inter,
         "no_build": f"{no.get('lifted_model', float('nan')):.2f}",
@@ -349,9 +369,11 @@ exact.
 {sampling_rows}
 
 Where the paper's conditions hold (its model structure, exact masses), the paper's law
-reaches {best_fz} deg at dt = {best_fz_dt} ms; at 1 ms its floor is {fz_paper_1ms}. The
-paper's 4-7e-5 deg therefore needs finer sampling than 1 ms (or a continuous-time
-controller), which the paper's Simscape model may well have had.
+reaches {best_fz} deg at dt = {best_fz_dt} ms, and {meets_text}; at 1 ms it ends at
+{fz_paper_1ms}, near its floor. The paper's 4-7e-5 deg therefore needs finer sampling than
+1 ms (or a continuous-time controller). On the default plant finer sampling does not help
+(the paper's law: {fz_def_1} at 1 ms, {fz_def_last} at {dt_last} ms): there the model
+mismatch limits the error (next table).
 
 ### 3. What the model mismatch costs (15 iterations, 1 ms)
 
@@ -393,6 +415,14 @@ sub-step times against the path itself (`scara_control.intersample`):
 | run | first iteration | final (15) |
 | --- | --- | --- |
 {reading_rows}
+
+Eq. 10 read literally (gamma_k(n) used in the step that computes it) diverges at 1 ms; the
+deferred reading (update at the iteration end, from y(n + 1)) is the default. The
+feedforward is held over [t_n, t_n+1] from the sample at t_n (`feedforward_sampling:
+start`, the ZOH reading). The interval average (trapezoid of both ends) is what an exact
+model needs (PD-type on the paper plant, first iteration, `pd_paper_plant_ff_*`), but with
+the default mismatch it starts worse (`*_ff_average`), and the final error is set by the
+learning either way; both are measured above.
 """
 
 

@@ -11,6 +11,7 @@ the experiment list, the figures and the page's fields belong to one study.)
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 import warnings
@@ -34,6 +35,9 @@ PAPER_FIG13 = {"d_ilc": (0.87, 1.9e-4), "pd_ilc": (0.61, 1.5e-4),
                "fuzzy_adaptive_ilc": (0.028, 0.7e-4)}
 TARGET_FINAL_MAX = 0.7e-4  # deg
 BOTH_DIST = {"disturbance.periodic.enabled": True, "disturbance.non_periodic.enabled": True}
+NOISE = {"sensor.noise_enabled": True, "sensor.quantization_enabled": True}
+TARGET_NOILC = 1e-6  # deg, issue 'Accuracy'
+PAPER_REF34 = "cited by the paper from its ref. [34]"
 
 
 @dataclass(frozen=True)
@@ -51,6 +55,16 @@ EXPERIMENTS = (
     Experiment("pd_ilc", "PD-type ILC", {"controller.name": "pd_ilc"}),
     Experiment("ocl_pd_ilc", "open-closed-loop PD-ILC (Eq. 6-7)",
                {"controller.name": "ocl_pd_ilc"}),
+    Experiment("noilc", "norm-optimal ILC (model-based, beyond the paper)",
+               {"controller.name": "noilc"}),
+    Experiment("noilc_dist", "norm-optimal ILC, both paper disturbances",
+               {"controller.name": "noilc", **BOTH_DIST}),
+    Experiment("noilc_noise", "norm-optimal ILC, noise + quantisation",
+               {"controller.name": "noilc", **NOISE}),
+    Experiment("d_ilc_no_ff", "D-type ILC without feedforward (paper-like Figure 13)",
+               {"controller.name": "d_ilc", "controller.feedforward": False}),
+    Experiment("pd_ilc_no_ff", "PD-type ILC without feedforward (paper-like Figure 13)",
+               {"controller.name": "pd_ilc", "controller.feedforward": False}),
     Experiment("feedforward_pd", "torque feedforward PD (Figure 8), no learning",
                {"controller.name": "feedforward_pd"}, 2),
     Experiment("ablation_no_fuzzy", "ablation: fuzzy off", {"controller.fuzzy_enabled": False}),
@@ -59,8 +73,7 @@ EXPERIMENTS = (
     Experiment("ablation_no_robust", "ablation: robust term off",
                {"controller.robust.enabled": False}),
     Experiment("non_repeating", "fuzzy adaptive ILC, random phase + noise + quantisation",
-               {"disturbance.random_phase.enabled": True, "sensor.noise_enabled": True,
-                "sensor.quantization_enabled": True}),
+               {"disturbance.random_phase.enabled": True, **NOISE}),
 )
 
 
@@ -142,9 +155,9 @@ def figures(runs_dir: Path, fig_dir: Path) -> list[Path]:
         f"Figure 12: velocity errors in the last iteration ({last})",
         fig_dir / "fig12_velocity_errors.png"))
 
-    fig, ax = plt.subplots(figsize=(7, 4.5))  # Figure 13
-    keys = ["d_ilc", "pd_ilc", "fuzzy_adaptive"]
-    labels = ["D-type", "PD-type", "fuzzy adaptive"]
+    fig, ax = plt.subplots(figsize=(8, 4.5))  # Figure 13
+    keys = ["d_ilc_no_ff", "pd_ilc_no_ff", "d_ilc", "pd_ilc", "fuzzy_adaptive", "noilc"]
+    labels = ["D, no ff", "PD, no ff", "D-type", "PD-type", "fuzzy adaptive", "noilc"]
     init = [max(read_summary(runs_dir / k)["iterations"][0].e_max_deg) for k in keys]
     fin = [max(read_summary(runs_dir / k)["iterations"][-1].e_max_deg) for k in keys]
     x = np.arange(len(keys))
@@ -155,7 +168,12 @@ def figures(runs_dir: Path, fig_dir: Path) -> list[Path]:
     ax.set_ylabel("max |e| over joints [deg]")
     ax.legend()
     ax.grid(True, axis="y", which="both", alpha=0.3)
-    ax.set_title("Figure 13: initial and final maximum errors")
+    for i, key in enumerate(("d_ilc", "pd_ilc", "fuzzy_adaptive_ilc")):
+        xi = (0, 1, 4)[i]
+        ax.plot([xi - 0.2, xi + 0.2], PAPER_FIG13[key], "k_", ms=18, mew=2,
+                label="paper (D, PD: its ref. [34])" if i == 0 else None)
+    ax.legend(fontsize=8)
+    ax.set_title("Figure 13: initial and final maximum errors (ours: bars)")
     out.append(_save(fig, fig_dir / "fig13_comparison.png"))
 
     fig, ax = plt.subplots(figsize=(7, 4.5))  # ablation
@@ -263,7 +281,39 @@ def page_fields(runs_dir: Path, fig_rel: str, seconds: dict[str, float] | None,
     gains = [_row([k, f"{r.gain:.4f}", f"{r.norm:.4f}", f"{r.radius:.4f}", used[k]])
              for k, r in lg.reports.items()]
     nan = float("nan")
+    no = s["noilc"]["iterations"]
+    no_final = np.array(no[-1].e_max_deg)
+    no_rms = np.array([i.e_rms_deg for i in no])
+    no_dist = max(s["noilc_dist"]["iterations"][-1].e_max_deg)
+    no_noise = max(s["noilc_noise"]["iterations"][-1].e_max_deg)
+    floor = sensor_floor(facts["reference"], len(s["noilc_noise"]["iterations"]))
+    fin4 = {"noilc": max(no_final), "fuzzy adaptive": fin["fuzzy_adaptive"],
+            "PD-type": fin["pd_ilc"], "D-type": fin["d_ilc"]}
+    order = sorted(fin4, key=fin4.get)
+    for key, label in (("d_ilc_no_ff", "D-type, no feedforward"),
+                       ("pd_ilc_no_ff", "PD-type, no feedforward")):
+        it = s[key]["iterations"]
+        paper = PAPER_FIG13[key.removesuffix("_no_ff")]
+        comparison.append(_row([label, f"{paper[0]} ({PAPER_REF34})", _f(max(it[0].e_max_deg)),
+                                f"{_f(paper[1])} ({PAPER_REF34})", _f(max(it[-1].e_max_deg))]))
+    it = s["noilc"]["iterations"]
+    comparison.append(_row(["noilc (beyond the paper)", "-", _f(max(it[0].e_max_deg)), "-",
+                            _f(max(it[-1].e_max_deg))]))
     return {
+        "diagnosis": facts.get("diagnosis", ""),
+        "noilc_final_text": _errors(no_final),
+        "noilc_final_ok": _ok(bool(np.all(no_final <= TARGET_NOILC))),
+        "noilc_falls_ok": _ok(bool(np.all(np.diff(no_rms, axis=0) < 0.0))),
+        "noilc_falls_text": "falls every time" if np.all(np.diff(no_rms, axis=0) < 0.0)
+        else "does not fall every time",
+        "noilc_dist_text": f"{_f(no_dist)} vs {_f(max(no_final))} "
+                           f"({no_dist / max(no_final):.2f}x)",
+        "noilc_dist_ok": _ok(no_dist <= 2.0 * max(no_final)),
+        "noilc_noise_text": f"{_f(no_noise)} vs sensor floor {_f(floor)} "
+                            f"({no_noise / floor:.2f}x)",
+        "noilc_noise_ok": _ok(no_noise <= 2.0 * floor),
+        "rank4_text": " < ".join(f"{k} {_f(fin4[k])}" for k in order),
+        "rank4_ok": _ok(order == ["noilc", "fuzzy adaptive", "PD-type", "D-type"]),
         "n_it": str(n_it), "fig_rel": fig_rel,
         "falls_text": "falls every time" if falls else "does not fall every time",
         "falls_ok": _ok(falls),
@@ -349,9 +399,22 @@ def _model_facts(runs_dir: Path) -> dict[str, Any]:
                                 cfg.controller.ilc.ocl_beta)
     fr = load_plant_config(cfg.files.plant).friction
     return {"viscous": fr.viscous, "coulomb": fr.coulomb, "gains": lg,
+            "reference": ref,
             "plant_eig": fmt(plant.model.mass_matrix(q)),
             "lumped_eig": fmt(LumpedDynamics(cfg.nominal).mass_matrix(q)),
             "radius": float(stab.get("radius_nominal", float("nan")))}
+
+
+def sensor_floor(ref: Any, iteration: int) -> float:
+    """max |q_meas - q| [deg] of the sensor alone (noise + quantisation) in `iteration`
+    along the path: what no controller gets below in the measured error."""
+    from scara_sim.disturbance import Sensor
+
+    cfg = load_experiment(iterations=1, overrides=NOISE)
+    sensor = Sensor(cfg.scenario.sensor, cfg.scenario.seed, ref.n_samples)
+    worst = max(float(np.max(np.abs(sensor.measure(q, dq, iteration, n)[0] - q)))
+                for n, (q, dq) in enumerate(zip(ref.q, ref.dq)))
+    return float(np.degrees(worst))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -362,11 +425,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--only", nargs="*", default=None, help="experiment keys to (re)run")
     ap.add_argument("--no-run", action="store_true", help="only figures and page")
     args = ap.parse_args(argv)
+    from scara_control import diagnosis
+
     seconds = None
+    diag_dir = args.runs / "diagnosis"
     if not args.no_run:
         seconds = run_all(args.runs, args.iterations, args.only)
+        if not args.only:
+            diagnosis.run_all(diag_dir)
     figures(args.runs, args.docs / "figures")
-    page = results_page(args.runs, "figures", seconds)
+    data = json.loads((diag_dir / "diagnosis.json").read_text())
+    diagnosis.figure(data, args.docs / "figures" / "sampling.png")
+    facts = _model_facts(args.runs)
+    facts["diagnosis"] = diagnosis.section(data, "figures")
+    page = results_page(args.runs, "figures", seconds, facts)
     (args.docs / "results.md").write_text(page)
     print(f"wrote {args.docs / 'results.md'} and {args.docs / 'figures'}")
     return 0
