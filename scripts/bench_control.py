@@ -73,14 +73,22 @@ def main() -> None:
                            "ratio_to_plant_only_iteration": t_it / t_plant,
                            "ratio_to_goal_20ms": 1e3 * t_it / GOAL_MS,
                            "speedup_vs_paper_0.3s": 0.3 / t_it}
+            if hasattr(c, "build_seconds"):  # noilc: the lifted model and L, once per path
+                rows[label]["build_seconds"] = dict(c.build_seconds)
     out = {"samples": n_s, "plant_only_ms_per_iteration": 1e3 * t_plant,
            "plant_us_per_step": 1e6 * t_plant / (n_s - 1), "goal_ms_per_iteration": GOAL_MS,
-           "paper_s_per_iteration": [0.3, 0.5], "controllers": rows}
+           "paper_s_per_iteration": [0.3, 0.5], "controllers": rows,
+           "noilc_over_pd_ilc_iteration": rows["noilc"]["ms_per_iteration"]
+           / rows["pd_ilc"]["ms_per_iteration"]}
     print(f"plant only: {1e3 * t_plant:.1f} ms per iteration ({n_s - 1} steps)")
     print(f"{'controller':32s} {'ms/iter':>9s} {'us/step':>9s} {'x plant':>8s} {'x goal':>8s}")
     for label, r in rows.items():
         print(f"{label:32s} {r['ms_per_iteration']:9.1f} {r['us_per_controller_step']:9.1f} "
               f"{r['ratio_to_plant_only_iteration']:8.2f} {r['ratio_to_goal_20ms']:8.2f}")
+    b = rows["noilc"].get("build_seconds", {})
+    print(f"noilc iteration / pd_ilc iteration: {out['noilc_over_pd_ilc_iteration']:.3f} "
+          f"(goal <= 1.2); noilc build once per path: lifted model "
+          f"{b.get('lifted_model', float('nan')):.2f} s, L {b.get('learning_gain', float('nan')):.2f} s")
     (ROOT / "bench").mkdir(exist_ok=True)
     (ROOT / "bench" / "results_control.json").write_text(json.dumps(out, indent=2) + "\n")
 
