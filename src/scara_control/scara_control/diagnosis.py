@@ -216,6 +216,21 @@ def _mx(res: dict[str, Any], field: str = "e_max_final") -> str:
     return _f(max(res[field]))
 
 
+def paper_conditions(data: dict[str, Any]) -> tuple[str, bool]:
+    """The targets-table cell: the paper's law on the paper-structured plant with exact
+    masses, the coarsest dt that reaches the paper's final error, and its 1 ms floor."""
+    vals = {dt: data[f"sampling_fuzzy_adaptive_ilc_paper_{dt * 1e3:g}ms"] for dt in
+            SAMPLING_DTS}
+    ok = {dt: max(r["e_max_final"]) for dt, r in vals.items() if not r["diverged"]}
+    meets = [dt for dt, v in ok.items() if v <= PAPER_FINAL_MAX]
+    one = _mx(vals[SAMPLING_DTS[0]])
+    if not meets:
+        return f"not reached at any dt down to {SAMPLING_DTS[-1] * 1e3:g} ms (1 ms: {one})", False
+    dt = max(meets)
+    return (f"{_f(ok[dt])} at dt = {dt * 1e3:g} ms ({SAMPLING_ITERATIONS} it.); floor at 1 ms: "
+            f"{one}", True)
+
+
 def figure(data: dict[str, Any], path: Path) -> Path:
     import matplotlib
     matplotlib.use("Agg")
@@ -253,16 +268,18 @@ def section(data: dict[str, Any], fig_rel: str) -> str:
     flp5 = d["sampling_pd_ilc_paper_0.5ms"]["floors"]
     pd_d, pd_p = d["mismatch_pd_ilc_0"], d["sampling_pd_ilc_paper_1ms"]
     fz_d = d["mismatch_fuzzy_adaptive_ilc_0"]
+    fz_p = d["sampling_fuzzy_adaptive_ilc_paper_1ms"]
     d_p = d["floor_d_ilc_paper"]
     rows = [
         ("PD-type: Gp e + Gd de = 0 (Gp/Gd = 200 /s)", "pd_ilc",
          _mx(pd_d), _mx(pd_p)),
         ("D-type: de = 0", "d_ilc", _mx(d["floor_d_ilc_default"]), _mx(d_p)),
         ("fuzzy law's backbone at e = de = 0 (zero_centred: dKp = dKd = 0)", "fuzzy_gains",
-         _mx(fz_d), "-"),
+         "-", "-"),
         ("the same under the `linear` mapping (dKp, dKd at e = de = 0 not 0)",
          "fuzzy_gains_linear", "-", "-"),
-        ("Eq. 9's y = de + Lambda e = 0 (Lambda = 340 /s)", "y_lambda", "-", "-"),
+        ("Eq. 9-10's y = de + Lambda e = 0 (Lambda = 340 /s): the fuzzy law's runs",
+         "y_lambda", _mx(fz_d), _mx(fz_p)),
     ]
     floor_rows = "\n".join(
         f"| {lab} | {_f(max(fl1[k]))} | {_f(max(flp[k]))} | {_f(max(flp5[k]))} | {a} | {b} |"
@@ -312,6 +329,8 @@ def section(data: dict[str, Any], fig_rel: str) -> str:
         "pd_paper_err": f"{100 * pd_paper_err:.2f} %",
         "d_paper_err": f"{100 * d_paper_err:.2f} %",
         "pd_paper_run": _mx(pd_p), "pd_paper_floor": _f(max(flp["pd_ilc"])),
+        "fz_paper_run": _mx(fz_p), "y_floor": _f(max(flp["y_lambda"])),
+        "bb_floor": _f(max(flp["fuzzy_gains"])),
         "n_samp": SAMPLING_ITERATIONS, "fig": f"{fig_rel}/sampling.png",
         "sampling_rows": "\n".join(samp),
         "best_fz": _f(best_fz[0]), "best_fz_dt": f"{best_fz[1] * 1e3:g}",
@@ -343,12 +362,15 @@ model (`scara_control.lifted.learning_floor`: u* = (Gamma G)^-1 Gamma E0,
 E* = E0 - G u*), with G the plant's own linearised 1 ms loop and E0 the first iteration's
 errors. It holds on any plant, even with a perfect model.
 
-| learning target | floor, default plant | floor, paper plant | paper plant, 0.5 ms | run, default plant, 15 it. | run, paper plant (PD 40, D 60 it.) |
+| learning target | floor, default plant | floor, paper plant | paper plant, 0.5 ms | run, default plant, 15 it. | run, paper plant (40 it., D 60) |
 | --- | --- | --- | --- | --- | --- |
 {floor_rows}
 
 On the paper-structured plant (below) the PD-type run ends {pd_paper_run} against its
 computed floor {pd_paper_floor} ({pd_paper_err} apart), D-type {d_paper_err} from its floor.
+The fuzzy law ends at {fz_paper_run}, on the floor of Eq. 10's target y ({y_floor}), not of
+its backbone's ({bb_floor}): with both learning, the adaptive term's target sets the fixed
+point.
 Halving dt divides the PD-type floor by {ratio}: the floor goes as dt^2. On the default
 plant the laws have not settled after 15 iterations and wander near their floors. The
 study's earlier claim that the Q filter sets the fuzzy law's floor was wrong: the floor is

@@ -299,8 +299,10 @@ def page_fields(runs_dir: Path, fig_rel: str, seconds: dict[str, float] | None,
     it = s["noilc"]["iterations"]
     comparison.append(_row(["noilc (beyond the paper)", "-", _f(max(it[0].e_max_deg)), "-",
                             _f(max(it[-1].e_max_deg))]))
+    cond_text, cond_ok = facts.get("paper_conditions", ("not measured", False))
     return {
         "diagnosis": facts.get("diagnosis", ""),
+        "paper_cond_text": cond_text, "paper_cond_ok": _ok(cond_ok),
         "noilc_final_text": _errors(no_final),
         "noilc_final_ok": _ok(bool(np.all(no_final <= TARGET_NOILC))),
         "noilc_falls_ok": _ok(bool(np.all(np.diff(no_rms, axis=0) < 0.0))),
@@ -438,6 +440,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     diagnosis.figure(data, args.docs / "figures" / "sampling.png")
     facts = _model_facts(args.runs)
     facts["diagnosis"] = diagnosis.section(data, "figures")
+    facts["paper_conditions"] = diagnosis.paper_conditions(data)
     page = results_page(args.runs, "figures", seconds, facts)
     (args.docs / "results.md").write_text(page)
     print(f"wrote {args.docs / 'results.md'} and {args.docs / 'figures'}")
