@@ -282,3 +282,17 @@ def test_q_filter_is_the_zero_phase_butterworth(f):
     assert np.hypot(a_sin, a_cos) == pytest.approx(expect, rel=1e-10)
     assert abs(np.arctan2(a_cos, a_sin)) < 1e-10
     np.testing.assert_array_equal(y[:, 0], y[:, 3])  # joints filtered alike, independently
+
+
+def test_feedforward_average_holds_the_mean_of_the_interval_ends(exp, ref, nominal):
+    """feedforward_sampling 'average': tau_ff over [t_n, t_n+1] is the mean of the model
+    torques at both ends (trapezoid); 'start' holds the one at t_n."""
+    avg = ctrl_of(exp, ref, nominal, name="feedforward_pd", feedforward_sampling="average")
+    start = ctrl_of(exp, ref, nominal, name="feedforward_pd")
+    model = [nominal.inverse(ref.q[n], ref.dq[n], ref.ddq[n]) for n in (16, 17, 18)]
+    for c, want in ((avg, 0.5 * (model[1] + model[2])), (start, model[1])):
+        c.reset_iteration()
+        assert c.command(17, ref.q[17], ref.dq[17]) == pytest.approx(want, rel=1e-12)
+    assert not np.allclose(model[1], model[2], rtol=1e-6)
+    with pytest.raises(ParameterError, match="feedforward_sampling"):
+        build_controller_config({"controller.feedforward_sampling": "middle"})
