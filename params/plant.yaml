@@ -16,3 +16,4 @@ plant:
       substeps: 1            # RK4 sub-steps per 1 ms plant step
       method: tree           # 'tree' (constraintDynamics on the Pinocchio tree) or 'reduced'
       stabilization: 20.0    # Baumgarte rate of the tree method's drift correction [rad/s]
+      implementation: fast   # tree step: fast (scalar friction and checks) | reference (numpy)

@@ -165,3 +165,55 @@ def test_published_torque_is_the_clipped_one(params) -> None:  # noqa: ANN001
     assert np.array_equal(sim.last_torque, np.zeros(4))
     sim.step(np.array([50.0, -50.0, 1.0, 2.0]))
     assert np.array_equal(sim.last_torque, [5.0, -5.0, 1.0, 2.0])
+
+
+@pytest.mark.parametrize("changes", [{}, {"limits.torque": 30.0, "integrator.substeps": 2},
+                                     {"friction.coulomb": 0.0, "friction.viscous": 0.0}])
+def test_fast_step_equals_the_reference_step_over_an_iteration(changes) -> None:  # noqa: ANN001
+    """The default 'fast' tree step against today's numpy step ('reference'), the same
+    closed-loop iteration (PD-type ILC, the default mismatch): states to 1e-12."""
+    from scara_control import engine
+    from scara_control.config import load_experiment
+
+    runs = []
+    for impl in ("reference", "fast"):
+        cfg = load_experiment(iterations=1, overrides={
+            "controller.name": "pd_ilc", "integrator.implementation": impl, **changes})
+        runs.append(engine.run(engine.build_setup(cfg)).iterations[0])
+    assert np.max(np.abs(runs[0].x - runs[1].x)) < 1e-12  # measured 4e-14
+    np.testing.assert_allclose(runs[0].tau_applied, runs[1].tau_applied, rtol=0, atol=1e-9)
+    assert np.ptp(runs[0].x[:, 0]) > 0.5  # it moved along the path
+    if "limits.torque" in changes:  # the limit acted
+        assert np.max(np.abs(runs[1].tau_applied)) == pytest.approx(30.0, rel=1e-12)
+
+
+def test_scalar_check_decides_as_the_reference_check(params) -> None:  # noqa: ANN001
+    """passes_check (the fast step's) against check (numpy, kinematics.check_singularity):
+    random poses, the same pushed towards singular and into the upper assembly mode."""
+    from scara_sim.kinematics import ForwardKinematicsError, SingularConfigurationError
+    from scara_sim.stepper import ConstraintStepper, _det4
+
+    st = ConstraintStepper(params, ModelConfig(), 20.0)
+    kin = st.primary.kin
+    rng = np.random.default_rng(11)
+    outcomes = set()
+    for _ in range(300):
+        pose = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3),
+                         rng.uniform(-0.75, -0.35), rng.uniform(-1.0, 1.0)])
+        try:
+            q, _ = st.tree(kin.inverse(pose), np.zeros(4))
+        except ValueError:
+            continue
+        for scale in (0.0, 0.3, 1.0, 2.0):  # bend the elbows towards / past singular
+            qq = q.copy()
+            qq[st._q2_list] += scale * rng.normal(size=4)
+            try:
+                st.check(qq)
+                ok = True
+            except (SingularConfigurationError, ForwardKinematicsError):
+                ok = False
+            assert st.passes_check(qq) == ok
+            outcomes.add(ok)
+    assert outcomes == {True, False}
+    a = rng.normal(size=(4, 4))
+    assert _det4([tuple(r) for r in a.tolist()]) == pytest.approx(np.linalg.det(a), rel=1e-12)

@@ -16,7 +16,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, cast
 
+import math
+
 import numpy as np
+import pinocchio as pin
 
 from scara_common.config import (ParameterError, build, check_fields, field_names, load_ros_params,
                               param)
@@ -65,6 +68,10 @@ class IntegratorConfig:
     stabilization: float = param(
         20.0, "Baumgarte rate of the tree method's constraint drift correction "
         "(Kp = w^2, Kd = 2 w)", "rad/s", 0.0, 1.0e3)
+    implementation: str = param(
+        "fast", "tree method's step: 'fast' (scalar friction and checks, the default) or "
+        "'reference' (the numpy step it is tested against); both give the same state to "
+        "1e-12", "", choices=("fast", "reference"))
 
     def __post_init__(self) -> None:
         check_fields(self, "integrator.")
@@ -150,6 +157,11 @@ class Plant:
         if integ.method == "tree" and isinstance(model, ClosedChainDynamics):
             self.stepper = ConstraintStepper(model.params, model.config, integ.stabilization)
         self._cache: tuple[list[float], Array, Array] | None = None  # x, q, v of last step
+        # the fast tree step: its substep count, or None for the reference step
+        self._fast = (integ.substeps if self.stepper is not None
+                      and integ.implementation == "fast" else None)
+        if self.stepper is not None:
+            self._tau_tree = np.zeros(self.stepper.nv)
 
     def applied_torque(self, tau: Array) -> Array:
         """The motor torque that acts (after clipping)  [N m]."""
@@ -165,6 +177,13 @@ class Plant:
 
     def step(self, x: Array, tau: Array, dt: float) -> Array:
         """x(t + dt) from x(t) under constant tau, by classical RK4 sub-steps."""
+        if self._fast is not None and type(x) is np.ndarray and type(tau) is np.ndarray:
+            cache = self._cache
+            tl = tau.tolist()
+            if (cache is not None and len(tl) == 4 and math.isfinite(sum(tl))
+                    and cache[0] == x.tolist() and 0.0 < dt < math.inf):
+                n = self._fast
+                return self._step_tree_fast(cache[1], cache[2], tl, dt / n, n)
         x = np.asarray(x, dtype=float)
         if x.shape != (8,) or not np.isfinite(x).all():
             raise StateError(f"x must be a finite array of shape (8,), got {x!r}")
@@ -174,6 +193,9 @@ class Plant:
         n = self.config.integrator.substeps
         h = dt / n
         if self.stepper is not None:
+            if self._fast is not None:
+                q, v = self.stepper.tree(x[:4], x[4:])
+                return self._step_tree_fast(q, v, tau.tolist(), h, n)
             return self._step_tree(x, tau, h, n)
         f = self.xdot
         for _ in range(n):
@@ -183,6 +205,57 @@ class Plant:
             k4 = f(x + h * k3, tau)
             x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         return x
+
+    def _step_tree_fast(self, q: Array, v: Array, tl: list[float], h: float, n: int
+                        ) -> Array:
+        """`_step_tree` with python-float friction and limits, the constraintDynamics call
+        inlined and the singularity test in scalar arithmetic (`passes_check`); the same
+        operations in the same order otherwise, so the state agrees to round-off."""
+        st = cast(ConstraintStepper, self.stepper)
+        lim = self.config.limits.torque
+        if lim > 0.0:
+            tl = [min(max(t, -lim), lim) for t in tl]
+        fric = self.config.friction
+        visc, coul, v_s = fric.viscous, fric.coulomb, fric.smoothing_velocity
+        it = st.i_theta
+        tt = self._tau_tree
+        model, data, cons, cdata, prox = st.model, st.data, st.constraints, st.cdata, st.prox
+        cdyn = pin.constraintDynamics
+        t0, t1, t2, t3 = tl
+        if visc == 0.0 and coul == 0.0:
+            tt[it] = tl
+
+            def f(vv: Array, qq: Array) -> Array:
+                return cdyn(model, data, qq, vv, tt, cons, cdata, prox)
+        else:
+            tanh = math.tanh
+
+            def f(vv: Array, qq: Array) -> Array:
+                w0, w1, w2, w3 = vv[it].tolist()
+                tt[it] = (t0 - (visc * w0 + coul * tanh(w0 / v_s)),
+                          t1 - (visc * w1 + coul * tanh(w1 / v_s)),
+                          t2 - (visc * w2 + coul * tanh(w2 / v_s)),
+                          t3 - (visc * w3 + coul * tanh(w3 / v_s)))
+                return cdyn(model, data, qq, vv, tt, cons, cdata, prox)
+
+        h2, h6, hh6 = 0.5 * h, h / 6.0, h * h / 6.0
+        for _ in range(n):
+            a1 = f(v, q)
+            v2 = v + h2 * a1
+            a2 = f(v2, q + h2 * v)
+            v3 = v + h2 * a2
+            a3 = f(v3, q + h2 * v2)
+            a4 = f(v + h * a3, q + h * v3)
+            s23 = a2 + a3
+            q = q + h * v + hh6 * (a1 + s23)
+            v = v + h6 * (a1 + a4 + 2.0 * s23)
+        if not st.passes_check(q):
+            st.check(q)  # raises with the reference test's message
+        out = np.empty(8)
+        out[:4], out[4:] = q[it], v[it]
+        self._cache = (out.tolist(), q, v)
+        self._applied = np.array(tl)
+        return out
 
     def _step_tree(self, x: Array, tau: Array, h: float, n: int) -> Array:
         stepper = cast(ConstraintStepper, self.stepper)

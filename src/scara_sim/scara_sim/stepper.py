@@ -9,6 +9,8 @@ state (plant.py) and serves the tests as an independent check of the projection.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -111,6 +113,14 @@ class ConstraintStepper:
         self.i_nut = m.idx_vs[ids["nut"]]  # type: ignore
         self.i_up = m.idx_vs[ids["upper"]]  # type: ignore
         self.screw = self.primary.kin.screw
+        # scalar copies for passes_check
+        idx = np.arange(m.nv)
+        self._it_list = idx[self.i_theta].tolist()
+        self._q1_list, self._q2_list = self._i_q1.tolist(), self._i_q2.tolist()
+        kin = self.primary.kin
+        self._uw = [((float(kin.u[i, 0]), float(kin.u[i, 1])),
+                     (float(kin.w[i, 0]), float(kin.w[i, 1]))) for i in range(4)]
+        self._sigma_list = np.broadcast_to(self._sigma, (4,)).astype(float).tolist()
 
     def from_primary(self, x: Array) -> Array:
         """A primary q or v (or a) -> the oracle's (nut psi = -phi, slider dz = -(h/2pi) phi)."""
@@ -152,7 +162,43 @@ class ConstraintStepper:
         a_h[:, 3] = dz * self._sigma
         check_singularity(th, a_h, np.sin(q1) * cq2, self.primary.max_cond)
 
+    def passes_check(self, q: Array) -> bool:
+        """The decision of `check` in scalar arithmetic (no numpy temporaries): True when
+        `check(q)` would pass. The fast plant step calls it and, on False, `check` for the
+        error (tests hold the two equal on random and near-singular configurations)."""
+        qq = q.tolist()
+        cos, sin = math.cos, math.sin
+        rows, serial = [], []
+        for i in range(4):
+            th, q1, q2 = qq[self._it_list[i]], qq[self._q1_list[i]], qq[self._q2_list[i]]
+            psi = th + q1
+            c2 = cos(q2)
+            dz = c2 * sin(psi)
+            if dz > 0.0:
+                return False
+            cp, s2 = c2 * cos(psi), sin(q2)
+            (ux, uy), (wx, wy) = self._uw[i]
+            rows.append((cp * ux + s2 * wx, cp * uy + s2 * wy, dz, dz * self._sigma_list[i]))
+            serial.append(abs(sin(q1) * c2))
+        limit = 1.0 / self.primary.max_cond
+        if not min(serial) > limit:
+            return False
+        prod = 1.0
+        for r in rows:
+            prod *= r[0] * r[0] + r[1] * r[1] + r[2] * r[2] + r[3] * r[3]
+        return abs(_det4(rows)) / math.sqrt(prod) > limit
+
     def forward(self, theta: Array, dtheta: Array, tau: Array) -> Array:
         """ddtheta from constraintDynamics (compare with ClosedChainDynamics.forward)."""
         q, v = self.tree(check_vector(theta, "theta"), check_vector(dtheta, "dtheta"))
         return self.tree_acceleration(q, v, check_vector(tau, "tau"))[self.i_theta]
+
+
+def _det4(r: list[tuple[float, float, float, float]]) -> float:
+    """Determinant of a 4x4 given as rows (Laplace expansion on 2x2 minors)."""
+    (a0, a1, a2, a3), (b0, b1, b2, b3), (c0, c1, c2, c3), (d0, d1, d2, d3) = r
+    s0, s1, s2 = a0 * b1 - a1 * b0, a0 * b2 - a2 * b0, a0 * b3 - a3 * b0
+    s3, s4, s5 = a1 * b2 - a2 * b1, a1 * b3 - a3 * b1, a2 * b3 - a3 * b2
+    m23, m13, m12 = c2 * d3 - c3 * d2, c1 * d3 - c3 * d1, c1 * d2 - c2 * d1
+    m03, m02, m01 = c0 * d3 - c3 * d0, c0 * d2 - c2 * d0, c0 * d1 - c1 * d0
+    return s0 * m23 - s1 * m13 + s2 * m12 + s3 * m03 - s4 * m02 + s5 * m01
