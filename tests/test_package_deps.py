@@ -18,7 +18,7 @@ KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yam
         "skfuzzy": "python3-scikit-fuzzy-pip", "rosbags": "python3-rosbags-pip",
         "mcap": "python3-mcap"}
 ROS = {"rclpy", "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "std_msgs", "std_srvs",
-       "geometry_msgs",
+       "geometry_msgs", "visualization_msgs",
        "nav_msgs", "trajectory_msgs", "rosgraph_msgs", "ament_index_python"}
 
 

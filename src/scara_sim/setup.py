@@ -19,6 +19,7 @@ setup(
     entry_points={
         "console_scripts": [
             'plant = scara_sim.plant_node:main',
+            'viewer = scara_sim.viewer_node:main',
         ],
     },
 )

@@ -182,6 +182,7 @@ def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[
                        out / "logs" / "trajectory.log")
         launcher.start("controller", ros_args(params, "controller"),
                        out / "logs" / "controller.log")
+        launcher.start("viewer", ros_args(params, "viewer"), out / "logs" / "viewer.log")
         log(tag, f"ROS_DOMAIN_ID={domain}, {args.iterations} iterations -> {out}")
         coord = launcher.start("coordinator", [
             *ros_args(params, "coordinator"), "-p", f"iterations:={args.iterations}",

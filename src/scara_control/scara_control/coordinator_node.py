@@ -44,10 +44,12 @@ from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop, c
                                  cdr_time, check_interrupted, publisher_names, run_node)
 from scara_common.ros_params import make_node
 from scara_control.bag import BagWriter, QosInfo
+from scara_control.bag_markers import MARKERS_TOPIC, bag_markers
 from scara_control.config import CoordinatorConfig, load_experiment
 from scara_control.engine import format_table, scenario_dict
 from scara_control.metrics import iteration_errors, tracking_errors, write_errors, write_summary
 from scara_control.recording import ForeignMessageError, RunRecord
+from scara_sim.marker_msgs import path_markers, run_markers
 from scara_traj.ros_convert import reference_from_msg
 
 # topic -> (type, type name, the node that alone may publish it)
@@ -59,6 +61,7 @@ LATCHED = {"/planned_path": (JointTrajectory, "trajectory_msgs/msg/JointTrajecto
            "/planned_path_cartesian": (PathMsg, "nav_msgs/msg/Path")}
 ERRORS_TOPIC = ("/iteration_errors", "std_msgs/msg/Float64MultiArray")
 NODES = ("plant", "trajectory", "controller")
+OPTIONAL = ("viewer",)  # at most one; the bags get /robot_markers with or without it
 BATCH_PERIOD = 0.02  # [s] the recorder's wake-up period during a run
 UNKNOWN = "_NODE_NAME_UNKNOWN_"  # rmw's name of a publisher whose node is not known yet
 
@@ -96,6 +99,7 @@ class Coordinator:
         p.check_unknown()
         folder = None if str(self.params_dir) in ("", ".") else self.params_dir
         self.experiment = load_experiment(None, self.iterations, params_dir=folder)
+        self.kin, self.marker_config = bag_markers(folder)
         self.loop = LeanLoop(node, batch_period=BATCH_PERIOD)
         self.run: RunRecord | None = None
         for topic, (typ, _, _) in STREAMS.items():
@@ -154,11 +158,14 @@ class Coordinator:
                 UNKNOWN in p for t in STREAMS for p in publisher_names(self.node, t[1:])):
             self.loop.spin_once(timeout_ns=20_000_000)
         names = self._node_list()
-        problems = [f"{names.count(n)} nodes {self._fq(n)}" for n in (*NODES, "coordinator")
-                    if names.count(n) > 1]
-        for topic, (_, _, owner) in STREAMS.items():
+        problems = [f"{names.count(n)} nodes {self._fq(n)}"
+                    for n in (*NODES, *OPTIONAL, "coordinator") if names.count(n) > 1]
+        for topic, (_, _, owner) in {**STREAMS, MARKERS_TOPIC[0]: (0, 0, "viewer")}.items():
             pubs = publisher_names(self.node, topic[1:])
-            if any(p != self._fq(owner) and UNKNOWN not in p for p in pubs) or len(pubs) > 1:
+            if topic == MARKERS_TOPIC[0]:  # the viewer's two publishers (stream, path)
+                if any(p != self._fq(owner) and UNKNOWN not in p for p in pubs):
+                    problems.append(f"{topic} published by {', '.join(pubs)}")
+            elif any(p != self._fq(owner) and UNKNOWN not in p for p in pubs) or len(pubs) > 1:
                 problems.append(f"{topic} published by {', '.join(pubs)}")
         if problems:
             raise CellError(f"ROS_DOMAIN_ID={self._domain()} is not this cell's alone: "
@@ -280,7 +287,7 @@ class Coordinator:
         msg = Float64MultiArray(data=[float(k), *errs.e_max_deg, *errs.e_rms_deg])
         self.pub_err.publish(msg)
         if self.record:
-            self._write_bag(k, run, serialize_message(msg))
+            self._write_bag(k, run, serialize_message(msg), q)
         return errs, e, de
 
     def _check_stopped(self, k: int) -> None:
@@ -292,7 +299,7 @@ class Coordinator:
             raise CellError(f"iteration {k}: the controller stopped the run: "
                             f"{report['diverged']}")
 
-    def _write_bag(self, k: int, run: RunRecord, err_cdr: bytes) -> None:
+    def _write_bag(self, k: int, run: RunRecord, err_cdr: bytes, q: np.ndarray) -> None:
         m = run.messages
         first, last_ns = m["/joint_states"][0][0], m["/joint_states"][-1][0]
         items: list[tuple[int, int, str, bytes]] = []
@@ -302,6 +309,14 @@ class Coordinator:
                                        "/joint_torque_cmd"), start=2):
             items += [(ts, order, topic, b) for ts, b in m[topic]]
         items.append((last_ns, 6, ERRORS_TOPIC[0], err_cdr))
+        # the viewer's markers of this run: the planned path once, then every k-th sample
+        cart = deserialize_message(self.latched["/planned_path_cartesian"], PathMsg)
+        pts = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
+                        for p in cart.poses]).reshape(-1, 3)
+        stamp = cart.header.stamp.sec * 1_000_000_000 + cart.header.stamp.nanosec
+        items.append((first, 7, MARKERS_TOPIC[0], serialize_message(path_markers(pts, stamp))))
+        items += [(ts, 7, MARKERS_TOPIC[0], serialize_message(arr)) for ts, arr in run_markers(
+            self.kin, self.marker_config, run.run_id, run.start_ns, run.dt_ns, q)]
         items.sort(key=lambda x: (x[0], x[1]))
         with BagWriter(self.out / "bags" / f"iteration_{k:02d}") as bag:
             for topic, (_, typ) in LATCHED.items():
@@ -309,6 +324,7 @@ class Coordinator:
             for topic, (_, typ, _) in STREAMS.items():
                 bag.add_topic(topic, typ, _qos_info(STREAM_QOS))
             bag.add_topic(ERRORS_TOPIC[0], ERRORS_TOPIC[1], _qos_info(EVENT_QOS))
+            bag.add_topic(MARKERS_TOPIC[0], MARKERS_TOPIC[1], _qos_info(LATCHED_QOS))
             for ts, _, topic, data in items:
                 bag.write(topic, ts, data)
 

@@ -24,8 +24,9 @@ NODE_FILES: dict[str, tuple[str, ...]] = {
     "trajectory": ("robot", "trajectory"),
     "controller": ("controller",),
     "coordinator": ("coordinator",),
+    "viewer": ("robot", "viewer"),
 }
-FILES = ("robot", "plant", "scenario", "trajectory", "controller", "coordinator")
+FILES = ("robot", "plant", "scenario", "trajectory", "controller", "coordinator", "viewer")
 OVERRIDES_FILE = "overrides.yaml"
 
 
@@ -46,6 +47,7 @@ def node_heads() -> dict[str, set[str]]:
         "controller": {"controller", "fuzzy", "nominal", "memory"},
         "coordinator": {"iterations", "startup_timeout", "service_timeout", "run_timeout",
                         "record"},
+        "viewer": {"robot", "markers"},
     }
 
 

@@ -64,11 +64,13 @@ def check_params(params: Path, iterations: int) -> None:
     from scara_control.config import CoordinatorConfig, load_experiment
     from scara_control.memory import check_memory_file
     from scara_control.overrides import node_params
+    from scara_control.bag_markers import bag_markers
 
     load_experiment(iterations=iterations, params_dir=params)
     check_memory_file(str(node_params(params, "controller").get("memory.file", "")))
     build(CoordinatorConfig, {**node_params(params, "coordinator"), "iterations": iterations},
           "", strict=True)
+    bag_markers(params)
 
 
 def state_dir(domain: int) -> Path:

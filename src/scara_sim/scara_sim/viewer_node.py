@@ -1,0 +1,84 @@
+"""Viewer node: the robot as visualization_msgs/MarkerArray on /robot_markers, frame `base`.
+
+Off the lockstep path: an observer of /joint_states (woken in batches every
+`BATCH_PERIOD`, taking every queued sample; only every k-th sample of a run, `markers.every`,
+and its last are deserialized and drawn). The geometry comes from the kinematics module
+(`scara_sim.markers`), the messages from `scara_sim.marker_msgs`, the same builder the
+coordinator uses for the bags. The planned Cartesian path (/planned_path_cartesian) is
+published once as a LINE_STRIP by a second, transient-local publisher on the same topic.
+Between runs the held state (frame_id '') is drawn with the last run's trail.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from nav_msgs.msg import Path
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
+
+from scara_common.ros_io import LATCHED_QOS, LeanLoop, cdr_header, run_node
+from scara_common.ros_io import stamp_ns as time_ns
+from scara_common.ros_params import make_node
+from scara_sim.kinematics import Kinematics
+from scara_sim.marker_msgs import RunMarkers, path_markers, robot_markers
+from scara_sim.markers import MarkerConfig, robot_geometry
+from scara_sim.params import RobotParams
+
+BATCH_PERIOD = 0.02  # [s] wake-up period: one batch of queued /joint_states per wake-up
+MARKER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+
+
+class ViewerNode:
+    def __init__(self, context: Any) -> None:
+        node, p = make_node("viewer", context)
+        self.node = node
+        robot = p.declare_config(RobotParams, "robot.")
+        self.config = p.declare_config(MarkerConfig, "markers.")
+        p.check_unknown()
+        self.kin = Kinematics(robot)
+        self.pub = node.create_publisher(MarkerArray, "robot_markers", MARKER_QOS)
+        self.pub_path = node.create_publisher(MarkerArray, "robot_markers", LATCHED_QOS)
+        self.n_samples = 0
+        self.dt_ns = 0
+        self.run: RunMarkers | None = None
+        node.create_subscription(Path, "planned_path_cartesian", self._on_path, LATCHED_QOS)
+        self.loop = LeanLoop(node, batch_period=BATCH_PERIOD)
+        self.loop.add_hot(JointState, "joint_states", self._on_state, raw=True)
+
+    def _on_path(self, msg: Path) -> None:
+        poses = msg.poses
+        self.n_samples = len(poses)
+        if len(poses) >= 2:
+            self.dt_ns = time_ns(poses[1].header.stamp) - time_ns(poses[0].header.stamp)
+        pts = np.array([[q.pose.position.x, q.pose.position.y, q.pose.position.z]
+                        for q in poses]).reshape(-1, 3)
+        self.pub_path.publish(path_markers(pts, time_ns(msg.header.stamp)))
+
+    def _on_state(self, data: bytes) -> None:
+        stamp, run_id = cdr_header(data)
+        if not run_id:  # the held state between runs
+            msg = deserialize_message(data, JointState)
+            geom = robot_geometry(self.kin, np.array(msg.position), self.config)
+            trail = self.run.trail if self.run is not None else ()
+            self.pub.publish(robot_markers(geom, stamp, self.kin.params.r, trail,
+                                           "held state", self.config))
+            return
+        if self.n_samples < 2 or self.dt_ns <= 0:
+            return  # no plan yet: no run can be drawn
+        if self.run is None or self.run.run_id != run_id:
+            self.run = RunMarkers(self.kin, self.config, self.n_samples, self.dt_ns, run_id,
+                                  stamp)
+        n = self.run.due(stamp)
+        if n is not None:
+            msg = deserialize_message(data, JointState)
+            self.pub.publish(self.run.sample(n, np.array(msg.position)))
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node("viewer", args, ViewerNode, lambda v: v.loop.spin())
