@@ -199,7 +199,7 @@ def test_second_cell_and_foreign_publisher_refused(tmp_path):
             ("refused /joint_torque_cmd: a message of run '' during run" in said), said
     finally:
         stop = _script("stop_cell.sh", domain=domain, timeout=60)
-    assert stop.returncode == 0 and "cell stopped (3 nodes" in stop.stdout, stop.stdout
+    assert stop.returncode == 0 and "cell stopped (4 nodes" in stop.stdout, stop.stdout
     assert "needed" not in stop.stdout
     assert _procs_with(str(state)) == []
     assert not DomainClaim(domain).path.exists()

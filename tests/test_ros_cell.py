@@ -29,6 +29,8 @@ STREAM_TYPES = {
     "/planned_path": "trajectory_msgs/msg/JointTrajectory",
     "/planned_path_cartesian": "nav_msgs/msg/Path",
     "/iteration_errors": "std_msgs/msg/Float64MultiArray"}
+BAG_TYPES = {**STREAM_TYPES, "/robot_markers": "visualization_msgs/msg/MarkerArray"}
+EVERY = 10  # params/viewer.yaml markers.every
 
 
 def _deep_qos():
@@ -142,8 +144,10 @@ def test_bags_read_back_by_rosbags(experiment):
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_JAZZY)
+    marked = [n for n in range(N) if n % EVERY == 0 or n == N - 1]  # 0, 10, ..., 250
     want = {"/joint_states": N, "/clock": N, "/reference": N, "/joint_torque_cmd": N - 1,
-            "/planned_path": 1, "/planned_path_cartesian": 1, "/iteration_errors": 1}
+            "/planned_path": 1, "/planned_path_cartesian": 1, "/iteration_errors": 1,
+            "/robot_markers": 1 + len(marked)}  # the planned path once, then the robot
     bags = sorted((experiment["out"] / "bags").iterdir())
     assert [b.name for b in bags] == [f"iteration_{k:02d}" for k in range(1, ITER + 1)]
     prev_end = -1
@@ -151,9 +155,9 @@ def test_bags_read_back_by_rosbags(experiment):
         assert (bag / "metadata.yaml").is_file() and (bag / f"{bag.name}.mcap").is_file()
         with Reader(bag) as r:
             assert {c.topic: c.msgcount for c in r.connections} == want
-            assert {c.topic: c.msgtype for c in r.connections} == STREAM_TYPES
+            assert {c.topic: c.msgtype for c in r.connections} == BAG_TYPES
             assert all(c.ext.offered_qos_profiles for c in r.connections)
-            stamps, clock = [], []
+            stamps, clock, markers = [], [], []
             for conn, t, raw in r.messages():
                 msg = ts.deserialize_cdr(raw, conn.msgtype)
                 if conn.topic == "/joint_states":
@@ -161,7 +165,19 @@ def test_bags_read_back_by_rosbags(experiment):
                     stamps.append(t)
                 elif conn.topic == "/clock":
                     clock.append(msg.clock.sec * 10**9 + msg.clock.nanosec)
+                elif conn.topic == "/robot_markers":
+                    markers.append((t, msg))
             assert stamps == clock
+            path, robot = markers[0][1], markers[1:]
+            assert [m.ns for m in path.markers] == ["planned_path"]
+            assert len(path.markers[0].points) == N
+            assert [t for t, _ in robot] == [stamps[n] for n in marked]  # monotone, every k
+            for t, arr in robot:
+                assert {m.header.frame_id for m in arr.markers} == {"base"}
+                assert {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                        for m in arr.markers} == {t}
+            trail = [m for m in robot[-1][1].markers if m.ns == "trail"][0]
+            assert len(trail.points) == len(marked)
             assert np.all(np.diff(stamps) == 1_000_000) and stamps[0] > prev_end
             prev_end = stamps[-1]
 
