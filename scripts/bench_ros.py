@@ -64,13 +64,13 @@ def batch(iterations: int) -> dict:
             "law_us": t_law / (n - 1) * 1e6, "plant_step_us": t_plant / (n - 1) * 1e6}
 
 
-def ros(iterations: int, controller: str | None, domain: int) -> dict:
+def ros(iterations: int, controller: str | None, domain: int, viewer: bool = False) -> dict:
     from ros_helpers import Cell, coordinator_cmd, ros_env
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         extra = {"controller": ["-p", f"controller.name:={controller}"]} if controller else {}
-        cell = Cell(domain, tmp / "logs", extra=extra)
+        cell = Cell(domain, tmp / "logs", extra=extra, viewer=viewer)
         try:
             res = subprocess.run(coordinator_cmd(tmp / "run", iterations), env=ros_env(domain),
                                  capture_output=True, text=True, timeout=600)
@@ -103,11 +103,22 @@ def main() -> int:
     b = batch(ITERATIONS)
     r = ros(ITERATIONS, None, domain)
     pd = ros(ITERATIONS, "feedforward_pd", domain)
+    # the viewer node (/robot_markers) beside the cell: step period with / without it,
+    # the without-run repeated after, so drift in the machine's load shows
+    rv = ros(ITERATIONS, None, domain, viewer=True)
+    r2 = ros(ITERATIONS, None, domain)
+    without = float(np.mean([r["step_period_us_p50"], r2["step_period_us_p50"]]))
+    viewer = {"with_viewer": rv, "without_viewer_again": r2,
+              "step_period_ratio_p50": rv["step_period_us_p50"] / without if without else None,
+              "sim_to_wall_ratio": rv["sim_to_wall"] / float(np.mean(
+                  [r["sim_to_wall"], r2["sim_to_wall"]])),
+              "goal_step_period_growth": 1.05}
     floor_us = b["law_us"] + b["plant_step_us"]
     out = {
         "iterations": ITERATIONS, "goal_sim_to_wall": GOAL,
         "batch": b, "ros_lockstep": r, "ros_lockstep_feedforward_pd": pd,
         "ros_over_batch": r["sim_to_wall"] / b["sim_to_wall"],
+        "viewer": viewer,
         "compute_floor_us_per_step": floor_us,
         "transport_us_per_step": r["step_period_us_p50"] - floor_us,
         "goal_met": r["sim_to_wall"] >= GOAL,
@@ -123,6 +134,11 @@ def main() -> int:
           f"p99 {r['step_period_us_p99']:.0f} us; goal sim/wall >= {GOAL}: "
           f"{'met' if out['goal_met'] else 'MISSED'} (load avg {load_before:.2f} on "
           f"{os.cpu_count()} CPUs)")
+    ratio = viewer["step_period_ratio_p50"]
+    print(f"viewer: step period p50 {rv['step_period_us_p50']:.0f} us with, "
+          f"{r['step_period_us_p50']:.0f} / {r2['step_period_us_p50']:.0f} us without "
+          f"(before / after): ratio {ratio if ratio is None else f'{ratio:.3f}'} "
+          "(goal <= 1.05)")
     Path(REPO / "bench").mkdir(exist_ok=True)
     (REPO / "bench" / "results_ros.json").write_text(json.dumps(out, indent=2) + "\n")
     return 0

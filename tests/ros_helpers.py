@@ -108,13 +108,16 @@ class Proc:
 
 
 class Cell:
-    """plant, trajectory and controller processes on one domain."""
+    """plant, trajectory and controller processes on one domain (and the viewer with
+    `viewer`)."""
 
     def __init__(self, domain: int, logdir: Path, params: Path = PARAMS,
-                 extra: dict[str, list[str]] | None = None) -> None:
+                 extra: dict[str, list[str]] | None = None, viewer: bool = False) -> None:
         self.domain, self.env = domain, ros_env(domain)
         logdir.mkdir(parents=True, exist_ok=True)
         pkgs = {"plant": "scara_sim", "trajectory": "scara_traj", "controller": "scara_control"}
+        if viewer:
+            pkgs["viewer"] = "scara_sim"
         self.procs = {
             n: Proc([exe(pkg, n), *node_args(n, params), *(extra or {}).get(n, [])],
                     self.env, logdir / f"{n}.log")

@@ -64,14 +64,17 @@ def experiment(tmp_path_factory):
 
     tmp = tmp_path_factory.mktemp("experiment")
     domain = new_domain()
-    cell = Cell(domain, tmp / "logs")
+    cell = Cell(domain, tmp / "logs", viewer=True)
     probe = Probe(domain)
-    states, errors, graph = [], [], {}
+    states, errors, graph, markers = [], [], {}, []
     sub = probe.node.create_subscription(JointState, "/joint_states",
                                          lambda m: m.header.frame_id and states.append(m),
                                          DEEP_QOS)
     probe.node.create_subscription(Float64MultiArray, "/iteration_errors", errors.append,
                                    EVENT_QOS)
+    from visualization_msgs.msg import MarkerArray
+
+    probe.node.create_subscription(MarkerArray, "/robot_markers", markers.append, DEEP_QOS)
     probe.wait_for(lambda: sub.get_publisher_count() > 0, 60, "the plant's /joint_states")
     out = tmp / "run"
     coord = subprocess.Popen(coordinator_cmd(out, ITER), env=ros_env(domain),
@@ -97,7 +100,7 @@ def experiment(tmp_path_factory):
         probe.close()
         cell.stop()
     yield {"out": out, "rc": coord.returncode, "stdout": text, "states": states,
-           "errors": errors, "graph": graph, "cell": cell}
+           "errors": errors, "graph": graph, "cell": cell, "markers": markers}
 
 
 def test_coordinator_finishes_with_progress_lines(experiment):
@@ -180,6 +183,35 @@ def test_bags_read_back_by_rosbags(experiment):
             assert len(trail.points) == len(marked)
             assert np.all(np.diff(stamps) == 1_000_000) and stamps[0] > prev_end
             prev_end = stamps[-1]
+
+
+def test_live_viewer_published_the_bags_markers(experiment):
+    """The viewer node (live, from /joint_states) and the coordinator (from the recorded
+    samples) build the same MarkerArray for every marked sample of every run."""
+    from rclpy.serialization import deserialize_message
+    from rosbags.rosbag2 import Reader
+    from visualization_msgs.msg import MarkerArray
+
+    live = {}
+    for arr in experiment["markers"]:
+        label = [m.text for m in arr.markers if m.ns == "label"]
+        if label and label[0] != "held state":
+            live[(label[0].split()[0], arr.markers[0].header.stamp.sec,
+                  arr.markers[0].header.stamp.nanosec)] = arr
+    compared = 0
+    for bag in sorted((experiment["out"] / "bags").iterdir()):
+        with Reader(bag) as r:
+            conns = [c for c in r.connections if c.topic == "/robot_markers"]
+            for _, _, raw in r.messages(connections=conns):
+                arr = deserialize_message(raw, MarkerArray)
+                label = [m.text for m in arr.markers if m.ns == "label"]
+                if not label:
+                    continue  # the planned path
+                key = (label[0].split()[0], arr.markers[0].header.stamp.sec,
+                       arr.markers[0].header.stamp.nanosec)
+                assert live.get(key) == arr, key
+                compared += 1
+    assert compared == ITER * 26
 
 
 def test_replay_reproduces_bag(experiment, tmp_path):
