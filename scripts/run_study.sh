@@ -7,4 +7,8 @@ cd "$root"
 export MPLBACKEND=Agg
 start=$(date +%s)
 .venv/bin/python -m scara_control.study --runs runs/study --docs docs "$@"
+# The README's animation: a short lockstep cell run (15 iterations, the default fuzzy
+# adaptive ILC) recorded into runs/study/ros_cell, its first and last bags side by side.
+scripts/run_experiment.sh --iterations 15 --out runs/study/ros_cell --force >/dev/null
+scripts/render_bag.sh --run runs/study/ros_cell --out docs/figures/first_last.gif --dpi 70
 echo "run_study.sh: $(( $(date +%s) - start )) s"
