@@ -64,17 +64,40 @@ def batch(iterations: int) -> dict:
             "law_us": t_law / (n - 1) * 1e6, "plant_step_us": t_plant / (n - 1) * 1e6}
 
 
-def ros(iterations: int, controller: str | None, domain: int, viewer: bool = False) -> dict:
-    from ros_helpers import Cell, coordinator_cmd, ros_env
+def ros(iterations: int, controller: str | None, domain: int, viewer: bool = False,
+        watch: bool = False) -> dict:
+    """One lockstep run; `viewer`: with the viewer node; `watch`: and a subscriber of
+    /robot_markers in this process (as RViz or Foxglove would be), so the viewer draws."""
+    from ros_helpers import Cell, Probe, coordinator_cmd, ros_env
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         extra = {"controller": ["-p", f"controller.name:={controller}"]} if controller else {}
         cell = Cell(domain, tmp / "logs", extra=extra, viewer=viewer)
+        probe = None
         try:
-            res = subprocess.run(coordinator_cmd(tmp / "run", iterations), env=ros_env(domain),
-                                 capture_output=True, text=True, timeout=600)
+            cmd = coordinator_cmd(tmp / "run", iterations)
+            if watch:
+                from visualization_msgs.msg import MarkerArray
+
+                probe, got = Probe(domain, "bench_watcher"), []
+                sub = probe.node.create_subscription(MarkerArray, "/robot_markers",
+                                                     got.append, 10)
+                probe.wait_for(lambda: sub.get_publisher_count() > 0, 60, "the viewer")
+                proc = subprocess.Popen(cmd, env=ros_env(domain), stdout=subprocess.PIPE,
+                                        stderr=subprocess.PIPE, text=True)
+                while proc.poll() is None:
+                    probe.spin(0.02)
+                out, err = proc.communicate()
+                res = subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+                if not got:
+                    raise RuntimeError("the watched viewer published no markers")
+            else:
+                res = subprocess.run(cmd, env=ros_env(domain), capture_output=True, text=True,
+                                     timeout=600)
         finally:
+            if probe is not None:
+                probe.close()
             cell.stop()
         if res.returncode != 0:  # e.g. divergence: timing from the progress lines
             walls = [float(ln.split(" wall ")[1].split()[0]) for ln in res.stdout.splitlines()
@@ -95,6 +118,32 @@ def ros(iterations: int, controller: str | None, domain: int, viewer: bool = Fal
             "iterations_completed": len(doc["iterations"]), "error": None}
 
 
+def bench_viewer(first: dict, domain: int) -> dict:
+    """The viewer node (/robot_markers) beside the cell: runs with it alternate with runs
+    without it (`first` is the run before the first one with it): first with nobody
+    subscribed to /robot_markers (a plain run_experiment.sh: the viewer then only reads
+    /joint_states), then watched by a subscriber (the viewer draws every k-th sample). Each
+    with-viewer step period p50 is divided by the mean of its two neighbours without
+    (cancels a linear drift of the machine's load). Goal: growth <= 5 %."""
+    without = [first]
+    with_viewer = []
+    for watch in (False, True):
+        with_viewer.append(ros(ITERATIONS, None, domain, viewer=True, watch=watch))
+        without.append(ros(ITERATIONS, None, domain))
+    key = "step_period_us_p50"
+    ratios = [w[key] / (0.5 * (a[key] + b[key])) if a[key] and b[key] else None
+              for w, a, b in zip(with_viewer, without, without[1:])]
+    good = [x for x in ratios if x is not None]
+    median = float(np.median(good)) if good else None
+    return {"with_viewer_step_period_us_p50": [w[key] for w in with_viewer],
+            "without_viewer_step_period_us_p50": [w[key] for w in without],
+            "with_viewer_sim_to_wall": [w["sim_to_wall"] for w in with_viewer],
+            "without_viewer_sim_to_wall": [w["sim_to_wall"] for w in without],
+            "cases": ["viewer, no subscriber", "viewer, watched"],
+            "step_period_ratios": ratios, "step_period_ratio_median": median,
+            "goal_ratio": 1.05, "goal_met": bool(good) and max(good) <= 1.05}
+
+
 def main() -> int:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     domain = int(os.environ.get("BENCH_ROS_DOMAIN_ID", "97"))
@@ -103,16 +152,7 @@ def main() -> int:
     b = batch(ITERATIONS)
     r = ros(ITERATIONS, None, domain)
     pd = ros(ITERATIONS, "feedforward_pd", domain)
-    # the viewer node (/robot_markers) beside the cell: step period with / without it,
-    # the without-run repeated after, so drift in the machine's load shows
-    rv = ros(ITERATIONS, None, domain, viewer=True)
-    r2 = ros(ITERATIONS, None, domain)
-    without = float(np.mean([r["step_period_us_p50"], r2["step_period_us_p50"]]))
-    viewer = {"with_viewer": rv, "without_viewer_again": r2,
-              "step_period_ratio_p50": rv["step_period_us_p50"] / without if without else None,
-              "sim_to_wall_ratio": rv["sim_to_wall"] / float(np.mean(
-                  [r["sim_to_wall"], r2["sim_to_wall"]])),
-              "goal_step_period_growth": 1.05}
+    viewer = bench_viewer(r, domain)
     floor_us = b["law_us"] + b["plant_step_us"]
     out = {
         "iterations": ITERATIONS, "goal_sim_to_wall": GOAL,
@@ -134,11 +174,12 @@ def main() -> int:
           f"p99 {r['step_period_us_p99']:.0f} us; goal sim/wall >= {GOAL}: "
           f"{'met' if out['goal_met'] else 'MISSED'} (load avg {load_before:.2f} on "
           f"{os.cpu_count()} CPUs)")
-    ratio = viewer["step_period_ratio_p50"]
-    print(f"viewer: step period p50 {rv['step_period_us_p50']:.0f} us with, "
-          f"{r['step_period_us_p50']:.0f} / {r2['step_period_us_p50']:.0f} us without "
-          f"(before / after): ratio {ratio if ratio is None else f'{ratio:.3f}'} "
-          "(goal <= 1.05)")
+    fmt = lambda xs: " ".join(f"{x:.0f}" for x in xs)  # noqa: E731
+    print(f"viewer: step period p50 [us] with (unwatched, watched) "
+          f"{fmt(viewer['with_viewer_step_period_us_p50'])}, without "
+          f"{fmt(viewer['without_viewer_step_period_us_p50'])} (alternating); ratios "
+          f"{' '.join(f'{x:.3f}' for x in viewer['step_period_ratios'] if x)} (goal <= 1.05: "
+          f"{'met' if viewer['goal_met'] else 'MISSED'})")
     Path(REPO / "bench").mkdir(exist_ok=True)
     (REPO / "bench" / "results_ros.json").write_text(json.dumps(out, indent=2) + "\n")
     return 0

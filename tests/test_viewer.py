@@ -70,9 +70,13 @@ def test_bars_end_on_the_kinematics_points_for_random_poses():
     kin = _kin()
     from scara_sim.markers import MarkerConfig
 
+    _seen: list = []
     for pose in _random_poses(25):
         theta = kin.inverse(pose)
-        run = RunMarkers(kin, MarkerConfig(), 2, 1_000_000, "r-1", 5_000_000)
+        # FK from the home guess, or from a planned pose near it (as the cell does)
+        planned = None if len(_seen) % 2 else np.array([pose + 1e-3, pose])
+        _seen.append(pose)
+        run = RunMarkers(kin, MarkerConfig(), 2, 1_000_000, "r-1", 5_000_000, planned)
         m = _markers_by_ns(run.sample(0, theta))
         a, u, c = _oracle(pose)
         th = theta[:, None]
@@ -248,3 +252,20 @@ def test_render_bag_refuses_a_bag_without_markers_and_a_bad_suffix(tmp_path):
     with pytest.raises(AnimationError, match=r"output must be a \.gif or \.mp4 file, got "
                                              r"'x.png'"):
         render([bag], tmp_path / "x.png")
+
+
+def test_set_markers_every_reaches_the_viewer_and_the_bag_markers(tmp_path):
+    """`--set markers.every=5` goes to the viewer's section of overrides.yaml only (the
+    coordinator declares no markers.*), and the coordinator's bag markers read it back."""
+    from scara_common.config import ParameterError
+    from scara_control.bag_markers import bag_markers
+    from scara_control.overrides import route, write_run_params
+
+    routed = route({"markers.every": 5})
+    assert {n: v for n, v in routed.items() if v} == {"viewer": {"markers.every": 5}}
+    write_run_params(REPO / "params", tmp_path / "p", {"markers.every": 5})
+    kin, config = bag_markers(tmp_path / "p")
+    assert config.every == 5 and kin.params.l == ROBOT["l"]
+    write_run_params(REPO / "params", tmp_path / "q", {"markers.every": 0})
+    with pytest.raises(ParameterError, match=r"'markers.every' = 0 is below its minimum 1"):
+        bag_markers(tmp_path / "q")

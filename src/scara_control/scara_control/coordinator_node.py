@@ -49,7 +49,7 @@ from scara_control.config import CoordinatorConfig, load_experiment
 from scara_control.engine import format_table, scenario_dict
 from scara_control.metrics import iteration_errors, tracking_errors, write_errors, write_summary
 from scara_control.recording import ForeignMessageError, RunRecord
-from scara_sim.marker_msgs import path_markers, run_markers
+from scara_sim.marker_msgs import path_markers, path_poses, run_markers
 from scara_traj.ros_convert import reference_from_msg
 
 # topic -> (type, type name, the node that alone may publish it)
@@ -311,12 +311,12 @@ class Coordinator:
         items.append((last_ns, 6, ERRORS_TOPIC[0], err_cdr))
         # the viewer's markers of this run: the planned path once, then every k-th sample
         cart = deserialize_message(self.latched["/planned_path_cartesian"], PathMsg)
-        pts = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
-                        for p in cart.poses]).reshape(-1, 3)
+        planned = path_poses(cart)
         stamp = cart.header.stamp.sec * 1_000_000_000 + cart.header.stamp.nanosec
-        items.append((first, 7, MARKERS_TOPIC[0], serialize_message(path_markers(pts, stamp))))
+        items.append((first, 7, MARKERS_TOPIC[0],
+                      serialize_message(path_markers(planned[:, :3], stamp))))
         items += [(ts, 7, MARKERS_TOPIC[0], serialize_message(arr)) for ts, arr in run_markers(
-            self.kin, self.marker_config, run.run_id, run.start_ns, run.dt_ns, q)]
+            self.kin, self.marker_config, run.run_id, run.start_ns, run.dt_ns, q, planned)]
         items.sort(key=lambda x: (x[0], x[1]))
         with BagWriter(self.out / "bags" / f"iteration_{k:02d}") as bag:
             for topic, (_, typ) in LATCHED.items():

@@ -13,7 +13,9 @@ and time into the run); and `planned_path` (LINE_STRIP of X_d, published once).
 
 from __future__ import annotations
 
-from typing import Iterable, Sequence
+import math
+from functools import lru_cache
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -37,7 +39,9 @@ def _time(ns: int) -> Time:
     return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
 
 
-def _rgba(rgb: Sequence[float], a: float = 1.0) -> ColorRGBA:
+@lru_cache(maxsize=64)
+def _rgba(rgb: tuple[float, ...], a: float = 1.0) -> ColorRGBA:
+    """A shared (never modified) colour: messages copy it when they are serialized."""
     return ColorRGBA(r=float(rgb[0]), g=float(rgb[1]), b=float(rgb[2]), a=float(a))
 
 
@@ -116,19 +120,30 @@ def path_markers(points: Array, stamp_ns: int = 0) -> MarkerArray:
     return MarkerArray(markers=[m])
 
 
+def path_poses(msg: Any) -> Array:
+    """X_d (N, 4) = (x, y, z, phi about z) of a nav_msgs/Path (/planned_path_cartesian)."""
+    out = [(p.pose.position.x, p.pose.position.y, p.pose.position.z,
+            2.0 * math.atan2(p.pose.orientation.z, p.pose.orientation.w)) for p in msg.poses]
+    return np.array(out, dtype=float).reshape(-1, 4)
+
+
 def run_label(run_id: str, n: int, dt_ns: int) -> str:
     return f"{run_id}  t = {n * dt_ns * 1e-9:.3f} s"
 
 
 class RunMarkers:
-    """The markers of one run, fed sample by sample: same samples, same messages."""
+    """The markers of one run, fed sample by sample: same samples, same messages.
+    `planned` (N, 3+) are the planned poses X_d(n), the forward kinematics' starting guess
+    for sample n (two Newton steps instead of about eight from the home guess)."""
 
     def __init__(self, kin: Kinematics, config: MarkerConfig, n_samples: int, dt_ns: int,
-                 run_id: str, start_ns: int) -> None:
+                 run_id: str, start_ns: int, planned: Array | None = None) -> None:
         self.kin, self.config = kin, config
         self.n_samples, self.dt_ns = n_samples, dt_ns
         self.run_id, self.start_ns = run_id, start_ns
         self.trail: list[Array] = []
+        self.planned = None if planned is None or len(planned) != n_samples else np.asarray(
+            planned, dtype=float)
 
     def due(self, stamp_ns: int) -> int | None:
         """The sample index of `stamp_ns` when it gets markers, else None."""
@@ -139,7 +154,8 @@ class RunMarkers:
 
     def sample(self, n: int, theta: Array) -> MarkerArray:
         """Markers of sample `n` at measured joint angles `theta` (a due sample)."""
-        geom = robot_geometry(self.kin, theta, self.config)
+        guess = None if self.planned is None else self.planned[n, :4]
+        geom = robot_geometry(self.kin, theta, self.config, guess)
         if self.config.trail:
             self.trail.append(geom.tool)
         return robot_markers(geom, self.start_ns + n * self.dt_ns, self.kin.params.r,
@@ -147,10 +163,11 @@ class RunMarkers:
 
 
 def run_markers(kin: Kinematics, config: MarkerConfig, run_id: str, start_ns: int,
-                dt_ns: int, theta: Array) -> list[tuple[int, MarkerArray]]:
+                dt_ns: int, theta: Array, planned: Array | None = None
+                ) -> list[tuple[int, MarkerArray]]:
     """(stamp ns, markers) of a whole recorded run, `theta` (N, 4) per sample."""
     theta = np.asarray(theta, dtype=float)
-    run = RunMarkers(kin, config, len(theta), dt_ns, run_id, start_ns)
+    run = RunMarkers(kin, config, len(theta), dt_ns, run_id, start_ns, planned)
     out = []
     for n in range(len(theta)):
         if marker_due(n, len(theta), config.every):

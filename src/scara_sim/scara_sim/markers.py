@@ -1,8 +1,9 @@
 """What the 3-D markers draw (ROS-free): the robot's geometry at a joint state, from the
 kinematics module only (no second model of the robot).
 
-`robot_geometry(kin, theta)` solves the forward kinematics from the home guess (no warm
-start, so the result depends on `theta` alone) and returns every point a viewer draws:
+`robot_geometry(kin, theta, guess)` solves the forward kinematics (Newton from `guess`, the
+planned pose of the same sample when known, else the home guess: the result depends on the
+sample alone, never on the samples before it) and returns every point a viewer draws:
 actuator axes through A_i, proximal links A_i -> B_i (length b), distal bars B_i -> C_i
 (length l, the parallelogram's centre line), both sub-platform centres, the screw and the
 end-effector point X = (x, y, z) with its rotation phi as a tool triad. `marker_samples`
@@ -50,12 +51,12 @@ class RobotGeometry:
     tool_axes: Array  # (3, 3) rows: the tool's x, y, z directions (rotated phi about z)
 
 
-def robot_geometry(kin: Kinematics, theta: Array, config: MarkerConfig = MarkerConfig()
-                   ) -> RobotGeometry:
-    """The geometry at joint angles `theta` (forward kinematics; KinematicsError if the
-    configuration does not close)."""
+def robot_geometry(kin: Kinematics, theta: Array, config: MarkerConfig = MarkerConfig(),
+                   guess: Array | None = None) -> RobotGeometry:
+    """The geometry at joint angles `theta` (forward kinematics from `guess`, default the
+    home guess; KinematicsError if the configuration does not close)."""
     theta = np.asarray(theta, dtype=float)
-    pose = kin.forward(theta)
+    pose = kin.forward(theta, guess=guess)
     lower = pose[:3].copy()
     upper = lower + K_HAT * (kin.params.platform_gap - kin.screw * pose[3])
     half = 0.5 * config.axis_length * kin.w

@@ -6,7 +6,9 @@ and its last are deserialized and drawn). The geometry comes from the kinematics
 (`scara_sim.markers`), the messages from `scara_sim.marker_msgs`, the same builder the
 coordinator uses for the bags. The planned Cartesian path (/planned_path_cartesian) is
 published once as a LINE_STRIP by a second, transient-local publisher on the same topic.
-Between runs the held state (frame_id '') is drawn with the last run's trail.
+Between runs the held state (frame_id '') is drawn with the last run's trail. While nothing
+subscribes to /robot_markers the node draws nothing (a subscriber that joins during a run
+sees the trail from then on).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from scara_common.ros_io import LATCHED_QOS, LeanLoop, cdr_header, run_node
 from scara_common.ros_io import stamp_ns as time_ns
 from scara_common.ros_params import make_node
 from scara_sim.kinematics import Kinematics
-from scara_sim.marker_msgs import RunMarkers, path_markers, robot_markers
+from scara_sim.marker_msgs import RunMarkers, path_markers, path_poses, robot_markers
 from scara_sim.markers import MarkerConfig, robot_geometry
 from scara_sim.params import RobotParams
 
@@ -46,6 +48,7 @@ class ViewerNode:
         self.pub_path = node.create_publisher(MarkerArray, "robot_markers", LATCHED_QOS)
         self.n_samples = 0
         self.dt_ns = 0
+        self.planned = np.zeros((0, 4))
         self.run: RunMarkers | None = None
         node.create_subscription(Path, "planned_path_cartesian", self._on_path, LATCHED_QOS)
         self.loop = LeanLoop(node, batch_period=BATCH_PERIOD)
@@ -56,11 +59,12 @@ class ViewerNode:
         self.n_samples = len(poses)
         if len(poses) >= 2:
             self.dt_ns = time_ns(poses[1].header.stamp) - time_ns(poses[0].header.stamp)
-        pts = np.array([[q.pose.position.x, q.pose.position.y, q.pose.position.z]
-                        for q in poses]).reshape(-1, 3)
-        self.pub_path.publish(path_markers(pts, time_ns(msg.header.stamp)))
+        self.planned = path_poses(msg)
+        self.pub_path.publish(path_markers(self.planned[:, :3], time_ns(msg.header.stamp)))
 
     def _on_state(self, data: bytes) -> None:
+        if self.pub.get_subscription_count() == 0:
+            return  # nobody draws the robot (the bags get their markers from the coordinator)
         stamp, run_id = cdr_header(data)
         if not run_id:  # the held state between runs
             msg = deserialize_message(data, JointState)
@@ -73,7 +77,7 @@ class ViewerNode:
             return  # no plan yet: no run can be drawn
         if self.run is None or self.run.run_id != run_id:
             self.run = RunMarkers(self.kin, self.config, self.n_samples, self.dt_ns, run_id,
-                                  stamp)
+                                  stamp, self.planned)
         n = self.run.due(stamp)
         if n is not None:
             msg = deserialize_message(data, JointState)
