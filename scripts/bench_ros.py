@@ -64,6 +64,15 @@ def batch(iterations: int) -> dict:
             "law_us": t_law / (n - 1) * 1e6, "plant_step_us": t_plant / (n - 1) * 1e6}
 
 
+def cpu_seconds(pid: int) -> float | None:
+    """User + system CPU time of process `pid` so far [s] (/proc), None when unreadable."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def ros(iterations: int, controller: str | None, domain: int, viewer: bool = False,
         watch: bool = False) -> dict:
     """One lockstep run; `viewer`: with the viewer node; `watch`: and a subscriber of
@@ -96,6 +105,7 @@ def ros(iterations: int, controller: str | None, domain: int, viewer: bool = Fal
                 res = subprocess.run(cmd, env=ros_env(domain), capture_output=True, text=True,
                                      timeout=600)
         finally:
+            cpu = {n: cpu_seconds(p.p.pid) for n, p in cell.procs.items()}
             if probe is not None:
                 probe.close()
             cell.stop()
@@ -111,7 +121,7 @@ def ros(iterations: int, controller: str | None, domain: int, viewer: bool = Fal
     period = [t["controller"]["period_us"]["p50"] for t in doc["timing"]]
     p99 = [t["controller"]["period_us"]["p99"] for t in doc["timing"]]
     law = [t["controller"]["compute_us"]["p50"] for t in doc["timing"]]
-    return {"sim_to_wall": doc["sim_to_wall"], "seconds_per_iteration":
+    return {"cpu_s_per_node": cpu, "sim_to_wall": doc["sim_to_wall"], "seconds_per_iteration":
             doc["seconds_per_iteration"], "step_period_us_p50": float(np.median(period)),
             "step_period_us_p99": float(np.median(p99)), "law_us_p50": float(np.median(law)),
             "final_e_max_deg": doc["iterations"][-1]["e_max_deg"],
@@ -140,6 +150,8 @@ def bench_viewer(first: dict, domain: int) -> dict:
             "with_viewer_sim_to_wall": [w["sim_to_wall"] for w in with_viewer],
             "without_viewer_sim_to_wall": [w["sim_to_wall"] for w in without],
             "cases": ["viewer, no subscriber", "viewer, watched"],
+            "viewer_cpu_s": [w["cpu_s_per_node"].get("viewer") for w in with_viewer],
+            "plant_cpu_s": [w["cpu_s_per_node"].get("plant") for w in with_viewer],
             "step_period_ratios": ratios, "step_period_ratio_median": median,
             "goal_ratio": 1.05, "goal_met": bool(good) and max(good) <= 1.05}
 
@@ -179,7 +191,10 @@ def main() -> int:
           f"{fmt(viewer['with_viewer_step_period_us_p50'])}, without "
           f"{fmt(viewer['without_viewer_step_period_us_p50'])} (alternating); ratios "
           f"{' '.join(f'{x:.3f}' for x in viewer['step_period_ratios'] if x)} (goal <= 1.05: "
-          f"{'met' if viewer['goal_met'] else 'MISSED'})")
+          f"{'met' if viewer['goal_met'] else 'MISSED'}); viewer CPU "
+          f"{' / '.join(f'{c:.2f}' for c in viewer['viewer_cpu_s'] if c is not None)} s vs plant "
+          f"{' / '.join(f'{c:.2f}' for c in viewer['plant_cpu_s'] if c is not None)} s "
+          f"over the {ITERATIONS} iterations and start-up")
     Path(REPO / "bench").mkdir(exist_ok=True)
     (REPO / "bench" / "results_ros.json").write_text(json.dumps(out, indent=2) + "\n")
     return 0

@@ -7,7 +7,8 @@ on each stream topic. Per iteration k: give the run a fresh id (plant and contro
 run, collect its samples (lockstep; `recording.RunRecord` refuses anything that is not the
 run's own), have the controller learn, compute the errors from the recorded /joint_states
 (e = q_d - q, as the batch engine), publish them on /iteration_errors, write the iteration's
-rosbag2 MCAP bag and then summary.json and errors.csv (both atomically, `complete: false`
+rosbag2 MCAP bag (with /robot_markers: the viewer's markers, rebuilt from the recorded
+/joint_states by the viewer's builder, `bag_markers`) and then summary.json and errors.csv (both atomically, `complete: false`
 until the last iteration), print one progress line. (Over 350 lines: the graph checks, the
 iteration protocol and the results share one lifecycle and its state; the ROS-free parts
 live in recording, bag and metrics.)
@@ -160,13 +161,13 @@ class Coordinator:
         names = self._node_list()
         problems = [f"{names.count(n)} nodes {self._fq(n)}"
                     for n in (*NODES, *OPTIONAL, "coordinator") if names.count(n) > 1]
-        for topic, (_, _, owner) in {**STREAMS, MARKERS_TOPIC[0]: (0, 0, "viewer")}.items():
+        for topic, (_, _, owner) in STREAMS.items():
             pubs = publisher_names(self.node, topic[1:])
-            if topic == MARKERS_TOPIC[0]:  # the viewer's two publishers (stream, path)
-                if any(p != self._fq(owner) and UNKNOWN not in p for p in pubs):
-                    problems.append(f"{topic} published by {', '.join(pubs)}")
-            elif any(p != self._fq(owner) and UNKNOWN not in p for p in pubs) or len(pubs) > 1:
+            if any(p != self._fq(owner) and UNKNOWN not in p for p in pubs) or len(pubs) > 1:
                 problems.append(f"{topic} published by {', '.join(pubs)}")
+        pubs = publisher_names(self.node, MARKERS_TOPIC[0][1:])  # the viewer's two (robot, path)
+        if any(p != self._fq("viewer") and UNKNOWN not in p for p in pubs):
+            problems.append(f"{MARKERS_TOPIC[0]} published by {', '.join(pubs)}")
         if problems:
             raise CellError(f"ROS_DOMAIN_ID={self._domain()} is not this cell's alone: "
                             f"{'; '.join(problems)}. Stop the other cell or publisher "
