@@ -13,7 +13,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 from scara_control.processes import CELL_NODES, CellLaunchError, group_alive
 
-READY_SERVICE = {"plant": "start", "trajectory": "reset", "controller": "learn"}
+READY_SERVICE = {"plant": "start", "trajectory": "reset", "controller": "learn",
+                 "viewer": "clear_trail"}
 
 
 def domain_id(env: Mapping[str, str] | None = None) -> int:

@@ -8,7 +8,8 @@ coordinator uses for the bags. The planned Cartesian path (/planned_path_cartesi
 published once as a LINE_STRIP by a second, transient-local publisher on the same topic.
 Between runs the held state (frame_id '') is drawn with the last run's trail. While nothing
 subscribes to /robot_markers the node draws nothing (a subscriber that joins during a run
-sees the trail from then on).
+sees the trail from then on). `~/clear_trail` (std_srvs/Trigger) forgets the last run's trail;
+the launcher takes the service as the sign that the node is up.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from nav_msgs.msg import Path
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from scara_common.ros_io import LATCHED_QOS, LeanLoop, cdr_header, run_node
@@ -51,8 +53,15 @@ class ViewerNode:
         self.planned = np.zeros((0, 4))
         self.run: RunMarkers | None = None
         node.create_subscription(Path, "planned_path_cartesian", self._on_path, LATCHED_QOS)
+        node.create_service(Trigger, "~/clear_trail", self._on_clear)
         self.loop = LeanLoop(node, batch_period=BATCH_PERIOD)
         self.loop.add_hot(JointState, "joint_states", self._on_state, raw=True)
+
+    def _on_clear(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        """Forget the last run's trail (drawn with the held state); a run starts its own."""
+        self.run = None
+        res.success, res.message = True, "trail cleared"
+        return res
 
     def _on_path(self, msg: Path) -> None:
         poses = msg.poses
