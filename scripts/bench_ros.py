@@ -64,17 +64,50 @@ def batch(iterations: int) -> dict:
             "law_us": t_law / (n - 1) * 1e6, "plant_step_us": t_plant / (n - 1) * 1e6}
 
 
-def ros(iterations: int, controller: str | None, domain: int) -> dict:
-    from ros_helpers import Cell, coordinator_cmd, ros_env
+def cpu_seconds(pid: int) -> float | None:
+    """User + system CPU time of process `pid` so far [s] (/proc), None when unreadable."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def ros(iterations: int, controller: str | None, domain: int, viewer: bool = False,
+        watch: bool = False) -> dict:
+    """One lockstep run; `viewer`: with the viewer node; `watch`: and a subscriber of
+    /robot_markers in this process (as RViz or Foxglove would be), so the viewer draws."""
+    from ros_helpers import Cell, Probe, coordinator_cmd, ros_env
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         extra = {"controller": ["-p", f"controller.name:={controller}"]} if controller else {}
-        cell = Cell(domain, tmp / "logs", extra=extra)
+        cell = Cell(domain, tmp / "logs", extra=extra, viewer=viewer)
+        probe = None
         try:
-            res = subprocess.run(coordinator_cmd(tmp / "run", iterations), env=ros_env(domain),
-                                 capture_output=True, text=True, timeout=600)
+            cmd = coordinator_cmd(tmp / "run", iterations)
+            if watch:
+                from visualization_msgs.msg import MarkerArray
+
+                probe, got = Probe(domain, "bench_watcher"), []
+                sub = probe.node.create_subscription(MarkerArray, "/robot_markers",
+                                                     got.append, 10)
+                probe.wait_for(lambda: sub.get_publisher_count() > 0, 60, "the viewer")
+                proc = subprocess.Popen(cmd, env=ros_env(domain), stdout=subprocess.PIPE,
+                                        stderr=subprocess.PIPE, text=True)
+                while proc.poll() is None:
+                    probe.spin(0.02)
+                out, err = proc.communicate()
+                res = subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+                if not got:
+                    raise RuntimeError("the watched viewer published no markers")
+            else:
+                res = subprocess.run(cmd, env=ros_env(domain), capture_output=True, text=True,
+                                     timeout=600)
         finally:
+            cpu = {n: cpu_seconds(p.p.pid) for n, p in cell.procs.items()}
+            if probe is not None:
+                probe.close()
             cell.stop()
         if res.returncode != 0:  # e.g. divergence: timing from the progress lines
             walls = [float(ln.split(" wall ")[1].split()[0]) for ln in res.stdout.splitlines()
@@ -88,11 +121,39 @@ def ros(iterations: int, controller: str | None, domain: int) -> dict:
     period = [t["controller"]["period_us"]["p50"] for t in doc["timing"]]
     p99 = [t["controller"]["period_us"]["p99"] for t in doc["timing"]]
     law = [t["controller"]["compute_us"]["p50"] for t in doc["timing"]]
-    return {"sim_to_wall": doc["sim_to_wall"], "seconds_per_iteration":
+    return {"cpu_s_per_node": cpu, "sim_to_wall": doc["sim_to_wall"], "seconds_per_iteration":
             doc["seconds_per_iteration"], "step_period_us_p50": float(np.median(period)),
             "step_period_us_p99": float(np.median(p99)), "law_us_p50": float(np.median(law)),
             "final_e_max_deg": doc["iterations"][-1]["e_max_deg"],
             "iterations_completed": len(doc["iterations"]), "error": None}
+
+
+def bench_viewer(first: dict, domain: int) -> dict:
+    """The viewer node (/robot_markers) beside the cell: runs with it alternate with runs
+    without it (`first` is the run before the first one with it): first with nobody
+    subscribed to /robot_markers (a plain run_experiment.sh: the viewer then only reads
+    /joint_states), then watched by a subscriber (the viewer draws every k-th sample). Each
+    with-viewer step period p50 is divided by the mean of its two neighbours without
+    (cancels a linear drift of the machine's load). Goal: growth <= 5 %."""
+    without = [first]
+    with_viewer = []
+    for watch in (False, True):
+        with_viewer.append(ros(ITERATIONS, None, domain, viewer=True, watch=watch))
+        without.append(ros(ITERATIONS, None, domain))
+    key = "step_period_us_p50"
+    ratios = [w[key] / (0.5 * (a[key] + b[key])) if a[key] and b[key] else None
+              for w, a, b in zip(with_viewer, without, without[1:])]
+    good = [x for x in ratios if x is not None]
+    median = float(np.median(good)) if good else None
+    return {"with_viewer_step_period_us_p50": [w[key] for w in with_viewer],
+            "without_viewer_step_period_us_p50": [w[key] for w in without],
+            "with_viewer_sim_to_wall": [w["sim_to_wall"] for w in with_viewer],
+            "without_viewer_sim_to_wall": [w["sim_to_wall"] for w in without],
+            "cases": ["viewer, no subscriber", "viewer, watched"],
+            "viewer_cpu_s": [w["cpu_s_per_node"].get("viewer") for w in with_viewer],
+            "plant_cpu_s": [w["cpu_s_per_node"].get("plant") for w in with_viewer],
+            "step_period_ratios": ratios, "step_period_ratio_median": median,
+            "goal_ratio": 1.05, "goal_met": bool(good) and max(good) <= 1.05}
 
 
 def main() -> int:
@@ -103,11 +164,13 @@ def main() -> int:
     b = batch(ITERATIONS)
     r = ros(ITERATIONS, None, domain)
     pd = ros(ITERATIONS, "feedforward_pd", domain)
+    viewer = bench_viewer(r, domain)
     floor_us = b["law_us"] + b["plant_step_us"]
     out = {
         "iterations": ITERATIONS, "goal_sim_to_wall": GOAL,
         "batch": b, "ros_lockstep": r, "ros_lockstep_feedforward_pd": pd,
         "ros_over_batch": r["sim_to_wall"] / b["sim_to_wall"],
+        "viewer": viewer,
         "compute_floor_us_per_step": floor_us,
         "transport_us_per_step": r["step_period_us_p50"] - floor_us,
         "goal_met": r["sim_to_wall"] >= GOAL,
@@ -123,6 +186,15 @@ def main() -> int:
           f"p99 {r['step_period_us_p99']:.0f} us; goal sim/wall >= {GOAL}: "
           f"{'met' if out['goal_met'] else 'MISSED'} (load avg {load_before:.2f} on "
           f"{os.cpu_count()} CPUs)")
+    fmt = lambda xs: " ".join(f"{x:.0f}" for x in xs)  # noqa: E731
+    print(f"viewer: step period p50 [us] with (unwatched, watched) "
+          f"{fmt(viewer['with_viewer_step_period_us_p50'])}, without "
+          f"{fmt(viewer['without_viewer_step_period_us_p50'])} (alternating); ratios "
+          f"{' '.join(f'{x:.3f}' for x in viewer['step_period_ratios'] if x)} (goal <= 1.05: "
+          f"{'met' if viewer['goal_met'] else 'MISSED'}); viewer CPU "
+          f"{' / '.join(f'{c:.2f}' for c in viewer['viewer_cpu_s'] if c is not None)} s vs plant "
+          f"{' / '.join(f'{c:.2f}' for c in viewer['plant_cpu_s'] if c is not None)} s "
+          f"over the {ITERATIONS} iterations and start-up")
     Path(REPO / "bench").mkdir(exist_ok=True)
     (REPO / "bench" / "results_ros.json").write_text(json.dumps(out, indent=2) + "\n")
     return 0

@@ -29,6 +29,8 @@ STREAM_TYPES = {
     "/planned_path": "trajectory_msgs/msg/JointTrajectory",
     "/planned_path_cartesian": "nav_msgs/msg/Path",
     "/iteration_errors": "std_msgs/msg/Float64MultiArray"}
+BAG_TYPES = {**STREAM_TYPES, "/robot_markers": "visualization_msgs/msg/MarkerArray"}
+EVERY = 10  # params/viewer.yaml markers.every
 
 
 def _deep_qos():
@@ -62,14 +64,17 @@ def experiment(tmp_path_factory):
 
     tmp = tmp_path_factory.mktemp("experiment")
     domain = new_domain()
-    cell = Cell(domain, tmp / "logs")
+    cell = Cell(domain, tmp / "logs", viewer=True)
     probe = Probe(domain)
-    states, errors, graph = [], [], {}
+    states, errors, graph, markers = [], [], {}, []
     sub = probe.node.create_subscription(JointState, "/joint_states",
                                          lambda m: m.header.frame_id and states.append(m),
                                          DEEP_QOS)
     probe.node.create_subscription(Float64MultiArray, "/iteration_errors", errors.append,
                                    EVENT_QOS)
+    from visualization_msgs.msg import MarkerArray
+
+    probe.node.create_subscription(MarkerArray, "/robot_markers", markers.append, DEEP_QOS)
     probe.wait_for(lambda: sub.get_publisher_count() > 0, 60, "the plant's /joint_states")
     out = tmp / "run"
     coord = subprocess.Popen(coordinator_cmd(out, ITER), env=ros_env(domain),
@@ -95,7 +100,7 @@ def experiment(tmp_path_factory):
         probe.close()
         cell.stop()
     yield {"out": out, "rc": coord.returncode, "stdout": text, "states": states,
-           "errors": errors, "graph": graph, "cell": cell}
+           "errors": errors, "graph": graph, "cell": cell, "markers": markers}
 
 
 def test_coordinator_finishes_with_progress_lines(experiment):
@@ -142,8 +147,10 @@ def test_bags_read_back_by_rosbags(experiment):
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_JAZZY)
+    marked = [n for n in range(N) if n % EVERY == 0 or n == N - 1]  # 0, 10, ..., 250
     want = {"/joint_states": N, "/clock": N, "/reference": N, "/joint_torque_cmd": N - 1,
-            "/planned_path": 1, "/planned_path_cartesian": 1, "/iteration_errors": 1}
+            "/planned_path": 1, "/planned_path_cartesian": 1, "/iteration_errors": 1,
+            "/robot_markers": 1 + len(marked)}  # the planned path once, then the robot
     bags = sorted((experiment["out"] / "bags").iterdir())
     assert [b.name for b in bags] == [f"iteration_{k:02d}" for k in range(1, ITER + 1)]
     prev_end = -1
@@ -151,9 +158,9 @@ def test_bags_read_back_by_rosbags(experiment):
         assert (bag / "metadata.yaml").is_file() and (bag / f"{bag.name}.mcap").is_file()
         with Reader(bag) as r:
             assert {c.topic: c.msgcount for c in r.connections} == want
-            assert {c.topic: c.msgtype for c in r.connections} == STREAM_TYPES
+            assert {c.topic: c.msgtype for c in r.connections} == BAG_TYPES
             assert all(c.ext.offered_qos_profiles for c in r.connections)
-            stamps, clock = [], []
+            stamps, clock, markers = [], [], []
             for conn, t, raw in r.messages():
                 msg = ts.deserialize_cdr(raw, conn.msgtype)
                 if conn.topic == "/joint_states":
@@ -161,9 +168,50 @@ def test_bags_read_back_by_rosbags(experiment):
                     stamps.append(t)
                 elif conn.topic == "/clock":
                     clock.append(msg.clock.sec * 10**9 + msg.clock.nanosec)
+                elif conn.topic == "/robot_markers":
+                    markers.append((t, msg))
             assert stamps == clock
+            path, robot = markers[0][1], markers[1:]
+            assert [m.ns for m in path.markers] == ["planned_path"]
+            assert len(path.markers[0].points) == N
+            assert [t for t, _ in robot] == [stamps[n] for n in marked]  # monotone, every k
+            for t, arr in robot:
+                assert {m.header.frame_id for m in arr.markers} == {"base"}
+                assert {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                        for m in arr.markers} == {t}
+            trail = [m for m in robot[-1][1].markers if m.ns == "trail"][0]
+            assert len(trail.points) == len(marked)
             assert np.all(np.diff(stamps) == 1_000_000) and stamps[0] > prev_end
             prev_end = stamps[-1]
+
+
+def test_live_viewer_published_the_bags_markers(experiment):
+    """The viewer node (live, from /joint_states) and the coordinator (from the recorded
+    samples) build the same MarkerArray for every marked sample of every run."""
+    from rclpy.serialization import deserialize_message
+    from rosbags.rosbag2 import Reader
+    from visualization_msgs.msg import MarkerArray
+
+    live = {}
+    for arr in experiment["markers"]:
+        label = [m.text for m in arr.markers if m.ns == "label"]
+        if label and label[0] != "held state":
+            live[(label[0].split()[0], arr.markers[0].header.stamp.sec,
+                  arr.markers[0].header.stamp.nanosec)] = arr
+    compared = 0
+    for bag in sorted((experiment["out"] / "bags").iterdir()):
+        with Reader(bag) as r:
+            conns = [c for c in r.connections if c.topic == "/robot_markers"]
+            for _, _, raw in r.messages(connections=conns):
+                arr = deserialize_message(raw, MarkerArray)
+                label = [m.text for m in arr.markers if m.ns == "label"]
+                if not label:
+                    continue  # the planned path
+                key = (label[0].split()[0], arr.markers[0].header.stamp.sec,
+                       arr.markers[0].header.stamp.nanosec)
+                assert live.get(key) == arr, key
+                compared += 1
+    assert compared == ITER * 26
 
 
 def test_replay_reproduces_bag(experiment, tmp_path):
