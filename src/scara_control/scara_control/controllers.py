@@ -11,6 +11,7 @@ mismatched) model, used for the torque feedforward and the regressor Phi.
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -328,9 +329,15 @@ class FuzzyAdaptiveIlc(Controller):
 
 def q_filter(u: Array, cutoff: float, dt: float) -> Array:
     """Zero-phase low-pass (2nd-order Butterworth, forward-backward) along time."""
-    from scipy.signal import butter, sosfiltfilt
-    sos = butter(2, cutoff, fs=1.0 / dt, output="sos")
-    return sosfiltfilt(sos, u, axis=0, padtype="odd")
+    from scipy.signal import sosfiltfilt
+    return sosfiltfilt(_butter_sos(float(cutoff), float(dt)), u, axis=0, padtype="odd")
+
+
+@functools.lru_cache(maxsize=16)
+def _butter_sos(cutoff: float, dt: float) -> Array:
+    """The Q filter's coefficients, computed once per (cutoff, dt)."""
+    from scipy.signal import butter
+    return butter(2, cutoff, fs=1.0 / dt, output="sos")  # (sosfiltfilt needs it writable)
 
 
 CONTROLLERS: dict[str, type[Controller]] = {
