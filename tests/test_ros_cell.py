@@ -462,16 +462,18 @@ def test_summary_reports_timing(experiment):
 
 
 def test_realtime_mode_equals_lockstep_unless_a_step_is_late(tmp_path):
-    """Free-running at 1/dt of wall time (5 ms steps, moderate PD gains, no learning, so an
+    """Free-running at 1/dt of wall time (5 ms steps, soft PD gains, no learning, so an
     iteration depends on its own late steps only): an iteration without a late step is the
     lockstep run bit for bit; one with a late step (a command that missed its tick) has
     other errors, and its late steps are counted. Which condition holds depends on this
-    machine's jitter; each has one outcome."""
+    machine's jitter; each has one outcome. The gains keep the sampled loop stable with up
+    to 2 steps of delay (spectral radius <= 0.993 down to 0.15 kg m^2): at Kp 2000, Kd 40
+    a loaded machine's late steps once made it diverge."""
     from scara_control.config import load_experiment
     from scara_control.engine import build_setup, run
 
     sets = {"controller.name": "feedforward_pd", "path.dt": 0.005,
-            "controller.kp0": [2000.0] * 4, "controller.kd0": [40.0] * 4}
+            "controller.kp0": [500.0] * 4, "controller.kd0": [10.0] * 4}
     out = tmp_path / "run"
     args = ["--realtime", "--iterations", "2", "--out", str(out)]
     for k, v in sets.items():
