@@ -30,6 +30,19 @@ def best_of(fn, repeat: int) -> float:
     return best
 
 
+def interleaved_ratio(ref, plant, a: str, b: str, repeat: int = 9) -> float:  # noqa: ANN001
+    """min time of an iteration of law a over law b's, timed alternately (load drifts)."""
+    setups = {n: engine.build_setup(load_experiment(iterations=1, overrides={
+        "controller.name": n}), ref, plant) for n in (a, b)}
+    best = {a: float("inf"), b: float("inf")}
+    for k in range(repeat):
+        for n, s in setups.items():
+            t0 = time.perf_counter()
+            engine.run_iteration(s.controller, s.simulator, ref, k + 1)
+            best[n] = min(best[n], time.perf_counter() - t0)
+    return best[a] / best[b]
+
+
 def main() -> None:
     warnings.simplefilter("ignore")
     base = engine.build_setup(load_experiment(iterations=1))
@@ -78,8 +91,7 @@ def main() -> None:
     out = {"samples": n_s, "plant_only_ms_per_iteration": 1e3 * t_plant,
            "plant_us_per_step": 1e6 * t_plant / (n_s - 1), "goal_ms_per_iteration": GOAL_MS,
            "paper_s_per_iteration": [0.3, 0.5], "controllers": rows,
-           "noilc_over_pd_ilc_iteration": rows["noilc"]["ms_per_iteration"]
-           / rows["pd_ilc"]["ms_per_iteration"]}
+           "noilc_over_pd_ilc_iteration": interleaved_ratio(ref, plant, "noilc", "pd_ilc")}
     print(f"plant only: {1e3 * t_plant:.1f} ms per iteration ({n_s - 1} steps)")
     print(f"{'controller':32s} {'ms/iter':>9s} {'us/step':>9s} {'x plant':>8s} {'x goal':>8s}")
     for label, r in rows.items():
