@@ -154,9 +154,11 @@ def run(setup: Setup, iterations: int | None = None,
 
 
 def scenario_dict(config: ExperimentConfig) -> dict[str, Any]:
-    """The scenario block of summary.json: disturbances, sensor, seed, model mismatch."""
+    """The scenario block of summary.json (engine's, coordinator's, sweep points'): every
+    resolved parameter of the run (disturbances, sensor, seed, controller, fuzzy, nominal
+    model, robot, plant, path) plus the overrides and the params files."""
     return {**to_dict(config.scenario), "controller_config": to_dict(config.controller),
-            "nominal": to_dict(config.nominal),
+            "fuzzy": to_dict(config.fuzzy), "nominal": to_dict(config.nominal),
             "robot": to_dict(config.robot), "plant": to_dict(config.plant),
             "path": to_dict(config.path), "overrides": dict(config.overrides),
             "files": {k: str(v) for k, v in to_dict(config.files).items()}}

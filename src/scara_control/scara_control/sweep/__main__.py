@@ -1,0 +1,97 @@
+"""Command line of the sweeps (docs/sweeps.md):
+
+    python -m scara_control.sweep SPEC.yaml --out DIR [--workers N] [--scheduler ADDR]
+    python -m scara_control.sweep report DIR           # DIR/report.md + DIR/figures/
+    python -m scara_control.sweep study DIR --docs docs   # docs/sweeps.md + docs/figures/
+
+Re-running a spec into its folder skips the finished points. Exit status: 0 done (failed
+points included, they are results), 2 refused spec or folder, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from scara_control.sweep.report import write_report, write_study_doc
+from scara_control.sweep.runner import run_sweep
+from scara_control.sweep.spec import load_spec
+
+
+def _run(argv: Sequence[str]) -> int:
+    ap = argparse.ArgumentParser(prog="python -m scara_control.sweep", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("spec", type=Path, help="sweep spec (YAML), e.g. params/sweeps/smoke.yaml")
+    ap.add_argument("--out", type=Path, required=True, help="sweep folder (resumed if it "
+                    "holds this spec's results)")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="local worker processes (default: one per core; 0: no Dask, run "
+                    "in this process)")
+    ap.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
+                    help="run on an existing Dask cluster instead of a local one")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--report", action="store_true", help="write report.md afterwards")
+    args = ap.parse_args(argv)
+    if args.workers is not None and args.workers < 0:
+        ap.error("--workers must be 0 or more")
+    try:
+        spec = load_spec(args.spec)
+        out = run_sweep(spec, args.out, args.workers, args.scheduler, not args.no_progress)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"interrupted; finished points are kept in {args.out} (re-run to resume)",
+              file=sys.stderr)
+        return 130
+    c = out.counts
+    print(f"{out.points} points: {c['ok']} ok, {c['failed']} failed, {c['error']} error; "
+          f"{out.skipped} were done before, {out.ran} run now in {out.wall_seconds:.1f} s "
+          f"on {out.workers} worker(s) (cluster up {out.cluster_seconds:.1f} s); {args.out}")
+    if args.report:
+        print(f"wrote {write_report(args.out)}")
+    return 0
+
+
+def _report(argv: Sequence[str]) -> int:
+    ap = argparse.ArgumentParser(prog="python -m scara_control.sweep report")
+    ap.add_argument("folder", type=Path)
+    args = ap.parse_args(argv)
+    try:
+        print(f"wrote {write_report(args.folder)}")
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _study(argv: Sequence[str]) -> int:
+    ap = argparse.ArgumentParser(prog="python -m scara_control.sweep study")
+    ap.add_argument("folder", type=Path)
+    ap.add_argument("--docs", type=Path, default=Path("docs"))
+    args = ap.parse_args(argv)
+    try:
+        print(f"wrote {write_study_doc(args.folder, args.docs)}")
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # a shell's background job starts with SIGINT ignored; SIGTERM stops like Ctrl-C
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    if argv and argv[0] == "report":
+        return _report(argv[1:])
+    if argv and argv[0] == "study":
+        return _study(argv[1:])
+    return _run(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
