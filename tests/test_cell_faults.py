@@ -262,6 +262,9 @@ def test_params_copy_of_the_run_is_what_the_nodes_read(tmp_path):
     scen = json.loads((out / "summary.json").read_text())["scenario"]
     assert scen["overrides"] == {"friction.viscous": 0.06,
                                  "disturbance.periodic.enabled": True}
+    # the coordinator's summary records every resolved parameter, the path included
+    assert scen["path"]["duration"] == 0.25 and scen["plant"]["friction"]["viscous"] == 0.06
+    assert scen["fuzzy"]["surface_resolution"] == 32
     # the nodes used them: the batch engine given the same overrides directly (not through
     # the run's files) gives the same errors, and the plain defaults do not
     from scara_control.config import load_experiment

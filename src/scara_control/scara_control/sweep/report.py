@@ -258,7 +258,14 @@ def _timing(sw: Sweep) -> str:
             f"{w} worker(s) ({c.get('scheduler')}) in {c['wall_seconds']:.1f} s wall, "
             f"cluster start {c['cluster_seconds']:.1f} s included; the points themselves "
             f"took {total:.1f} s in all, so the bound 2 x {total:.1f} / {w} is {bound:.1f} s "
-            f"(wall / bound = {c['wall_seconds'] / bound:.2f}).")
+            f"(wall / bound = {c['wall_seconds'] / bound:.2f})" + _load(c) + ".")
+
+
+def _load(call: dict[str, Any]) -> str:
+    load = call.get("loadavg_1min") or []
+    if len(load) != 2 or None in load:
+        return ""
+    return f"; 1-minute load average {load[0]:.1f} at the start, {load[1]:.1f} at the end"
 
 
 def _failures(sw: Sweep, limit: int = 10) -> list[str]:

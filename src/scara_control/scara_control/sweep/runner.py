@@ -44,6 +44,10 @@ class Outcome:
     workers: int
 
 
+def _loadavg() -> float | None:
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+
+
 def default_workers() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else \
         (os.cpu_count() or 1)
@@ -72,13 +76,15 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
     state = {"status": "running", "cluster_seconds": 0.0, "point_seconds": 0.0, "ran": 0}
     calls = previous_calls(folder)  # one entry per call into this folder (resumes)
     started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    load_before = _loadavg()
 
     def summary() -> None:
         call = {"started": started, "status": state["status"], "workers": n_workers,
                 "scheduler": info["scheduler"], "points_run": state["ran"],
                 "wall_seconds": time.perf_counter() - t0,
                 "cluster_seconds": state["cluster_seconds"],
-                "point_seconds_sum": state["point_seconds"]}
+                "point_seconds_sum": state["point_seconds"],
+                "loadavg_1min": [load_before, _loadavg()]}  # other users of the cores
         write_sweep_summary(folder, {**info, "status": state["status"],
                                      "counts": store.counts(), "calls": calls + [call]})
 
@@ -123,7 +129,7 @@ def _execute(todo: Sequence[Point], n_workers: int, scheduler: str | None,
         for p in todo:
             yield run_point(p)
         return
-    from dask.distributed import Client, LocalCluster, as_completed
+    from distributed import Client, LocalCluster, as_completed
     import dask
 
     t0 = time.perf_counter()

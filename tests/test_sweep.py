@@ -1,0 +1,220 @@
+"""Sweeps without a cluster: spec refusals, point hashes, resume, failures, summaries
+(scara_control.sweep; the Dask integration test is tests/test_sweep_cluster.py)."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from scara_common.config import leaf_fields
+from scara_control.config import load_experiment
+from scara_control.sweep import (ERROR, FAILED, OK, SweepFolderError, SweepSpecError, expand,
+                                 load_spec, parse_spec, point_key, run_sweep)
+from scara_control.sweep import point as point_mod
+
+MASSES = {f"nominal.{m}": {"uniform": [0.85, 1.15], "times": f"robot.{m}"}
+          for m in ("m_b", "m_l", "m_1", "m_2")}
+
+
+def small(**extra):
+    doc = {"laws": ["pd_ilc"], "iterations": 1,
+           "draws": {"count": 2, "seed": 5, "parameters": dict(MASSES)}}
+    doc.update(extra)
+    return parse_spec(doc)
+
+
+@pytest.mark.parametrize("doc, message", [
+    ([1], "a sweep spec must be a mapping of keys (laws, iterations, ...)"),
+    ({"law": ["pd_ilc"]}, "unknown key 'law' in sweep spec; valid keys: laws, iterations, "
+     "set, grid, draws, params_dir"),
+    ({"laws": []}, "laws: must be a non-empty list of controller names, got []"),
+    ({"laws": ["p_ilc"]}, "laws: unknown controller 'p_ilc'; valid names: fuzzy_adaptive_ilc"),
+    ({"iterations": 0}, "iterations: must be an integer of at least 1, got 0"),
+    ({"grid": {"path.dt": []}}, "grid.path.dt: an axis must be a non-empty list of values, "
+     "got []"),
+    ({"grid": {"nope.x": [1]}}, "grid.nope.x: unknown parameter 'nope.x' (no node of the "
+     "cell has 'nope' parameters)"),
+    ({"grid": {"controller.name": ["d_ilc"]}}, "grid.controller.name: set it with the "
+     "spec's 'laws' key"),
+    ({"set": {"seed": 1}, "grid": {"seed": [1, 2]}}, "grid.seed: also given under 'set'"),
+    ({"draws": {"count": 0, "parameters": MASSES}}, "draws.count: must be an integer of at "
+     "least 1, got 0"),
+    ({"draws": {"count": 2, "n": 3}}, "unknown key 'draws.n'; valid keys: count, seed, "
+     "parameters"),
+    ({"draws": {"count": 2, "parameters": {"nominal.m_b": {"gauss": [0, 1]}}}},
+     "draws.parameters.nominal.m_b: unknown distribution 'gauss'; give exactly one of "
+     "uniform, normal (and optionally times)"),
+    ({"draws": {"count": 2, "parameters": {"nominal.m_b": {"uniform": [1.2, 0.8]}}}},
+     "draws.parameters.nominal.m_b.uniform: low 1.2 is above high 0.8"),
+    ({"draws": {"count": 2, "parameters": {"nominal.m_b": {"normal": [1.0]}}}},
+     "draws.parameters.nominal.m_b.normal: expected two finite numbers, got [1.0]"),
+    ({"draws": {"count": 2, "parameters": {"nominal.m_b": {"uniform": [0, 1],
+                                                           "times": "rob.m_b"}}}},
+     "draws.parameters.nominal.m_b.times: unknown parameter 'rob.m_b'"),
+])
+def test_spec_refusals_name_the_key(doc, message):
+    with pytest.raises(SweepSpecError) as err:
+        parse_spec(doc)
+    assert str(err.value).startswith(message)
+
+
+@pytest.mark.parametrize("doc, message", [
+    ({"grid": {"path.duration": [0.25, -1.0]}}, "grid.path.duration[1] = -1.0: parameter "
+     "'path.duration' = -1.0 is below its minimum 0.0"),
+    ({"grid": {"path.durationx": [0.3]}}, "grid.path.durationx[0] = 0.3: unknown parameter "
+     "'path.durationx'"),
+    ({"draws": {"count": 1, "parameters": {"model.bar_inertia": {"uniform": [0, 1]}}}},
+     "draws.parameters.model.bar_inertia: only number parameters can be drawn; "
+     "'model.bar_inertia' is 'uniform'"),
+    ({"draws": {"count": 1, "parameters": {"nominal.m_bx": {"uniform": [0, 1]}}}},
+     "draws.parameters.nominal.m_bx: unknown parameter 'nominal.m_bx'"),
+])
+def test_values_are_refused_before_anything_runs(doc, message, monkeypatch):
+    monkeypatch.setattr(point_mod.engine, "run", lambda *a, **k: pytest.fail("ran"))
+    with pytest.raises(SweepSpecError, match="^" + _re(message) + "$"):
+        expand(parse_spec({"laws": ["pd_ilc"], **doc}))
+
+
+def _re(s):
+    import re
+    return re.escape(s)
+
+
+def test_shipped_specs_parse(repo):
+    smoke = expand(load_spec(repo / "params/sweeps/smoke.yaml"))
+    assert len(smoke) == 2 * 3 and {p.config.iterations for p in smoke} == {2}
+    big = load_spec(repo / "params/sweeps/mismatch100.yaml")
+    assert big.draw_count == 100 and big.iterations == 15 and len(big.laws) == 4
+
+
+def test_draws_are_uniform_around_the_truth_and_paired():
+    pts = expand(small(laws=["pd_ilc", "d_ilc"], draws={"count": 20, "seed": 1,
+                                                         "parameters": MASSES}))
+    truth = load_experiment().robot
+    ratio = np.array([[getattr(p.config.nominal, m) / getattr(truth, m)
+                       for m in ("m_b", "m_l", "m_1", "m_2")] for p in pts])
+    assert ratio.min() >= 0.85 and ratio.max() <= 1.15
+    assert ratio.min() < 0.87 and ratio.max() > 1.13  # spread over the whole range
+    # the two laws of a draw get the same nominal model, other draws another one
+    assert pts[0].config.nominal == pts[1].config.nominal != pts[2].config.nominal
+    assert pts[0].config.robot == truth  # the plant stays the truth
+    # a draw is the same draw whatever the count
+    assert expand(small(draws={"count": 3, "seed": 1, "parameters": MASSES}))[2].values == \
+        pts[4].values
+
+
+def test_point_hash_is_stable_across_orderings_and_processes():
+    a = {"laws": ["pd_ilc", "d_ilc"], "iterations": 2,
+         "set": {"friction.viscous": 0.06, "path.duration": 0.3},
+         "grid": {"controller.ilc.q_cutoff": [20.0, 30.0], "seed": [1]}}
+    b = {"grid": {"seed": [1], "controller.ilc.q_cutoff": [30.0, 20.0]},
+         "set": {"path.duration": 0.3, "friction.viscous": 0.06},
+         "iterations": 2, "laws": ["d_ilc", "pd_ilc"]}
+    ka, kb = ([p.key for p in expand(parse_spec(d))] for d in (a, b))
+    assert len(set(ka)) == 4 and set(ka) == set(kb) and ka != kb
+    code = ("import json, sys; from scara_control.sweep import expand, parse_spec; "
+            "print(json.dumps([p.key for p in expand(parse_spec(json.loads(sys.argv[1])))]))")
+    out = subprocess.run([sys.executable, "-c", code, json.dumps(a)], capture_output=True,
+                         text=True, check=True, env={"PYTHONHASHSEED": "123",
+                                                     "PATH": "/usr/bin:/bin"})
+    assert json.loads(out.stdout) == ka
+    # the key follows the resolved value, not how it was given
+    assert point_key(load_experiment(overrides={"friction.viscous": 0.05})) == \
+        point_key(load_experiment()) != point_key(load_experiment(
+            overrides={"friction.viscous": 0.05 + 1e-12}))
+
+
+def _count_runs(monkeypatch, fail_at=None, exc=KeyboardInterrupt):
+    calls = []
+    real = point_mod.engine.run
+
+    def counted(*a, **k):
+        calls.append(1)
+        if fail_at is not None and len(calls) == fail_at:
+            raise exc("stop")
+        return real(*a, **k)
+
+    monkeypatch.setattr(point_mod.engine, "run", counted)
+    return calls
+
+
+def test_resume_after_interrupt_runs_only_the_rest(tmp_path, monkeypatch):
+    spec = small(draws={"count": 3, "seed": 5, "parameters": MASSES})
+    out = tmp_path / "sw"
+    calls = _count_runs(monkeypatch, fail_at=2)
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(spec, out, workers=0, progress=False)
+    table = pq.read_table(out / "results.parquet")  # consistent: the one finished point
+    assert table.num_rows == 1 and table["status"].to_pylist() == [OK]
+    assert json.loads((out / "summary.json").read_text())["status"] == "interrupted"
+    calls = _count_runs(monkeypatch)
+    res = run_sweep(spec, out, workers=0, progress=False)
+    assert len(calls) == 2 and (res.skipped, res.ran, res.counts[OK]) == (1, 2, 3)
+    calls = _count_runs(monkeypatch)
+    res = run_sweep(spec, out, workers=0, progress=False)
+    assert calls == [] and res.ran == 0 and res.skipped == 3
+    assert pq.read_table(out / "results.parquet").num_rows == 3
+    doc = json.loads((out / "summary.json").read_text())
+    assert [c["points_run"] for c in doc["calls"]] == [1, 2, 0]
+    with pytest.raises(SweepFolderError, match="which is not a point of this spec"):
+        run_sweep(small(draws={"count": 3, "seed": 6, "parameters": MASSES}), out, workers=0,
+                  progress=False)
+
+
+def test_failing_point_is_recorded_and_the_others_finish(tmp_path, monkeypatch):
+    spec = small(draws=None, grid={"controller.stability.divergence_limit": [1e-7, 0.2],
+                                   "friction.viscous": [0.05, 0.06]})
+    calls = _count_runs(monkeypatch, fail_at=4, exc=RuntimeError)  # a bug, not a result
+    res = run_sweep(spec, tmp_path / "sw", workers=0, progress=False)
+    assert res.counts == {OK: 1, FAILED: 2, ERROR: 1} and len(calls) == 4
+    rows = pq.read_table(tmp_path / "sw" / "results.parquet").to_pylist()
+    by = {(r["controller.stability.divergence_limit"], r["friction.viscous"]): r for r in rows}
+    for visc in (0.05, 0.06):
+        bad = by[(1e-7, visc)]
+        assert bad["status"] == FAILED and bad["iteration"] == 0 and np.isnan(bad["e_max_deg"])
+        assert bad["reason"].startswith("DivergenceError: iteration 1, sample ")
+        assert "exceeds controller.stability.divergence_limit = 1e-07" in bad["reason"]
+    assert by[(0.2, 0.05)]["status"] == OK and by[(0.2, 0.05)]["iteration"] == 1
+    assert by[(0.2, 0.06)]["status"] == ERROR and by[(0.2, 0.06)]["reason"] == \
+        "RuntimeError: stop"
+    # on resume only the errored point runs again; failures are results
+    calls = _count_runs(monkeypatch)
+    res = run_sweep(spec, tmp_path / "sw", workers=0, progress=False)
+    assert len(calls) == 1 and res.counts == {OK: 2, FAILED: 2, ERROR: 0}
+    summary = json.loads((tmp_path / "sw" / "points" / by[(1e-7, 0.05)]["point"]
+                          / "summary.json").read_text())
+    assert summary["status"] == FAILED and summary["iterations"] == []
+
+
+def test_point_summary_records_every_resolved_parameter(tmp_path):
+    spec = small(draws=None, set={"path.duration": 0.3}, grid={"path.lift": [0.02]})
+    run_sweep(spec, tmp_path, workers=0, progress=False)
+    (pt,) = pq.read_table(tmp_path / "results.parquet")["point"].to_pylist()
+    doc = json.loads((tmp_path / "points" / pt / "summary.json").read_text())
+    cfg = load_experiment(iterations=1, overrides={"controller.name": "pd_ilc",
+                                                   "path.duration": 0.3, "path.lift": 0.02})
+    assert doc["point"] == pt == point_key(cfg)
+    scen = doc["scenario"]  # the engine's scenario block: the path and fuzzy included
+    assert scen["path"]["duration"] == 0.3 and scen["path"]["lift"] == 0.02
+    assert scen["fuzzy"]["surface_resolution"] == cfg.fuzzy.surface_resolution
+    assert scen["nominal"]["m_b"] == cfg.nominal.m_b and scen["robot"]["m_b"] == cfg.robot.m_b
+    assert doc["resolved"]["path.duration"] == 0.3 and doc["resolved"]["iterations"] == 1
+    assert doc["samples"] == 301
+    # every leaf field of every config dataclass (enumerated from the dataclass fields)
+    leaves = {"iterations"} | {n for pre, obj in (
+        ("controller.", cfg.controller), ("fuzzy.", cfg.fuzzy), ("nominal.", cfg.nominal),
+        ("robot.", cfg.robot), ("path.", cfg.path), ("", cfg.plant), ("", cfg.scenario))
+        for n, _, _ in leaf_fields(obj, pre)}
+    assert set(doc["resolved"]) == leaves and len(leaves) > 90
+    sweep = json.loads((tmp_path / "summary.json").read_text())
+    assert sweep["kind"] == "sweep" and sweep["base"]["resolved"]["path.duration"] == 0.3
+
+
+def test_folder_of_something_else_is_refused(tmp_path):
+    (tmp_path / "x.txt").write_text("mine")
+    with pytest.raises(SweepFolderError, match="is not empty and holds no sweep summary"):
+        run_sweep(small(), tmp_path, workers=0, progress=False)
+    assert [p.name for p in tmp_path.iterdir()] == ["x.txt"]
