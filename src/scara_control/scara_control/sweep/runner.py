@@ -90,8 +90,9 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
 
     summary()
     bar = _Bar(len(todo), progress)
+    results = _execute(todo, n_workers, scheduler, state)
     try:
-        for res in _execute(todo, n_workers, scheduler, state):
+        for res in results:
             store.add(res)
             state["ran"] += 1
             state["point_seconds"] += res.seconds
@@ -102,6 +103,7 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
         summary()
         raise
     finally:
+        results.close()  # stops the cluster now, not when the traceback is dropped
         bar.close()
     state["status"] = "complete"
     summary()
@@ -134,17 +136,20 @@ def _execute(todo: Sequence[Point], n_workers: int, scheduler: str | None,
 
     t0 = time.perf_counter()
     os.environ.update(BLAS_ENV)  # inherited by spawned workers (and the nanny sets them)
-    cluster = None
-    with dask.config.set({"distributed.nanny.pre-spawn-environ": {
-            **dask.config.get("distributed.nanny.pre-spawn-environ", {}), **BLAS_ENV}}):
-        if scheduler is None:
-            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1", dashboard_address=None,
-                                   silence_logs=logging.WARNING)
-        client = Client(scheduler or cluster)
-    state["cluster_seconds"] = time.perf_counter() - t0
-    futures = []
+    cluster = client = None
+    futures: list[Any] = []
     try:
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": {
+                **dask.config.get("distributed.nanny.pre-spawn-environ", {}), **BLAS_ENV}}):
+            if scheduler is None:
+                cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1,
+                                       processes=True, host="127.0.0.1",
+                                       dashboard_address=None,
+                                       # a lost worker is an 'error' row with its reason;
+                                       # Dask's own log would only add shutdown noise
+                                       silence_logs=logging.CRITICAL)
+            client = Client(scheduler or cluster)
+        state["cluster_seconds"] = time.perf_counter() - t0
         futures = [client.submit(run_point, p, key=f"sweep-point-{p.key}", pure=False)
                    for p in todo]
         by_key = {f.key: p for f, p in zip(futures, todo)}
@@ -154,12 +159,13 @@ def _execute(todo: Sequence[Point], n_workers: int, scheduler: str | None,
             except Exception as exc:  # noqa: BLE001 - a lost worker: recorded, run on resume
                 yield PointResult(by_key[fut.key], ERROR, f"{type(exc).__name__}: {exc}")
             fut.release()
-    finally:
-        for f in futures:
-            f.cancel()
-        client.close()
+    finally:  # cancel, then stop the workers before the scheduler (no heartbeat errors)
+        if client is not None and futures:
+            client.cancel(futures)
         if cluster is not None:
             cluster.close()
+        if client is not None:
+            client.close()
 
 
 class _Bar:

@@ -100,6 +100,8 @@ class Store:
                         "(another spec, or changed params files); write to another --out")
                 self.blocks[key] = table.filter(pc.equal(table["point"], key))
         self.folder.mkdir(parents=True, exist_ok=True)
+        if not self.path.is_file():
+            self.write()  # an empty table: there is always a consistent one
 
     def status(self, key: str) -> str | None:
         block = self.blocks.get(key)
