@@ -2,6 +2,7 @@
 (scara_control.sweep; the Dask integration test is tests/test_sweep_cluster.py)."""
 
 import json
+import statistics
 import subprocess
 import sys
 
@@ -14,6 +15,7 @@ from scara_control.config import load_experiment
 from scara_control.sweep import (ERROR, FAILED, OK, SweepFolderError, SweepSpecError, expand,
                                  load_spec, parse_spec, point_key, run_sweep)
 from scara_control.sweep import point as point_mod
+from scara_control.sweep.report import grid_section
 
 MASSES = {f"nominal.{m}": {"uniform": [0.85, 1.15], "times": f"robot.{m}"}
           for m in ("m_b", "m_l", "m_1", "m_2")}
@@ -187,6 +189,14 @@ def test_failing_point_is_recorded_and_the_others_finish(tmp_path, monkeypatch):
     summary = json.loads((tmp_path / "sw" / "points" / by[(1e-7, 0.05)]["point"]
                           / "summary.json").read_text())
     assert summary["status"] == FAILED and summary["iterations"] == []
+    # the grid section: per value of the first axis, the median final E_max or the status
+    rows = pq.read_table(tmp_path / "sw" / "results.parquet").to_pylist()
+    ok = [r["e_max_deg"] for r in rows if r["controller.stability.divergence_limit"] == 0.2]
+    text = grid_section(tmp_path / "sw", tmp_path / "fig", "fig")
+    assert text.startswith("## Against controller.stability.divergence_limit\n")
+    assert f"| `pd_ilc` | failed | {statistics.median(ok):.2e} |" in text
+    assert (tmp_path / "fig" / "sweep_grid_axis_controller_stability_divergence_limit.png"
+            ).is_file()
 
 
 def test_point_summary_records_every_resolved_parameter(tmp_path):

@@ -2,7 +2,8 @@
 
     python -m scara_control.sweep SPEC.yaml --out DIR [--workers N] [--scheduler ADDR]
     python -m scara_control.sweep report DIR           # DIR/report.md + DIR/figures/
-    python -m scara_control.sweep study DIR --docs docs   # docs/sweeps.md + docs/figures/
+    python -m scara_control.sweep study DIR [DIR ...] --docs docs
+                                          # docs/sweeps.md (one section per folder)
 
 Re-running a spec into its folder skips the finished points. Exit status: 0 done (failed
 points included, they are results), 2 refused spec or folder, 130 interrupted.
@@ -70,11 +71,11 @@ def _report(argv: Sequence[str]) -> int:
 
 def _study(argv: Sequence[str]) -> int:
     ap = argparse.ArgumentParser(prog="python -m scara_control.sweep study")
-    ap.add_argument("folder", type=Path)
+    ap.add_argument("folders", type=Path, nargs="+", help="finished sweep folders")
     ap.add_argument("--docs", type=Path, default=Path("docs"))
     args = ap.parse_args(argv)
     try:
-        print(f"wrote {write_study_doc(args.folder, args.docs)}")
+        print(f"wrote {write_study_doc(args.folders, args.docs)}")
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -54,13 +54,12 @@ def default_workers() -> int:
 
 
 def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
-              scheduler: str | None = None, progress: bool = True,
-              points: Sequence[Point] | None = None) -> Outcome:
+              scheduler: str | None = None, progress: bool = True) -> Outcome:
     """Run every point of `spec` not yet finished in `out`; returns the Outcome.
     A KeyboardInterrupt stops the sweep: the table keeps the points done, summary.json
     says 'interrupted', and the interrupt propagates."""
     t0 = time.perf_counter()
-    pts = list(points) if points is not None else expand(spec)
+    pts = expand(spec)
     folder = Path(out)
     store = Store(folder, spec, pts)
     done = store.finished()
