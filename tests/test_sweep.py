@@ -15,7 +15,7 @@ from scara_control.config import load_experiment
 from scara_control.sweep import (ERROR, FAILED, OK, SweepFolderError, SweepSpecError, expand,
                                  load_spec, parse_spec, point_key, run_sweep)
 from scara_control.sweep import point as point_mod
-from scara_control.sweep.report import grid_section
+from scara_control.sweep.report import GENERATED, grid_section, write_study_doc
 
 MASSES = {f"nominal.{m}": {"uniform": [0.85, 1.15], "times": f"robot.{m}"}
           for m in ("m_b", "m_l", "m_1", "m_2")}
@@ -197,6 +197,14 @@ def test_failing_point_is_recorded_and_the_others_finish(tmp_path, monkeypatch):
     assert f"| `pd_ilc` | failed | {statistics.median(ok):.2e} |" in text
     assert (tmp_path / "fig" / "sweep_grid_axis_controller_stability_divergence_limit.png"
             ).is_file()
+    # docs/sweeps.md: the hand-written part is kept, the generated part replaced
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    (docs / "sweeps.md").write_text("# Mine\n\nby hand\n")
+    for _ in range(2):
+        page = write_study_doc([tmp_path / "sw"], docs).read_text()
+        assert page == "# Mine\n\nby hand\n" + GENERATED + "\n\n" + text.replace(
+            "](fig/", "](figures/")
 
 
 def test_point_summary_records_every_resolved_parameter(tmp_path):
@@ -228,3 +236,18 @@ def test_folder_of_something_else_is_refused(tmp_path):
     with pytest.raises(SweepFolderError, match="is not empty and holds no sweep summary"):
         run_sweep(small(), tmp_path, workers=0, progress=False)
     assert [p.name for p in tmp_path.iterdir()] == ["x.txt"]
+
+
+def test_command_line_refuses_a_bad_spec_before_running(tmp_path, capsys, monkeypatch):
+    from scara_control.sweep.__main__ import main
+
+    monkeypatch.setattr(point_mod.engine, "run", lambda *a, **k: pytest.fail("ran"))
+    spec = tmp_path / "bad.yaml"
+    spec.write_text("laws: [pd_ilc]\ngrid:\n  friction.viscous: []\n")
+    assert main([str(spec), "--out", str(tmp_path / "out"), "--workers", "0"]) == 2
+    assert capsys.readouterr().err == ("error: grid.friction.viscous: an axis must be a "
+                                       "non-empty list of values, got []\n")
+    assert not (tmp_path / "out").exists()
+    assert main(["report", str(tmp_path / "none")]) == 2
+    assert f"{tmp_path / 'none'} has no results.parquet; run the sweep first" in \
+        capsys.readouterr().err

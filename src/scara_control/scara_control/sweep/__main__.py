@@ -84,14 +84,18 @@ def _study(argv: Sequence[str]) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    # a shell's background job starts with SIGINT ignored; SIGTERM stops like Ctrl-C
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
     if argv and argv[0] == "report":
         return _report(argv[1:])
     if argv and argv[0] == "study":
         return _study(argv[1:])
-    return _run(argv)
+    # a shell's background job starts with SIGINT ignored; SIGTERM stops like Ctrl-C
+    old = {s: signal.signal(s, signal.default_int_handler)
+           for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return _run(argv)
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
 
 
 if __name__ == "__main__":

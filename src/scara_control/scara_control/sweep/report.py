@@ -396,7 +396,7 @@ def write_study_doc(folders: Sequence[str | Path], docs: Path) -> Path:
     figures in docs/figures."""
     doc = docs / SWEEP_DOC
     head = "# Sweeps\n\n"
-    if doc.is_file() and GENERATED in doc.read_text():
+    if doc.is_file():  # keep what is above the marker (all of it before the first run)
         head = doc.read_text().split(GENERATED)[0]
     body = []
     for f in folders:
