@@ -189,6 +189,11 @@ def test_failing_point_is_recorded_and_the_others_finish(tmp_path, monkeypatch):
     summary = json.loads((tmp_path / "sw" / "points" / by[(1e-7, 0.05)]["point"]
                           / "summary.json").read_text())
     assert summary["status"] == FAILED and summary["iterations"] == []
+    # a refused path is a failure with its reason too
+    (refused,) = expand(small(draws=None, set={"path.max_cond": 1.5}))
+    res = point_mod.run_point(refused)
+    assert (res.status, res.iterations) == (FAILED, [])
+    assert res.reason.startswith("PathError: path nears a singularity at t = 0.000 s")
     # the grid section: per value of the first axis, the median final E_max or the status
     rows = pq.read_table(tmp_path / "sw" / "results.parquet").to_pylist()
     ok = [r["e_max_deg"] for r in rows if r["controller.stability.divergence_limit"] == 0.2]

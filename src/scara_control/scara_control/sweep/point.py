@@ -9,18 +9,38 @@ run again on resume.
 
 from __future__ import annotations
 
+import json
 import os
 import socket
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
+from scara_common.config import to_dict
 from scara_control import engine
+from scara_control.config import ExperimentConfig
 from scara_control.metrics import IterationErrors
 from scara_control.sweep.spec import Point, resolved_params
+from scara_sim.kinematics import Kinematics
+from scara_traj.path import make_reference
 
 OK, FAILED, ERROR = "ok", "failed", "error"
 BLAS_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+REFERENCE_CACHE = 32  # references kept per process
+_REFERENCES: dict[str, Any] = {}  # path + robot parameters -> JointReference (read-only)
+
+
+def reference_of(config: ExperimentConfig) -> Any:
+    """The point's joint reference, built once per process for each path and robot: it is
+    a pure function of them (read-only arrays), and a mismatch sweep shares one path."""
+    key = json.dumps([to_dict(config.path), to_dict(config.robot)], sort_keys=True)
+    ref = _REFERENCES.get(key)
+    if ref is None:
+        ref = make_reference(config.path, Kinematics(config.robot))
+        if len(_REFERENCES) >= REFERENCE_CACHE:
+            _REFERENCES.pop(next(iter(_REFERENCES)))
+        _REFERENCES[key] = ref
+    return ref
 
 
 @dataclass
@@ -49,7 +69,7 @@ def run_point(point: Point) -> PointResult:
     status, reason, extra = OK, "", {}
     dt, samples = point.config.path.dt, 0
     try:
-        setup = engine.build_setup(point.config)
+        setup = engine.build_setup(point.config, reference_of(point.config))
         dt, samples = setup.reference.dt, setup.reference.n_samples
         result = engine.run(setup, progress=done.append)
         extra["stability"] = result.stability.as_dict() if result.stability else None

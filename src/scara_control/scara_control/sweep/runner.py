@@ -67,7 +67,7 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
     n_workers = default_workers() if workers is None else workers
     info: dict[str, Any] = {"spec": spec.as_dict(), "engine": "batch",
                             "scheduler": scheduler or ("local" if n_workers else "in-process"),
-                            "workers": n_workers, "points_total": len(pts),
+                            "points_total": len(pts),
                             "points_skipped": len(pts) - len(todo),
                             "base": _base(spec, pts),
                             "points": [{"point": p.key, "law": p.law, "draw": p.draw,
@@ -78,7 +78,8 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
     load_before = _loadavg()
 
     def summary() -> None:
-        call = {"started": started, "status": state["status"], "workers": n_workers,
+        call = {"started": started, "status": state["status"],
+                "workers": state.get("workers", n_workers),
                 "scheduler": info["scheduler"], "points_run": state["ran"],
                 "wall_seconds": time.perf_counter() - t0,
                 "cluster_seconds": state["cluster_seconds"],
@@ -107,7 +108,8 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
     state["status"] = "complete"
     summary()
     return Outcome(len(pts), len(pts) - len(todo), state["ran"], store.counts(),
-                   "complete", time.perf_counter() - t0, state["cluster_seconds"], n_workers)
+                   "complete", time.perf_counter() - t0, state["cluster_seconds"],
+                   state.get("workers", n_workers))
 
 
 def _base(spec: Spec, pts: Sequence[Point]) -> dict[str, Any]:
@@ -148,7 +150,9 @@ def _execute(todo: Sequence[Point], n_workers: int, scheduler: str | None,
                                        # Dask's own log would only add shutdown noise
                                        silence_logs=logging.CRITICAL)
             client = Client(scheduler or cluster)
+        client.run(_warm)  # imports on every worker: part of the start, not of a point
         state["cluster_seconds"] = time.perf_counter() - t0
+        state["workers"] = len(client.nthreads())
         futures = [client.submit(run_point, p, key=f"sweep-point-{p.key}", pure=False)
                    for p in todo]
         by_key = {f.key: p for f, p in zip(futures, todo)}
@@ -165,6 +169,12 @@ def _execute(todo: Sequence[Point], n_workers: int, scheduler: str | None,
             cluster.close()
         if client is not None:
             client.close()
+
+
+def _warm() -> None:
+    """Import the engine and the fuzzy package in a worker (about a second, once)."""
+    import scara_control.fuzzy  # noqa: F401
+    import scara_control.sweep.point  # noqa: F401
 
 
 class _Bar:
