@@ -256,3 +256,15 @@ def test_command_line_refuses_a_bad_spec_before_running(tmp_path, capsys, monkey
     assert main(["report", str(tmp_path / "none")]) == 2
     assert f"{tmp_path / 'none'} has no results.parquet; run the sweep first" in \
         capsys.readouterr().err
+
+
+def test_params_files_parse_once_and_callers_get_copies(tmp_path):
+    from scara_common.config import load_ros_params
+
+    f = tmp_path / "p.yaml"
+    f.write_text("n:\n  ros__parameters:\n    a: [1.0, 2.0]\n")
+    first = load_ros_params(f, "n")
+    first["a"].append(3.0)  # a caller changing its dict does not change the next one
+    assert load_ros_params(f, "n") == {"a": [1.0, 2.0]}
+    f.write_text("n:\n  ros__parameters:\n    a: [5.0]\n")  # a changed file is read again
+    assert load_ros_params(f, "n") == {"a": [5.0]}

@@ -10,7 +10,9 @@ so nodes can declare ROS parameters with a ParameterDescriptor from the same sou
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import functools
 import math
 import typing
 from pathlib import Path
@@ -47,13 +49,20 @@ def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
+@functools.lru_cache(maxsize=64)
+def _parse_yaml(text: str) -> Any:
+    """yaml.safe_load, memoised by the text (a sweep resolves hundreds of points from the
+    same few files; callers get a deep copy)."""
+    return yaml.safe_load(text)
+
+
 def load_ros_params(path: str | Path, node_name: str) -> dict[str, Any]:
     """Flat parameters of `node_name` from a ROS 2 params file (`/**` merged first)."""
     path = Path(path)
     if not path.is_file():
         raise ParameterError(f"parameter file not found: {path}")
     try:
-        doc = yaml.safe_load(path.read_text())
+        doc = copy.deepcopy(_parse_yaml(path.read_text()))
     except yaml.YAMLError as exc:
         raise ParameterError(f"{path}: not valid YAML: {exc}") from exc
     if not isinstance(doc, Mapping):
