@@ -73,6 +73,13 @@ def test_spec_refusals_name_the_key(doc, message):
      "'model.bar_inertia' is 'uniform'"),
     ({"draws": {"count": 1, "parameters": {"nominal.m_bx": {"uniform": [0, 1]}}}},
      "draws.parameters.nominal.m_bx: unknown parameter 'nominal.m_bx'"),
+    ({"draws": {"count": 1, "parameters": {"nominal.m_b": {"uniform": [0, 1],
+                                                           "times": "robot.m_x"}}}},
+     "draws.parameters.nominal.m_b.times: unknown parameter 'robot.m_x'"),
+    ({"draws": {"count": 1, "parameters": {"nominal.m_b": {"uniform": [0, 1],
+                                                           "times": "path.start"}}}},
+     "draws.parameters.nominal.m_b.times: 'path.start' is not a number parameter (got "
+     "[-0.1525, 0.0, -0.55, 0.0])"),
 ])
 def test_values_are_refused_before_anything_runs(doc, message, monkeypatch):
     monkeypatch.setattr(point_mod.engine, "run", lambda *a, **k: pytest.fail("ran"))

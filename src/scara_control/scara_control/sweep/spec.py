@@ -289,7 +289,10 @@ def draw_values(spec: Spec, draw: int, base: Mapping[str, Any]) -> dict[str, flo
     for name, d in spec.draws:
         scale = 1.0
         if d.times is not None:
-            scale = base.get(d.times)
+            if d.times not in base:
+                raise SweepSpecError(f"draws.parameters.{name}.times: unknown parameter "
+                                     f"'{d.times}'")
+            scale = base[d.times]
             if isinstance(scale, bool) or not isinstance(scale, (int, float)):
                 raise SweepSpecError(f"draws.parameters.{name}.times: '{d.times}' is not a "
                                      f"number parameter (got {scale!r})")
