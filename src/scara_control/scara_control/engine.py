@@ -157,8 +157,11 @@ def run(setup: Setup, iterations: int | None = None,
 
 
 def scenario_dict(config: ExperimentConfig) -> dict[str, Any]:
-    """The scenario block of summary.json: disturbances, sensor, seed, model mismatch."""
+    """The scenario block of summary.json (engine's, coordinator's, sweep points'): every
+    resolved parameter of the run (disturbances, sensor, seed, controller, fuzzy, nominal
+    model, robot, plant, path) plus the overrides and the params files."""
     return {**to_dict(config.scenario), "controller_config": to_dict(config.controller),
+            "fuzzy": to_dict(config.fuzzy),
             "nominal": {**to_dict(config.nominal), **to_dict(config.nominal_extras)},
             "robot": to_dict(config.robot), "plant": to_dict(config.plant),
             "path": to_dict(config.path), "overrides": dict(config.overrides),
