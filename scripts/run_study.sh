@@ -6,6 +6,11 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 export MPLBACKEND=Agg
 start=$(date +%s)
+# The 100-draw mismatch sweep and the sampling-time sweep (resumable: finished points are
+# skipped), then docs/sweeps.md; the results page embeds the mismatch section.
+scripts/sweep.sh params/sweeps/mismatch100.yaml --out runs/study/sweep_mismatch100
+scripts/sweep.sh params/sweeps/sampling_time.yaml --out runs/study/sweep_dt
+scripts/sweep.sh study runs/study/sweep_mismatch100 runs/study/sweep_dt --docs docs
 .venv/bin/python -m scara_control.study --runs runs/study --docs docs "$@"
 # The README's animation: a short lockstep cell run (15 iterations, the default fuzzy
 # adaptive ILC) recorded into runs/study/ros_cell, its first and last bags side by side.

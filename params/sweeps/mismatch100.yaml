@@ -3,7 +3,7 @@
 # +-15 % of the truth (robot.yaml), 15 iterations each; the plant is the true robot.
 #   scripts/sweep.sh params/sweeps/mismatch100.yaml --out runs/sweep_mismatch100 --report
 #   scripts/sweep.sh study runs/sweep_mismatch100 --docs docs
-laws: [fuzzy_adaptive_ilc, pd_ilc, d_ilc, ocl_pd_ilc]
+laws: [fuzzy_adaptive_ilc, pd_ilc, d_ilc, ocl_pd_ilc, noilc]
 iterations: 15
 draws:
   count: 100

@@ -302,6 +302,7 @@ def page_fields(runs_dir: Path, fig_rel: str, seconds: dict[str, float] | None,
     cond_text, cond_ok = facts.get("paper_conditions", ("not measured", False))
     return {
         "diagnosis": facts.get("diagnosis", ""),
+        "sweep_section": facts.get("sweep_section", ""),
         "paper_cond_text": cond_text, "paper_cond_ok": _ok(cond_ok),
         "noilc_final_text": _errors(no_final),
         "noilc_final_ok": _ok(bool(np.all(no_final <= TARGET_NOILC))),
@@ -407,6 +408,24 @@ def _model_facts(runs_dir: Path) -> dict[str, Any]:
             "radius": float(stab.get("radius_nominal", float("nan")))}
 
 
+SWEEP_FOLDER = "sweep_mismatch100"  # scripts/run_study.sh runs params/sweeps/mismatch100.yaml
+
+
+def sweep_section(folder: Path, docs: Path) -> str:
+    """'Across N mismatch draws' from the study's sweep folder, or a line saying how to
+    make it."""
+    from scara_control.sweep.report import study_section
+
+    if not (folder / "results.parquet").is_file():
+        return (f"## Across mismatch draws
+
+Not run here: `scripts/sweep.sh "
+                f"params/sweeps/mismatch100.yaml --out {folder}` (part of "
+                "`scripts/run_study.sh`).
+")
+    return study_section(folder, docs / "figures", "figures")
+
+
 def sensor_floor(ref: Any, iteration: int) -> float:
     """max |q_meas - q| [deg] of the sensor alone (noise + quantisation) in `iteration`
     along the path: what no controller gets below in the measured error."""
@@ -441,6 +460,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     facts = _model_facts(args.runs)
     facts["diagnosis"] = diagnosis.section(data, "figures")
     facts["paper_conditions"] = diagnosis.paper_conditions(data)
+    facts["sweep_section"] = sweep_section(args.runs / SWEEP_FOLDER, args.docs)
     page = results_page(args.runs, "figures", seconds, facts)
     (args.docs / "results.md").write_text(page)
     print(f"wrote {args.docs / 'results.md'} and {args.docs / 'figures'}")
