@@ -16,3 +16,9 @@ plant:
       substeps: 1            # RK4 sub-steps per 1 ms plant step
       method: tree           # 'tree' (constraintDynamics on the Pinocchio tree) or 'reduced'
       stabilization: 20.0    # Baumgarte rate of the tree method's drift correction [rad/s]
+    engine: pinocchio        # physics engine: 'pinocchio' (default) or 'mujoco' (generated MJCF)
+    mujoco:                  # used with engine: mujoco (src/scara_sim/README.md, "MuJoCo")
+      integrator: RK4        # 'RK4', 'implicitfast' or 'Euler'; timestep = dt / integrator.substeps
+      timeconst: 0.002       # solref time constant of the loop and screw equalities [s]
+      dampratio: 1.0         # solref damping ratio
+      impedance: 0.9999      # solimp d0 = dwidth (0.9999: as hard as MuJoCo allows)

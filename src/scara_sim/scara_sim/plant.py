@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, cast
+from typing import TYPE_CHECKING, Any, Mapping, cast
 
 import numpy as np
 
@@ -24,6 +24,9 @@ from scara_sim.dynamics import ClosedChainDynamics, ModelConfig
 from scara_sim.model_api import Array, DynamicsModel, StateError, check_vector
 from scara_sim.params import PARAMS_DIR, RobotParams
 from scara_sim.stepper import ConstraintStepper
+
+if TYPE_CHECKING:
+    from scara_sim.mujoco_plant import MujocoPlant
 
 
 @dataclass(frozen=True)
@@ -70,6 +73,29 @@ class IntegratorConfig:
         check_fields(self, "integrator.")
 
 
+MJ_INTEGRATORS = ("RK4", "implicitfast", "Euler")
+
+
+@dataclass(frozen=True)
+class MujocoConfig:
+    """Settings of the MuJoCo engine (`plant.mujoco.*`; used with `engine: mujoco`)."""
+
+    integrator: str = param("RK4", "MuJoCo integrator", "", choices=MJ_INTEGRATORS)
+    timeconst: float = param(
+        0.002, "solref time constant of the loop-closure and screw equalities (MuJoCo "
+        "raises it to 2 timesteps)", "s", 1e-6, 1.0)
+    dampratio: float = param(1.0, "solref damping ratio of the equalities", "", 0.0, 10.0)
+    impedance: float = param(
+        0.9999, "solimp d0 = dwidth of the equalities (1: hard constraint)", "", 0.0001,
+        0.9999)
+
+    def __post_init__(self) -> None:
+        check_fields(self, "mujoco.")
+
+
+ENGINES = ("pinocchio", "mujoco")
+
+
 @dataclass(frozen=True)
 class PlantConfig:
     """Everything under the `plant` node's parameters besides `robot.*`."""
@@ -78,6 +104,13 @@ class PlantConfig:
     friction: FrictionConfig = field(default_factory=FrictionConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
+    engine: str = param("pinocchio", "physics engine of the plant: 'pinocchio' (the "
+                        "project's closed-chain model) or 'mujoco' (a generated MJCF, "
+                        "scara_sim.mujoco_plant)", "", choices=ENGINES)
+    mujoco: MujocoConfig = field(default_factory=MujocoConfig)
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
 
 def load_plant_config(path: str | Path | None = None, node_name: str = "plant",
@@ -224,6 +257,16 @@ class Plant:
         out = np.concatenate([q[it], v[it]])
         self._cache = (out.tolist(), q, v)
         return out
+
+
+def make_plant(config: PlantConfig, robot: RobotParams) -> Plant | MujocoPlant:
+    """The plant of `config.engine`: Plant (Pinocchio) or mujoco_plant.MujocoPlant."""
+    if not isinstance(config, PlantConfig):
+        raise TypeError(f"config must be a PlantConfig, got {type(config).__name__}")
+    if config.engine == "mujoco":
+        from scara_sim.mujoco_plant import MujocoPlant  # imports mujoco only when asked
+        return MujocoPlant(config, robot)
+    return Plant(None, config, robot)
 
 
 @dataclass(frozen=True)
