@@ -1,0 +1,223 @@
+"""MuJoCo as a second physics engine of the plant (`plant.engine: mujoco`).
+
+`mjcf(robot, model, mujoco)` generates the MJCF of the same tree as dynamics.build_tree
+from RobotParams and ModelConfig (never written by hand): per limb a hinge `theta_i` at A_i
+(frame [u_i, w_i, -k], axis y) with the proximal rod, at B_i two hinges `elbow_i_1/2`
+(y, then the moved z: Pinocchio's universal joint) with the equivalent bar; the lower
+platform on three slides, the end-effector hinge about z on it, the upper platform a z slide
+at `platform_gap`. MuJoCo's soft equalities close the chain: one `connect` per limb
+(bar_end_i to attach_i, sites) and the screw as a joint equality
+z_upper = -(h / 2 pi) phi (polycoef). 17 DoF, 4 x 3 + 1 constraint rows.
+
+`MujocoPlant(config, robot)` has Plant's interface (`step`, `applied_torque`, `reset`,
+`config`, `model`): torques enter as generalized forces on the theta dofs, held over each
+sub-step (dt / integrator.substeps). With `mujoco.integrator: RK4` (default) this module runs
+classical RK4 on mj_forward, friction (plant.friction_torque) evaluated at every stage as in
+Plant; `implicitfast` / `Euler` call mj_step, friction held over each sub-step.
+"""
+
+from __future__ import annotations
+
+from xml.sax.saxutils import quoteattr
+
+import mujoco
+import numpy as np
+
+from scara_sim.dynamics import ClosedChainDynamics, ModelConfig
+from scara_sim.kinematics import UPPER, Kinematics
+from scara_sim.model_api import Array, StateError, check_vector
+from scara_sim.params import RobotParams
+from scara_sim.plant import MujocoConfig, PlantConfig, friction_torque, saturate
+
+# MuJoCo refuses moving bodies with zero mass or inertia; Pinocchio's zero entries (a rod's
+# spin about its own axis, the point-mass platforms' rotation, which never acts) get this
+INERTIA_FLOOR = 1e-12  # [kg m^2] (and [kg] for the massless end-effector body)
+
+
+def _v(x: Array | list[float]) -> str:
+    return " ".join(repr(float(c)) for c in x)
+
+
+def mjcf(robot: RobotParams, model: ModelConfig | None = None,
+         mujoco_config: MujocoConfig | None = None, timestep: float = 1e-3) -> str:
+    """MJCF text of the robot (layout in the module docstring; names as in dynamics.py)."""
+    if not isinstance(robot, RobotParams):
+        raise TypeError(f"robot must be a RobotParams, got {type(robot).__name__}")
+    model = ModelConfig() if model is None else model
+    cfg = MujocoConfig() if mujoco_config is None else mujoco_config
+    p, kin, eps = robot, Kinematics(robot), INERTIA_FLOOR
+    rod_i = p.m_b * p.b ** 2 / 12.0
+    bar_m = 2.0 * p.m_l
+    bar_i = bar_m * p.l ** 2 / 12.0 if model.bar_inertia == "uniform" else bar_m * (p.l / 2) ** 2
+    sol = (f'solref="{cfg.timeconst!r} {cfg.dampratio!r}" '
+           f'solimp="{cfg.impedance!r} {cfg.impedance!r} 0.001 0.5 2"')
+    out = [f'<mujoco model="parallel_scara">',
+           '  <compiler angle="radian" autolimits="true"/>',
+           f'  <option timestep="{timestep!r}" integrator="{cfg.integrator}" '
+           f'gravity="0 0 {-p.g!r}" solver="Newton" iterations="50" tolerance="1e-12">',
+           '    <flag contact="disable"/>',
+           '  </option>',
+           '  <worldbody>']
+    for i in range(4):
+        n = i + 1
+        out += [f'    <body name="link_{n}" pos="{_v(kin.A_pts[i])}" '
+                f'xyaxes="{_v(kin.u[i])} {_v(kin.w[i])}">',
+                f'      <joint name="theta_{n}" type="hinge" axis="0 1 0"/>',
+                f'      <inertial pos="{p.b / 2!r} 0 0" mass="{p.m_b!r}" '
+                f'diaginertia="{eps!r} {rod_i!r} {rod_i!r}"/>',
+                f'      <body name="bar_{n}" pos="{p.b!r} 0 0">',
+                f'        <joint name="elbow_{n}_1" type="hinge" axis="0 1 0"/>',
+                f'        <joint name="elbow_{n}_2" type="hinge" axis="0 0 1"/>',
+                f'        <inertial pos="{p.l / 2!r} 0 0" mass="{bar_m!r}" '
+                f'diaginertia="{eps!r} {bar_i!r} {bar_i!r}"/>',
+                f'        <site name="bar_end_{n}" pos="{p.l!r} 0 0"/>',
+                '      </body>',
+                '    </body>']
+    # a disc's x, y inertia (never acts: the end-effector only turns about z) keeps MuJoCo's
+    # triangle inequality
+    ee = max(model.ee_inertia, eps)
+
+    def sites(upper: bool) -> list[str]:
+        return [f'{"  " * (4 if upper else 3)}<site name="attach_{i + 1}" '
+                f'pos="{_v(p.r * kin.u[i])}"/>' for i in range(4) if UPPER[i] == upper]
+
+    out += ['    <body name="platform">',
+            '      <joint name="platform_x" type="slide" axis="1 0 0"/>',
+            '      <joint name="platform_y" type="slide" axis="0 1 0"/>',
+            '      <joint name="platform_z" type="slide" axis="0 0 1"/>',
+            f'      <inertial pos="0 0 0" mass="{p.m_2!r}" diaginertia="{eps!r} {eps!r} {eps!r}"/>',
+            *sites(False),
+            '      <body name="end_effector">',
+            '        <joint name="end_effector" type="hinge" axis="0 0 1"/>',
+            f'        <inertial pos="0 0 0" mass="{eps!r}" diaginertia="{ee / 2!r} {ee / 2!r} {ee!r}"/>',
+            '      </body>',
+            f'      <body name="upper" pos="0 0 {p.platform_gap!r}">',
+            '        <joint name="upper" type="slide" axis="0 0 1"/>',
+            f'        <inertial pos="0 0 0" mass="{p.m_1!r}" diaginertia="{eps!r} {eps!r} {eps!r}"/>',
+            *sites(True),
+            '      </body>',
+            '    </body>',
+            '  </worldbody>',
+            '  <equality>']
+    out += [f'    <connect name="loop_{i + 1}" site1="bar_end_{i + 1}" site2="attach_{i + 1}" '
+            f'{sol}/>' for i in range(4)]
+    out += [f'    <joint name="screw" joint1="upper" joint2="end_effector" '
+            f'polycoef="0 {-kin.screw!r} 0 0 0" {sol}/>',
+            '  </equality>',
+            '</mujoco>']
+    return "\n".join(out) + "\n"
+
+
+class MujocoPlant:
+    """Plant's interface on MuJoCo: `step(x, tau, dt) -> x`, `applied_torque`, `reset`.
+
+    `model` is the Pinocchio ClosedChainDynamics (mass_matrix for the stability check, the
+    consistent tree state of an x); `mj_model`, `mj_data` are MuJoCo's. The MuJoCo state is
+    kept between calls while the x passed in is the x last returned (else rebuilt from x).
+    """
+
+    def __init__(self, config: PlantConfig | None = None, robot: RobotParams | None = None
+                 ) -> None:
+        self.config = PlantConfig() if config is None else config
+        if not isinstance(self.config, PlantConfig):
+            raise TypeError(f"config must be a PlantConfig, got {type(self.config).__name__}")
+        if not isinstance(robot, RobotParams):
+            raise TypeError(f"robot must be a RobotParams, got {type(robot).__name__}")
+        self.model = ClosedChainDynamics(robot, self.config.model)
+        self.xml = mjcf(robot, self.config.model, self.config.mujoco)
+        self.mj_model = mujoco.MjModel.from_xml_string(self.xml)
+        self.mj_data = mujoco.MjData(self.mj_model)
+        m, pm = self.mj_model, self.model.model
+        # Pinocchio primary q/v index -> MuJoCo qpos/qvel index (nq = nv for both here)
+        names = [f"theta_{i + 1}" for i in range(4)]
+        src, dst = [], []
+        for j in range(1, pm.njoints):
+            name = pm.names[j]
+            if name == "upper":  # the mimic joint has no coordinate in Pinocchio
+                continue
+            mj_names = {"elbow": [f"{name}_1", f"{name}_2"],
+                        "platform": ["platform_x", "platform_y", "platform_z"]
+                        }.get(name.split("_")[0], [name])
+            for k, mn in enumerate(mj_names):
+                src.append(pm.idx_qs[j] + k)
+                dst.append(int(m.jnt_qposadr[m.joint(mn).id]))
+        self._src, self._dst = np.array(src), np.array(dst)
+        self._i_theta = np.array([m.jnt_dofadr[m.joint(n).id] for n in names])
+        self._i_pose = np.array([m.jnt_qposadr[m.joint(n).id] for n in
+                                 ("platform_x", "platform_y", "platform_z", "end_effector")])
+        self._i_upper = int(m.jnt_qposadr[m.joint("upper").id])
+        self._screw = self.model.kin.screw
+        self._i_phi = pm.idx_qs[pm.getJointId("end_effector")]
+        self._last: list[float] | None = None
+
+    def reset(self) -> None:
+        """Forget the MuJoCo state kept between steps."""
+        self._last = None
+
+    def applied_torque(self, tau: Array) -> Array:
+        """The motor torque that acts (after clipping)  [N m]."""
+        return saturate(check_vector(tau, "tau"), self.config.limits)
+
+    def set_state(self, x: Array) -> None:
+        """MuJoCo qpos, qvel realising x = [theta, dtheta] (Pinocchio's FK and S)."""
+        ts = self.model.tree_state(x[:4], x[4:])
+        d = self.mj_data
+        mujoco.mj_resetData(self.mj_model, d)
+        d.qpos[self._dst] = ts.q[self._src]
+        d.qvel[self._dst] = ts.v[self._src]
+        d.qpos[self._i_upper] = -self._screw * ts.q[self._i_phi]
+        d.qvel[self._i_upper] = -self._screw * ts.v[self._i_phi]
+
+    def step(self, x: Array, tau: Array, dt: float) -> Array:
+        """x(t + dt) from x(t) under constant tau, in integrator.substeps steps."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (8,) or not np.isfinite(x).all():
+            raise StateError(f"x must be a finite array of shape (8,), got {x!r}")
+        tau = saturate(check_vector(tau, "tau"), self.config.limits)
+        if not (dt > 0.0 and np.isfinite(dt)):
+            raise StateError(f"dt must be positive and finite, got {dt!r}")
+        if self._last is None or self._last != x.tolist():
+            self.set_state(x)
+        m, d, it = self.mj_model, self.mj_data, self._i_theta
+        n = self.config.integrator.substeps
+        h = dt / n
+        m.opt.timestep = h  # MuJoCo's solref floor (2 timesteps) follows it
+        fric = self.config.friction
+        if self.config.mujoco.integrator == "RK4":
+            for _ in range(n):
+                self._rk4(tau, h)
+        else:  # MuJoCo's own step; friction held over it
+            for _ in range(n):
+                d.qfrc_applied[it] = tau - friction_torque(d.qvel[it], fric)
+                mujoco.mj_step(m, d)
+        theta = d.qpos[it].copy()
+        self.model.check_configuration(theta, d.qpos[self._i_pose])
+        out = np.concatenate([theta, d.qvel[it]])
+        self._last = out.tolist()
+        return out
+
+    def _acc(self, q: Array, v: Array, tau: Array) -> Array:
+        """qacc from mj_forward at (q, v), friction at this v (a new array)."""
+        d, it = self.mj_data, self._i_theta
+        d.qpos[:] = q
+        d.qvel[:] = v
+        d.qfrc_applied[it] = tau - friction_torque(v[it], self.config.friction)
+        mujoco.mj_forward(self.mj_model, d)
+        return d.qacc.copy()
+
+    def _rk4(self, tau: Array, h: float) -> None:
+        """Classical RK4 on MuJoCo's (qpos, qvel) (all joints are hinges or slides, so
+        qpos integrates like a vector). mj_step's RK4 would hold qfrc_applied over the
+        step: with friction evaluated per stage this integrates the same ODE as Plant."""
+        d = self.mj_data
+        q, v = d.qpos.copy(), d.qvel.copy()
+        h2 = 0.5 * h
+        a1 = self._acc(q, v, tau)
+        v2 = v + h2 * a1
+        a2 = self._acc(q + h2 * v, v2, tau)
+        v3 = v + h2 * a2
+        a3 = self._acc(q + h2 * v2, v3, tau)
+        v4 = v + h * a3
+        a4 = self._acc(q + h * v3, v4, tau)
+        d.qpos[:] = q + (h / 6.0) * (v + 2.0 * (v2 + v3) + v4)
+        d.qvel[:] = v + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
