@@ -29,7 +29,7 @@ from scara_control.stability import StabilityReport, check_controller, enforce
 from scara_common.config import to_dict
 from scara_sim.disturbance import Disturbance, Sensor
 from scara_sim.kinematics import Kinematics
-from scara_sim.plant import Plant
+from scara_sim.plant import Plant, make_plant
 from scara_sim.simulator import PlantSimulator
 from scara_traj.path import make_reference
 
@@ -86,7 +86,7 @@ def build_setup(config: ExperimentConfig, reference: Any = None, plant: Plant | 
     if reference is None:
         reference = make_reference(config.path, Kinematics(robot))
     if plant is None:
-        plant = Plant(None, config.plant, robot)
+        plant = make_plant(config.plant, robot)
     scen = config.scenario
     dist = (Disturbance(scen.disturbance, reference.t, reference.q, reference.dq, scen.seed)
             if scen.disturbance.any_enabled else None)

@@ -81,10 +81,10 @@ def run_all(runs_dir: Path, iterations: int, only: Sequence[str] | None = None
             ) -> dict[str, float]:
     """Run the experiments into runs_dir/<key>; returns wall seconds per experiment."""
     from scara_sim.params import load_robot_params
-    from scara_sim.plant import Plant, load_plant_config
+    from scara_sim.plant import load_plant_config, make_plant
 
     cfg0 = load_experiment(iterations=1)
-    plant = Plant(None, load_plant_config(cfg0.files.plant), load_robot_params(cfg0.files.robot))
+    plant = make_plant(load_plant_config(cfg0.files.plant), load_robot_params(cfg0.files.robot))
     reference = None
     seconds: dict[str, float] = {}
     for ex in EXPERIMENTS:
@@ -385,14 +385,14 @@ def _model_facts(runs_dir: Path) -> dict[str, Any]:
     from scara_sim.kinematics import Kinematics
     from scara_sim.lumped import LumpedDynamics
     from scara_sim.params import load_robot_params
-    from scara_sim.plant import Plant, load_plant_config
+    from scara_sim.plant import load_plant_config, make_plant
     from scara_traj.path import load_path_config, make_reference
 
     cfg = load_experiment(iterations=1)
     robot = load_robot_params(cfg.files.robot)
     ref = make_reference(load_path_config(cfg.files.trajectory), Kinematics(robot))
     q = ref.q[ref.n_samples // 2]
-    plant = Plant(None, load_plant_config(cfg.files.plant), robot)
+    plant = make_plant(load_plant_config(cfg.files.plant), robot)
     fmt = lambda m: ", ".join(f"{v:.2f}" for v in np.linalg.eigvalsh(m))  # noqa: E731
     stab = read_summary(runs_dir / "fuzzy_adaptive").get("stability") or {}
     from scara_control.gain_design import compute_learning_gains

@@ -34,7 +34,7 @@ from scara_common.ros_io import (LATCHED_QOS, STREAM_QOS, LeanLoop, publisher_na
 from scara_common.ros_params import make_node
 from scara_sim.disturbance import Disturbance, ScenarioConfig, Sensor
 from scara_sim.params import RobotParams
-from scara_sim.plant import Plant, PlantConfig
+from scara_sim.plant import PlantConfig, make_plant
 from scara_sim.simulator import PlantSimulator
 
 JOINTS = ["joint1", "joint2", "joint3", "joint4"]
@@ -67,7 +67,7 @@ class PlantNode:
             "idle_rate", 10.0, "rate of the held-state /joint_states between runs (wall "
             "clock)", 0.1, 1000.0)
         p.check_unknown()
-        self.plant = Plant(None, self.config, self.robot)
+        self.plant = make_plant(self.config, self.robot)
         self.sim: PlantSimulator | None = None
         self.reference: Any = None
         self.running = False
