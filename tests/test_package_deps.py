@@ -16,7 +16,7 @@ LAYERS = ["scara_common", "scara_sim", "scara_traj", "scara_control"]  # bottom 
 KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
         "matplotlib": "python3-matplotlib", "pinocchio": "pinocchio",
         "skfuzzy": "python3-scikit-fuzzy-pip", "rosbags": "python3-rosbags-pip",
-        "mcap": "python3-mcap"}
+        "mcap": "python3-mcap", "mujoco": "python3-mujoco-pip"}
 ROS = {"rclpy", "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "std_msgs", "std_srvs",
        "geometry_msgs",
        "nav_msgs", "trajectory_msgs", "rosgraph_msgs", "ament_index_python"}

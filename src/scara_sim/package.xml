@@ -3,7 +3,7 @@
 <package format="3">
   <name>scara_sim</name>
   <version>0.1.0</version>
-  <description>Simulated parallel SCARA robot: kinematics, Pinocchio closed-chain dynamics, plant node</description>
+  <description>Simulated parallel SCARA robot: kinematics, Pinocchio closed-chain dynamics (MuJoCo as a second engine), plant node</description>
   <maintainer email="scara-cell@example.com">SCARA cell maintainers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
@@ -15,6 +15,7 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>pinocchio</exec_depend>
+  <exec_depend>python3-mujoco-pip</exec_depend>
   <exec_depend>scara_common</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <test_depend>python3-pytest</test_depend>
