@@ -221,3 +221,19 @@ class MujocoPlant:
         a4 = self._acc(q + h * v3, v4, tau)
         d.qpos[:] = q + (h / 6.0) * (v + 2.0 * (v2 + v3) + v4)
         d.qvel[:] = v + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
+
+
+def feedforward_torques(model: ClosedChainDynamics, config: PlantConfig, q: Array, dq: Array,
+                        ddq: Array) -> Array:
+    """Inverse dynamics plus the plant's friction along a sampled path, samples 0..N-2
+    (held over each interval): the open-loop torques of the engine comparison  [N m]."""
+    return np.array([model.inverse(*s) + friction_torque(s[1], config.friction)
+                     for s in zip(q[:-1], dq[:-1], ddq[:-1])])
+
+
+def replay(plant: object, x0: Array, torques: Array, dt: float) -> Array:
+    """States x_0..x_N of `plant` (Plant or MujocoPlant) under the torques, open loop."""
+    xs = [np.asarray(x0, dtype=float)]
+    for tau in torques:
+        xs.append(plant.step(xs[-1], tau, dt))  # type: ignore[attr-defined]
+    return np.array(xs)
