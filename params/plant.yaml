@@ -18,7 +18,10 @@ plant:
       stabilization: 20.0    # Baumgarte rate of the tree method's drift correction [rad/s]
     engine: pinocchio        # physics engine: 'pinocchio' (default) or 'mujoco' (generated MJCF)
     mujoco:                  # used with engine: mujoco (src/scara_sim/README.md, "MuJoCo")
-      integrator: RK4        # 'RK4', 'implicitfast' or 'Euler'; timestep = dt / integrator.substeps
+      integrator: RK4        # 'RK4' (friction per stage, as Plant), 'mj_RK4', 'implicitfast' or
+                             # 'Euler' (mj_step, friction held); timestep = dt / integrator.substeps
       timeconst: 0.002       # solref time constant of the loop and screw equalities [s]
       dampratio: 1.0         # solref damping ratio
       impedance: 0.9999      # solimp d0 = dwidth (0.9999: as hard as MuJoCo allows)
+      screw: armature        # 'armature' (end-effector inertia on the upper slide, exact) or
+                             # 'equality' (end-effector hinge + soft joint equality)

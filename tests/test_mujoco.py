@@ -29,23 +29,26 @@ def robot():  # noqa: ANN201
 
 @pytest.fixture(scope="module")
 def pick(robot):  # noqa: ANN001, ANN201
-    """Both engines under the same feedforward torques of the pick path (one iteration)."""
+    """Both engines under the same torques over one iteration: the pick path's feedforward
+    plus seeded steps of 2 N m rms (a feedback loop's sample-to-sample jumps)."""
     cfg = dataclasses.replace(load_plant_config(), engine="mujoco")
     ref = make_reference(load_path_config(), Kinematics(robot))
     pin_plant = Plant(None, cfg, robot)
     tau = feedforward_torques(pin_plant.model, cfg, ref.q, ref.dq, ref.ddq)
+    tau += np.random.default_rng(7).normal(0.0, 2.0, tau.shape)
     x0 = np.concatenate([ref.q[0], ref.dq[0]])
     return (replay(pin_plant, x0, tau, ref.dt), replay(make_plant(cfg, robot), x0, tau, ref.dt))
 
 
 def test_engines_agree_over_one_iteration_of_open_loop_torques(pick) -> None:  # noqa: ANN001
-    """Measured 1.9e-5 deg (RK4 on mj_forward, friction per stage, solref 2 ms, solimp
-    0.9999); friction held over the step instead: 1.2e-2 deg."""
+    """Measured 2.4e-5 deg (RK4 on mj_forward, friction per stage, solref 2 ms, solimp
+    0.9999, screw as armature); friction held over the step: 1.2e-2 deg; screw as a soft
+    joint equality: 1.4e-2 deg."""
     xp, xm = pick
     assert np.degrees(np.ptp(xp[:, :4], axis=0)).max() > 40.0  # it moved (44 deg)
     dev = np.degrees(np.abs(xm[:, :4] - xp[:, :4])).max()
-    assert dev < 3e-5
-    assert np.degrees(np.abs(xm[:, 4:] - xp[:, 4:])).max() < 3e-3  # velocities, deg/s
+    assert dev < 3e-5  # measured 2.4e-5
+    assert np.degrees(np.abs(xm[:, 4:] - xp[:, 4:])).max() < 4e-3  # velocities, deg/s (measured 2.7e-3)
 
 
 def _changed(robot):  # noqa: ANN001, ANN202
@@ -53,12 +56,16 @@ def _changed(robot):  # noqa: ANN001, ANN202
                                m_1=1.1, m_2=0.8, platform_gap=0.01)
 
 
-@pytest.mark.parametrize("which", ["default", "changed"])
-def test_mjcf_follows_robot_params(robot, which: str) -> None:  # noqa: ANN001
+@pytest.mark.parametrize("which, screw", [("default", "armature"), ("changed", "armature"),
+                                           ("changed", "equality")])
+def test_mjcf_follows_robot_params(robot, which: str, screw: str) -> None:  # noqa: ANN001
     p = robot if which == "default" else _changed(robot)
-    plant = MujocoPlant(PlantConfig(engine="mujoco"), p)
+    cfg = PlantConfig(engine="mujoco")
+    plant = MujocoPlant(dataclasses.replace(cfg, mujoco=dataclasses.replace(
+        cfg.mujoco, screw=screw)), p)
     m, d = plant.mj_model, plant.mj_data
-    assert m.nv == 17 and m.neq == 5
+    rows = {"armature": 12, "equality": 13}[screw]
+    assert (m.nv, m.neq) == ({"armature": 16, "equality": 17}[screw], rows // 3 + rows % 3)
     for i in range(4):
         assert m.body(f"link_{i + 1}").mass[0] == pytest.approx(p.m_b, rel=1e-12)
         assert m.body(f"bar_{i + 1}").mass[0] == pytest.approx(2 * p.m_l, rel=1e-12)
@@ -77,12 +84,13 @@ def test_mjcf_follows_robot_params(robot, which: str) -> None:  # noqa: ANN001
         assert np.abs(d.body(f"bar_{i + 1}").xpos - kin.elbow_points(theta)[i]).max() < 1e-13
     # inertia: S^T M_mujoco S = Pinocchio's reduced mass matrix (S from the projection)
     ts = plant.model.tree_state(theta)
-    s = np.zeros((17, 4))
+    s = np.zeros((m.nv, 4))
     s[plant._dst] = ts.s[plant._src]
     s[plant._i_upper] = -plant.model.kin.screw * ts.s[plant._i_phi]
     mujoco.mj_forward(m, d)
-    assert d.nefc == 13 and np.abs(d.efc_pos).max() < 1e-13  # loops and screw closed
-    full = np.zeros((17, 17))
+    assert d.nefc == rows and np.abs(d.efc_pos).max() < 1e-13  # loops (and screw) closed
+    assert np.abs(plant.pose() - POSE).max() < 1e-11  # FK round trip: 2e-13
+    full = np.zeros((m.nv, m.nv))
     mujoco.mj_fullM(m, d, full)
     m_ref = plant.model.mass_matrix(theta)
     assert np.abs(s.T @ full @ s - m_ref).max() < 1e-11 * np.abs(m_ref).max()  # measured 2e-13
@@ -104,7 +112,7 @@ def test_engine_selection_and_refusal(robot) -> None:  # noqa: ANN001
         PlantConfig(engine="bullet")
     with pytest.raises(ParameterError,
                        match=r"^parameter 'mujoco.integrator' = 'rk4' is not one of: RK4, "
-                             r"implicitfast, Euler$"):
+                             r"mj_RK4, implicitfast, Euler$"):
         dataclasses.replace(PlantConfig(), mujoco=dataclasses.replace(
             PlantConfig().mujoco, integrator="rk4"))
 

@@ -4,16 +4,20 @@
 from RobotParams and ModelConfig (never written by hand): per limb a hinge `theta_i` at A_i
 (frame [u_i, w_i, -k], axis y) with the proximal rod, at B_i two hinges `elbow_i_1/2`
 (y, then the moved z: Pinocchio's universal joint) with the equivalent bar; the lower
-platform on three slides, the end-effector hinge about z on it, the upper platform a z slide
-at `platform_gap`. MuJoCo's soft equalities close the chain: one `connect` per limb
-(bar_end_i to attach_i, sites) and the screw as a joint equality
-z_upper = -(h / 2 pi) phi (polycoef). 17 DoF, 4 x 3 + 1 constraint rows.
+platform on three slides, the upper platform a z slide on it at `platform_gap`. MuJoCo's soft
+equalities close the loops: one `connect` per limb (site bar_end_i to site attach_i). The
+screw (`mujoco.screw`): 'armature' (default) folds the end-effector's inertia about z into
+an armature I / (h/2pi)^2 on the upper slide (phi = -z_upper / (h/2pi), exact: the
+end-effector is massless and only turns about z), 16 DoF, 12 constraint rows; 'equality'
+adds the end-effector hinge and the joint equality z_upper = -(h/2pi) phi (polycoef),
+17 DoF, 13 rows, whose softness shows under step-to-step torque jumps (README).
 
 `MujocoPlant(config, robot)` has Plant's interface (`step`, `applied_torque`, `reset`,
 `config`, `model`): torques enter as generalized forces on the theta dofs, held over each
 sub-step (dt / integrator.substeps). With `mujoco.integrator: RK4` (default) this module runs
 classical RK4 on mj_forward, friction (plant.friction_torque) evaluated at every stage as in
-Plant; `implicitfast` / `Euler` call mj_step, friction held over each sub-step.
+Plant; `mj_RK4` (MuJoCo's own RK4), `implicitfast`, `Euler` call mj_step, friction held over
+each sub-step.
 """
 
 from __future__ import annotations
@@ -53,7 +57,7 @@ def mjcf(robot: RobotParams, model: ModelConfig | None = None,
            f'solimp="{cfg.impedance!r} {cfg.impedance!r} 0.001 0.5 2"')
     out = [f'<mujoco model="parallel_scara">',
            '  <compiler angle="radian" autolimits="true"/>',
-           f'  <option timestep="{timestep!r}" integrator="{cfg.integrator}" '
+           f'  <option timestep="{timestep!r}" integrator="{cfg.integrator.removeprefix("mj_")}" '
            f'gravity="0 0 {-p.g!r}" solver="Newton" iterations="50" tolerance="1e-12">',
            '    <flag contact="disable"/>',
            '  </option>',
@@ -81,18 +85,24 @@ def mjcf(robot: RobotParams, model: ModelConfig | None = None,
         return [f'{"  " * (4 if upper else 3)}<site name="attach_{i + 1}" '
                 f'pos="{_v(p.r * kin.u[i])}"/>' for i in range(4) if UPPER[i] == upper]
 
+    hinge = cfg.screw == "equality"
+    # 'armature': phi = -z_upper / (h/2pi) exactly, so the end-effector's 1/2 I phidot^2 is
+    # an armature I / (h/2pi)^2 on the upper slide (no phi coordinate, no screw equality)
+    armature = 0.0 if hinge else model.ee_inertia / kin.screw ** 2
     out += ['    <body name="platform">',
             '      <joint name="platform_x" type="slide" axis="1 0 0"/>',
             '      <joint name="platform_y" type="slide" axis="0 1 0"/>',
             '      <joint name="platform_z" type="slide" axis="0 0 1"/>',
             f'      <inertial pos="0 0 0" mass="{p.m_2!r}" diaginertia="{eps!r} {eps!r} {eps!r}"/>',
-            *sites(False),
-            '      <body name="end_effector">',
-            '        <joint name="end_effector" type="hinge" axis="0 0 1"/>',
-            f'        <inertial pos="0 0 0" mass="{eps!r}" diaginertia="{ee / 2!r} {ee / 2!r} {ee!r}"/>',
-            '      </body>',
-            f'      <body name="upper" pos="0 0 {p.platform_gap!r}">',
-            '        <joint name="upper" type="slide" axis="0 0 1"/>',
+            *sites(False)]
+    if hinge:
+        out += ['      <body name="end_effector">',
+                '        <joint name="end_effector" type="hinge" axis="0 0 1"/>',
+                f'        <inertial pos="0 0 0" mass="{eps!r}" '
+                f'diaginertia="{ee / 2!r} {ee / 2!r} {ee!r}"/>',
+                '      </body>']
+    out += [f'      <body name="upper" pos="0 0 {p.platform_gap!r}">',
+            f'        <joint name="upper" type="slide" axis="0 0 1" armature="{armature!r}"/>',
             f'        <inertial pos="0 0 0" mass="{p.m_1!r}" diaginertia="{eps!r} {eps!r} {eps!r}"/>',
             *sites(True),
             '      </body>',
@@ -101,9 +111,10 @@ def mjcf(robot: RobotParams, model: ModelConfig | None = None,
             '  <equality>']
     out += [f'    <connect name="loop_{i + 1}" site1="bar_end_{i + 1}" site2="attach_{i + 1}" '
             f'{sol}/>' for i in range(4)]
-    out += [f'    <joint name="screw" joint1="upper" joint2="end_effector" '
-            f'polycoef="0 {-kin.screw!r} 0 0 0" {sol}/>',
-            '  </equality>',
+    if hinge:
+        out += [f'    <joint name="screw" joint1="upper" joint2="end_effector" '
+                f'polycoef="0 {-kin.screw!r} 0 0 0" {sol}/>']
+    out += ['  </equality>',
             '</mujoco>']
     return "\n".join(out) + "\n"
 
@@ -127,14 +138,15 @@ class MujocoPlant:
         self.xml = mjcf(robot, self.config.model, self.config.mujoco)
         self.mj_model = mujoco.MjModel.from_xml_string(self.xml)
         self.mj_data = mujoco.MjData(self.mj_model)
+        self.hinge = self.config.mujoco.screw == "equality"
         m, pm = self.mj_model, self.model.model
         # Pinocchio primary q/v index -> MuJoCo qpos/qvel index (nq = nv for both here)
         names = [f"theta_{i + 1}" for i in range(4)]
         src, dst = [], []
         for j in range(1, pm.njoints):
             name = pm.names[j]
-            if name == "upper":  # the mimic joint has no coordinate in Pinocchio
-                continue
+            if name == "upper" or (name == "end_effector" and not self.hinge):
+                continue  # the mimic has no coordinate in Pinocchio; phi none in MuJoCo
             mj_names = {"elbow": [f"{name}_1", f"{name}_2"],
                         "platform": ["platform_x", "platform_y", "platform_z"]
                         }.get(name.split("_")[0], [name])
@@ -143,11 +155,13 @@ class MujocoPlant:
                 dst.append(int(m.jnt_qposadr[m.joint(mn).id]))
         self._src, self._dst = np.array(src), np.array(dst)
         self._i_theta = np.array([m.jnt_dofadr[m.joint(n).id] for n in names])
-        self._i_pose = np.array([m.jnt_qposadr[m.joint(n).id] for n in
-                                 ("platform_x", "platform_y", "platform_z", "end_effector")])
+        self._i_xyz = np.array([m.jnt_qposadr[m.joint(n).id] for n in
+                                ("platform_x", "platform_y", "platform_z")])
+        self._i_ee = int(m.jnt_qposadr[m.joint("end_effector").id]) if self.hinge else -1
         self._i_upper = int(m.jnt_qposadr[m.joint("upper").id])
         self._screw = self.model.kin.screw
         self._i_phi = pm.idx_qs[pm.getJointId("end_effector")]
+        self._pose = np.zeros(4)
         self._last: list[float] | None = None
 
     def reset(self) -> None:
@@ -191,10 +205,17 @@ class MujocoPlant:
                 d.qfrc_applied[it] = tau - friction_torque(d.qvel[it], fric)
                 mujoco.mj_step(m, d)
         theta = d.qpos[it].copy()
-        self.model.check_configuration(theta, d.qpos[self._i_pose])
+        self.model.check_configuration(theta, self.pose())
         out = np.concatenate([theta, d.qvel[it]])
         self._last = out.tolist()
         return out
+
+    def pose(self) -> Array:
+        """(x, y, z, phi) of the MuJoCo state (phi from the slide with 'armature')."""
+        q, pose = self.mj_data.qpos, self._pose
+        pose[:3] = q[self._i_xyz]
+        pose[3] = q[self._i_ee] if self.hinge else -q[self._i_upper] / self._screw
+        return pose.copy()
 
     def _acc(self, q: Array, v: Array, tau: Array) -> Array:
         """qacc from mj_forward at (q, v), friction at this v (a new array)."""

@@ -73,14 +73,18 @@ class IntegratorConfig:
         check_fields(self, "integrator.")
 
 
-MJ_INTEGRATORS = ("RK4", "implicitfast", "Euler")
+# RK4: classical RK4 on mj_forward, friction per stage (as Plant); the others call mj_step
+# (mj_RK4 is MuJoCo's own RK4), friction held over each sub-step
+MJ_INTEGRATORS = ("RK4", "mj_RK4", "implicitfast", "Euler")
 
 
 @dataclass(frozen=True)
 class MujocoConfig:
     """Settings of the MuJoCo engine (`plant.mujoco.*`; used with `engine: mujoco`)."""
 
-    integrator: str = param("RK4", "MuJoCo integrator", "", choices=MJ_INTEGRATORS)
+    integrator: str = param("RK4", "'RK4': this module's RK4 on mj_forward, friction per "
+                            "stage; 'mj_RK4', 'implicitfast', 'Euler': mj_step, friction "
+                            "held over each sub-step", "", choices=MJ_INTEGRATORS)
     timeconst: float = param(
         0.002, "solref time constant of the loop-closure and screw equalities (MuJoCo "
         "raises it to 2 timesteps)", "s", 1e-6, 1.0)
@@ -88,6 +92,10 @@ class MujocoConfig:
     impedance: float = param(
         0.9999, "solimp d0 = dwidth of the equalities (1: hard constraint)", "", 0.0001,
         0.9999)
+    screw: str = param(
+        "armature", "'armature': end-effector inertia as armature I/(h/2pi)^2 on the upper "
+        "platform's slide (exact, 16 DoF); 'equality': end-effector hinge tied to the slide "
+        "by a soft joint equality (polycoef, 17 DoF)", "", choices=("armature", "equality"))
 
     def __post_init__(self) -> None:
         check_fields(self, "mujoco.")
