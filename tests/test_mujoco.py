@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from scara_common.config import ParameterError
-from scara_sim.kinematics import Kinematics
+from scara_sim.kinematics import ForwardKinematicsError, Kinematics
 from scara_sim.model_api import StateError
 from scara_sim.mujoco_plant import MujocoPlant, feedforward_torques, mjcf, replay
 from scara_sim.params import load_robot_params
@@ -123,3 +123,17 @@ def test_mujoco_plant_refuses_bad_input(robot) -> None:  # noqa: ANN001
         plant.step(np.zeros(7), np.zeros(4), 1e-3)
     with pytest.raises(TypeError, match=r"^robot must be a RobotParams, got NoneType$"):
         MujocoPlant(PlantConfig(engine="mujoco"), None)
+
+
+def test_both_engines_refuse_the_upper_assembly_mode_at_the_same_step(robot) -> None:  # noqa: ANN001
+    """-60 N m on every joint folds the links up; the per-step guard (stepper.check) stops
+    both engines at the same step (measured: step 115 on both)."""
+    steps = []
+    for engine in ("pinocchio", "mujoco"):
+        plant = make_plant(PlantConfig(engine=engine), robot)
+        x = np.concatenate([Kinematics(robot).inverse(POSE), np.zeros(4)])
+        with pytest.raises(ForwardKinematicsError, match="gives the upper assembly mode$"):
+            for k in range(300):
+                x = plant.step(x, np.full(4, -60.0), 1e-3)
+        steps.append(k)
+    assert steps[0] == steps[1] and steps[0] > 50

@@ -22,8 +22,6 @@ each sub-step.
 
 from __future__ import annotations
 
-from xml.sax.saxutils import quoteattr
-
 import mujoco
 import numpy as np
 
@@ -32,6 +30,7 @@ from scara_sim.kinematics import UPPER, Kinematics
 from scara_sim.model_api import Array, StateError, check_vector
 from scara_sim.params import RobotParams
 from scara_sim.plant import MujocoConfig, PlantConfig, friction_torque, saturate
+from scara_sim.stepper import ConstraintStepper
 
 # MuJoCo refuses moving bodies with zero mass or inertia; Pinocchio's zero entries (a rod's
 # spin about its own axis, the point-mass platforms' rotation, which never acts) get this
@@ -134,7 +133,10 @@ class MujocoPlant:
             raise TypeError(f"config must be a PlantConfig, got {type(self.config).__name__}")
         if not isinstance(robot, RobotParams):
             raise TypeError(f"robot must be a RobotParams, got {type(robot).__name__}")
-        self.model = ClosedChainDynamics(robot, self.config.model)
+        # the Pinocchio side: its ClosedChainDynamics maps x to a consistent tree state, and
+        # its per-step guard (assembly mode, singularity) is the plant's (stepper.check)
+        self._guard = ConstraintStepper(robot, self.config.model)
+        self.model: ClosedChainDynamics = self._guard.primary
         self.xml = mjcf(robot, self.config.model, self.config.mujoco)
         self.mj_model = mujoco.MjModel.from_xml_string(self.xml)
         self.mj_data = mujoco.MjData(self.mj_model)
@@ -154,7 +156,13 @@ class MujocoPlant:
                 src.append(pm.idx_qs[j] + k)
                 dst.append(int(m.jnt_qposadr[m.joint(mn).id]))
         self._src, self._dst = np.array(src), np.array(dst)
-        self._i_theta = np.array([m.jnt_dofadr[m.joint(n).id] for n in names])
+        i_theta = [int(m.jnt_dofadr[m.joint(n).id]) for n in names]
+        step = i_theta[1] - i_theta[0]  # a strided slice (0, 3, 6, 9) indexes faster
+        self._i_theta: slice | Array = (
+            slice(i_theta[0], i_theta[0] + 4 * step, step)
+            if i_theta == list(range(i_theta[0], i_theta[0] + 4 * step, step)) and step > 0
+            else np.array(i_theta))
+        self._q_pin = np.zeros(pm.nq)  # scratch: Pinocchio primary q for the guard
         self._i_xyz = np.array([m.jnt_qposadr[m.joint(n).id] for n in
                                 ("platform_x", "platform_y", "platform_z")])
         self._i_ee = int(m.jnt_qposadr[m.joint("end_effector").id]) if self.hinge else -1
@@ -204,9 +212,10 @@ class MujocoPlant:
             for _ in range(n):
                 d.qfrc_applied[it] = tau - friction_torque(d.qvel[it], fric)
                 mujoco.mj_step(m, d)
-        theta = d.qpos[it].copy()
-        self.model.check_configuration(theta, self.pose())
-        out = np.concatenate([theta, d.qvel[it]])
+        qp = self._q_pin
+        qp[self._src] = d.qpos[self._dst]  # (the guard reads theta and the elbow angles)
+        self._guard.check(self._guard.from_primary(qp))
+        out = np.concatenate([d.qpos[it], d.qvel[it]])
         self._last = out.tolist()
         return out
 
