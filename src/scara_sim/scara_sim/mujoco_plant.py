@@ -55,7 +55,8 @@ def mjcf(robot: RobotParams, model: ModelConfig | None = None,
     sol = (f'solref="{cfg.timeconst!r} {cfg.dampratio!r}" '
            f'solimp="{cfg.impedance!r} {cfg.impedance!r} 0.001 0.5 2"')
     out = [f'<mujoco model="parallel_scara">',
-           '  <compiler angle="radian" autolimits="true"/>',
+           '  <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>',
+           '  <default><geom contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/></default>',
            f'  <option timestep="{timestep!r}" integrator="{cfg.integrator.removeprefix("mj_")}" '
            f'gravity="0 0 {-p.g!r}" solver="Newton" iterations="50" tolerance="1e-12">',
            '    <flag contact="disable"/>',
@@ -68,11 +69,13 @@ def mjcf(robot: RobotParams, model: ModelConfig | None = None,
                 f'      <joint name="theta_{n}" type="hinge" axis="0 1 0"/>',
                 f'      <inertial pos="{p.b / 2!r} 0 0" mass="{p.m_b!r}" '
                 f'diaginertia="{eps!r} {rod_i!r} {rod_i!r}"/>',
+                f'      <geom type="capsule" fromto="0 0 0 {p.b!r} 0 0" size="0.012"/>',
                 f'      <body name="bar_{n}" pos="{p.b!r} 0 0">',
                 f'        <joint name="elbow_{n}_1" type="hinge" axis="0 1 0"/>',
                 f'        <joint name="elbow_{n}_2" type="hinge" axis="0 0 1"/>',
                 f'        <inertial pos="{p.l / 2!r} 0 0" mass="{bar_m!r}" '
                 f'diaginertia="{eps!r} {bar_i!r} {bar_i!r}"/>',
+                f'        <geom type="capsule" fromto="0 0 0 {p.l!r} 0 0" size="0.008"/>',
                 f'        <site name="bar_end_{n}" pos="{p.l!r} 0 0"/>',
                 '      </body>',
                 '    </body>']
@@ -93,6 +96,7 @@ def mjcf(robot: RobotParams, model: ModelConfig | None = None,
             '      <joint name="platform_y" type="slide" axis="0 1 0"/>',
             '      <joint name="platform_z" type="slide" axis="0 0 1"/>',
             f'      <inertial pos="0 0 0" mass="{p.m_2!r}" diaginertia="{eps!r} {eps!r} {eps!r}"/>',
+            f'      <geom type="cylinder" size="{p.r!r} 0.005"/>',
             *sites(False)]
     if hinge:
         out += ['      <body name="end_effector">',
@@ -103,6 +107,7 @@ def mjcf(robot: RobotParams, model: ModelConfig | None = None,
     out += [f'      <body name="upper" pos="0 0 {p.platform_gap!r}">',
             f'        <joint name="upper" type="slide" axis="0 0 1" armature="{armature!r}"/>',
             f'        <inertial pos="0 0 0" mass="{p.m_1!r}" diaginertia="{eps!r} {eps!r} {eps!r}"/>',
+            f'        <geom type="cylinder" size="{p.r!r} 0.005" rgba="0.8 0.5 0.3 1"/>',
             *sites(True),
             '      </body>',
             '    </body>',
@@ -267,3 +272,29 @@ def replay(plant: object, x0: Array, torques: Array, dt: float) -> Array:
     for tau in torques:
         xs.append(plant.step(xs[-1], tau, dt))  # type: ignore[attr-defined]
     return np.array(xs)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m scara_sim.mujoco_plant [--out FILE]`: the MJCF of params/robot.yaml and
+    params/plant.yaml (e.g. for `python -m mujoco.viewer --mjcf FILE`)."""
+    import argparse
+
+    from scara_sim.params import load_robot_params
+    from scara_sim.plant import load_plant_config
+
+    ap = argparse.ArgumentParser(prog="python -m scara_sim.mujoco_plant",
+                                 description=main.__doc__)
+    ap.add_argument("--out", help="file to write (default: print)")
+    args = ap.parse_args(argv)
+    cfg = load_plant_config()
+    text = mjcf(load_robot_params(), cfg.model, cfg.mujoco)
+    if args.out:
+        with open(args.out, "w", encoding="utf-8") as f:
+            f.write(text)
+    else:
+        print(text, end="")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
