@@ -48,7 +48,8 @@ def test_engines_agree_over_one_iteration_of_open_loop_torques(pick) -> None:  #
     assert np.degrees(np.ptp(xp[:, :4], axis=0)).max() > 40.0  # it moved (44 deg)
     dev = np.degrees(np.abs(xm[:, :4] - xp[:, :4])).max()
     assert dev < 3e-5  # measured 2.4e-5
-    assert np.degrees(np.abs(xm[:, 4:] - xp[:, 4:])).max() < 4e-3  # velocities, deg/s (measured 2.7e-3)
+    # velocities [deg/s], measured 2.7e-3
+    assert np.degrees(np.abs(xm[:, 4:] - xp[:, 4:])).max() < 4e-3
 
 
 def _changed(robot):  # noqa: ANN001, ANN202
@@ -125,7 +126,7 @@ def test_mujoco_plant_refuses_bad_input(robot) -> None:  # noqa: ANN001
         MujocoPlant(PlantConfig(engine="mujoco"), None)
 
 
-def test_both_engines_refuse_the_upper_assembly_mode_at_the_same_step(robot) -> None:  # noqa: ANN001
+def test_both_engines_refuse_the_upper_assembly_mode_at_the_same_step(robot):  # noqa: ANN001
     """-60 N m on every joint folds the links up; the per-step guard (stepper.check) stops
     both engines at the same step (measured: step 115 on both)."""
     steps = []

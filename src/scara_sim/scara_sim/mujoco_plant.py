@@ -49,12 +49,14 @@ def mjcf(robot: RobotParams, model: ModelConfig | None = None,
     model = ModelConfig() if model is None else model
     cfg = MujocoConfig() if mujoco_config is None else mujoco_config
     p, kin, eps = robot, Kinematics(robot), INERTIA_FLOOR
+    # inertias from RobotParams, on purpose not read from dynamics.py's Pinocchio model: the
+    # tests compare two independent builds of the same robot (S^T M S, trajectories)
     rod_i = p.m_b * p.b ** 2 / 12.0
     bar_m = 2.0 * p.m_l
     bar_i = bar_m * p.l ** 2 / 12.0 if model.bar_inertia == "uniform" else bar_m * (p.l / 2) ** 2
     sol = (f'solref="{cfg.timeconst!r} {cfg.dampratio!r}" '
            f'solimp="{cfg.impedance!r} {cfg.impedance!r} 0.001 0.5 2"')
-    out = [f'<mujoco model="parallel_scara">',
+    out = ['<mujoco model="parallel_scara">',
            '  <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>',
            '  <default><geom contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/></default>',
            f'  <option timestep="{timestep!r}" integrator="{cfg.integrator.removeprefix("mj_")}" '
@@ -95,7 +97,8 @@ def mjcf(robot: RobotParams, model: ModelConfig | None = None,
             '      <joint name="platform_x" type="slide" axis="1 0 0"/>',
             '      <joint name="platform_y" type="slide" axis="0 1 0"/>',
             '      <joint name="platform_z" type="slide" axis="0 0 1"/>',
-            f'      <inertial pos="0 0 0" mass="{p.m_2!r}" diaginertia="{eps!r} {eps!r} {eps!r}"/>',
+            f'      <inertial pos="0 0 0" mass="{p.m_2!r}" '
+            f'diaginertia="{eps!r} {eps!r} {eps!r}"/>',
             f'      <geom type="cylinder" size="{p.r!r} 0.005"/>',
             *sites(False)]
     if hinge:
@@ -106,7 +109,8 @@ def mjcf(robot: RobotParams, model: ModelConfig | None = None,
                 '      </body>']
     out += [f'      <body name="upper" pos="0 0 {p.platform_gap!r}">',
             f'        <joint name="upper" type="slide" axis="0 0 1" armature="{armature!r}"/>',
-            f'        <inertial pos="0 0 0" mass="{p.m_1!r}" diaginertia="{eps!r} {eps!r} {eps!r}"/>',
+            f'        <inertial pos="0 0 0" mass="{p.m_1!r}" '
+            f'diaginertia="{eps!r} {eps!r} {eps!r}"/>',
             f'        <geom type="cylinder" size="{p.r!r} 0.005" rgba="0.8 0.5 0.3 1"/>',
             *sites(True),
             '      </body>',
