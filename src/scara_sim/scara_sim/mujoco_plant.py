@@ -1,0 +1,304 @@
+"""MuJoCo as a second physics engine of the plant (`plant.engine: mujoco`).
+
+`mjcf(robot, model, mujoco)` generates the MJCF of the same tree as dynamics.build_tree
+from RobotParams and ModelConfig (never written by hand): per limb a hinge `theta_i` at A_i
+(frame [u_i, w_i, -k], axis y) with the proximal rod, at B_i two hinges `elbow_i_1/2`
+(y, then the moved z: Pinocchio's universal joint) with the equivalent bar; the lower
+platform on three slides, the upper platform a z slide on it at `platform_gap`. MuJoCo's soft
+equalities close the loops: one `connect` per limb (site bar_end_i to site attach_i). The
+screw (`mujoco.screw`): 'armature' (default) folds the end-effector's inertia about z into
+an armature I / (h/2pi)^2 on the upper slide (phi = -z_upper / (h/2pi), exact: the
+end-effector is massless and only turns about z), 16 DoF, 12 constraint rows; 'equality'
+adds the end-effector hinge and the joint equality z_upper = -(h/2pi) phi (polycoef),
+17 DoF, 13 rows, whose softness shows under step-to-step torque jumps (README).
+
+`MujocoPlant(config, robot)` has Plant's interface (`step`, `applied_torque`, `reset`,
+`config`, `model`): torques enter as generalized forces on the theta dofs, held over each
+sub-step (dt / integrator.substeps). With `mujoco.integrator: RK4` (default) this module runs
+classical RK4 on mj_forward, friction (plant.friction_torque) evaluated at every stage as in
+Plant; `mj_RK4` (MuJoCo's own RK4), `implicitfast`, `Euler` call mj_step, friction held over
+each sub-step.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from scara_sim.dynamics import ClosedChainDynamics, ModelConfig
+from scara_sim.kinematics import UPPER, Kinematics
+from scara_sim.model_api import Array, StateError, check_vector
+from scara_sim.params import RobotParams
+from scara_sim.plant import MujocoConfig, PlantConfig, friction_torque, saturate
+from scara_sim.stepper import ConstraintStepper
+
+# MuJoCo refuses moving bodies with zero mass or inertia; Pinocchio's zero entries (a rod's
+# spin about its own axis, the point-mass platforms' rotation, which never acts) get this
+INERTIA_FLOOR = 1e-12  # [kg m^2] (and [kg] for the massless end-effector body)
+
+
+def _v(x: Array | list[float]) -> str:
+    return " ".join(repr(float(c)) for c in x)
+
+
+def mjcf(robot: RobotParams, model: ModelConfig | None = None,
+         mujoco_config: MujocoConfig | None = None, timestep: float = 1e-3) -> str:
+    """MJCF text of the robot (layout in the module docstring; names as in dynamics.py)."""
+    if not isinstance(robot, RobotParams):
+        raise TypeError(f"robot must be a RobotParams, got {type(robot).__name__}")
+    model = ModelConfig() if model is None else model
+    cfg = MujocoConfig() if mujoco_config is None else mujoco_config
+    p, kin, eps = robot, Kinematics(robot), INERTIA_FLOOR
+    # inertias from RobotParams, on purpose not read from dynamics.py's Pinocchio model: the
+    # tests compare two independent builds of the same robot (S^T M S, trajectories)
+    rod_i = p.m_b * p.b ** 2 / 12.0
+    bar_m = 2.0 * p.m_l
+    bar_i = bar_m * p.l ** 2 / 12.0 if model.bar_inertia == "uniform" else bar_m * (p.l / 2) ** 2
+    sol = (f'solref="{cfg.timeconst!r} {cfg.dampratio!r}" '
+           f'solimp="{cfg.impedance!r} {cfg.impedance!r} 0.001 0.5 2"')
+    out = ['<mujoco model="parallel_scara">',
+           '  <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>',
+           '  <default><geom contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/></default>',
+           f'  <option timestep="{timestep!r}" integrator="{cfg.integrator.removeprefix("mj_")}" '
+           f'gravity="0 0 {-p.g!r}" solver="Newton" iterations="50" tolerance="1e-12">',
+           '    <flag contact="disable"/>',
+           '  </option>',
+           '  <worldbody>']
+    for i in range(4):
+        n = i + 1
+        out += [f'    <body name="link_{n}" pos="{_v(kin.A_pts[i])}" '
+                f'xyaxes="{_v(kin.u[i])} {_v(kin.w[i])}">',
+                f'      <joint name="theta_{n}" type="hinge" axis="0 1 0"/>',
+                f'      <inertial pos="{p.b / 2!r} 0 0" mass="{p.m_b!r}" '
+                f'diaginertia="{eps!r} {rod_i!r} {rod_i!r}"/>',
+                f'      <geom type="capsule" fromto="0 0 0 {p.b!r} 0 0" size="0.012"/>',
+                f'      <body name="bar_{n}" pos="{p.b!r} 0 0">',
+                f'        <joint name="elbow_{n}_1" type="hinge" axis="0 1 0"/>',
+                f'        <joint name="elbow_{n}_2" type="hinge" axis="0 0 1"/>',
+                f'        <inertial pos="{p.l / 2!r} 0 0" mass="{bar_m!r}" '
+                f'diaginertia="{eps!r} {bar_i!r} {bar_i!r}"/>',
+                f'        <geom type="capsule" fromto="0 0 0 {p.l!r} 0 0" size="0.008"/>',
+                f'        <site name="bar_end_{n}" pos="{p.l!r} 0 0"/>',
+                '      </body>',
+                '    </body>']
+    # a disc's x, y inertia (never acts: the end-effector only turns about z) keeps MuJoCo's
+    # triangle inequality
+    ee = max(model.ee_inertia, eps)
+
+    def sites(upper: bool) -> list[str]:
+        return [f'{"  " * (4 if upper else 3)}<site name="attach_{i + 1}" '
+                f'pos="{_v(p.r * kin.u[i])}"/>' for i in range(4) if UPPER[i] == upper]
+
+    hinge = cfg.screw == "equality"
+    # 'armature': phi = -z_upper / (h/2pi) exactly, so the end-effector's 1/2 I phidot^2 is
+    # an armature I / (h/2pi)^2 on the upper slide (no phi coordinate, no screw equality)
+    armature = 0.0 if hinge else model.ee_inertia / kin.screw ** 2
+    out += ['    <body name="platform">',
+            '      <joint name="platform_x" type="slide" axis="1 0 0"/>',
+            '      <joint name="platform_y" type="slide" axis="0 1 0"/>',
+            '      <joint name="platform_z" type="slide" axis="0 0 1"/>',
+            f'      <inertial pos="0 0 0" mass="{p.m_2!r}" '
+            f'diaginertia="{eps!r} {eps!r} {eps!r}"/>',
+            f'      <geom type="cylinder" size="{p.r!r} 0.005"/>',
+            *sites(False)]
+    if hinge:
+        out += ['      <body name="end_effector">',
+                '        <joint name="end_effector" type="hinge" axis="0 0 1"/>',
+                f'        <inertial pos="0 0 0" mass="{eps!r}" '
+                f'diaginertia="{ee / 2!r} {ee / 2!r} {ee!r}"/>',
+                '      </body>']
+    out += [f'      <body name="upper" pos="0 0 {p.platform_gap!r}">',
+            f'        <joint name="upper" type="slide" axis="0 0 1" armature="{armature!r}"/>',
+            f'        <inertial pos="0 0 0" mass="{p.m_1!r}" '
+            f'diaginertia="{eps!r} {eps!r} {eps!r}"/>',
+            f'        <geom type="cylinder" size="{p.r!r} 0.005" rgba="0.8 0.5 0.3 1"/>',
+            *sites(True),
+            '      </body>',
+            '    </body>',
+            '  </worldbody>',
+            '  <equality>']
+    out += [f'    <connect name="loop_{i + 1}" site1="bar_end_{i + 1}" site2="attach_{i + 1}" '
+            f'{sol}/>' for i in range(4)]
+    if hinge:
+        out += [f'    <joint name="screw" joint1="upper" joint2="end_effector" '
+                f'polycoef="0 {-kin.screw!r} 0 0 0" {sol}/>']
+    out += ['  </equality>',
+            '</mujoco>']
+    return "\n".join(out) + "\n"
+
+
+class MujocoPlant:
+    """Plant's interface on MuJoCo: `step(x, tau, dt) -> x`, `applied_torque`, `reset`.
+
+    `model` is the Pinocchio ClosedChainDynamics (mass_matrix for the stability check, the
+    consistent tree state of an x); `mj_model`, `mj_data` are MuJoCo's. The MuJoCo state is
+    kept between calls while the x passed in is the x last returned (else rebuilt from x).
+    """
+
+    def __init__(self, config: PlantConfig | None = None, robot: RobotParams | None = None
+                 ) -> None:
+        self.config = PlantConfig() if config is None else config
+        if not isinstance(self.config, PlantConfig):
+            raise TypeError(f"config must be a PlantConfig, got {type(self.config).__name__}")
+        if not isinstance(robot, RobotParams):
+            raise TypeError(f"robot must be a RobotParams, got {type(robot).__name__}")
+        # the Pinocchio side: its ClosedChainDynamics maps x to a consistent tree state, and
+        # its per-step guard (assembly mode, singularity) is the plant's (stepper.check)
+        self._guard = ConstraintStepper(robot, self.config.model)
+        self.model: ClosedChainDynamics = self._guard.primary
+        self.xml = mjcf(robot, self.config.model, self.config.mujoco)
+        self.mj_model = mujoco.MjModel.from_xml_string(self.xml)
+        self.mj_data = mujoco.MjData(self.mj_model)
+        self.hinge = self.config.mujoco.screw == "equality"
+        m, pm = self.mj_model, self.model.model
+        # Pinocchio primary q/v index -> MuJoCo qpos/qvel index (nq = nv for both here)
+        names = [f"theta_{i + 1}" for i in range(4)]
+        src, dst = [], []
+        for j in range(1, pm.njoints):
+            name = pm.names[j]
+            if name == "upper" or (name == "end_effector" and not self.hinge):
+                continue  # the mimic has no coordinate in Pinocchio; phi none in MuJoCo
+            mj_names = {"elbow": [f"{name}_1", f"{name}_2"],
+                        "platform": ["platform_x", "platform_y", "platform_z"]
+                        }.get(name.split("_")[0], [name])
+            for k, mn in enumerate(mj_names):
+                src.append(pm.idx_qs[j] + k)
+                dst.append(int(m.jnt_qposadr[m.joint(mn).id]))
+        self._src, self._dst = np.array(src), np.array(dst)
+        i_theta = [int(m.jnt_dofadr[m.joint(n).id]) for n in names]
+        step = i_theta[1] - i_theta[0]  # a strided slice (0, 3, 6, 9) indexes faster
+        self._i_theta: slice | Array = (
+            slice(i_theta[0], i_theta[0] + 4 * step, step)
+            if i_theta == list(range(i_theta[0], i_theta[0] + 4 * step, step)) and step > 0
+            else np.array(i_theta))
+        self._q_pin = np.zeros(pm.nq)  # scratch: Pinocchio primary q for the guard
+        self._i_xyz = np.array([m.jnt_qposadr[m.joint(n).id] for n in
+                                ("platform_x", "platform_y", "platform_z")])
+        self._i_ee = int(m.jnt_qposadr[m.joint("end_effector").id]) if self.hinge else -1
+        self._i_upper = int(m.jnt_qposadr[m.joint("upper").id])
+        self._screw = self.model.kin.screw
+        self._i_phi = pm.idx_qs[pm.getJointId("end_effector")]
+        self._pose = np.zeros(4)
+        self._last: list[float] | None = None
+
+    def reset(self) -> None:
+        """Forget the MuJoCo state kept between steps."""
+        self._last = None
+
+    def applied_torque(self, tau: Array) -> Array:
+        """The motor torque that acts (after clipping)  [N m]."""
+        return saturate(check_vector(tau, "tau"), self.config.limits)
+
+    def set_state(self, x: Array) -> None:
+        """MuJoCo qpos, qvel realising x = [theta, dtheta] (Pinocchio's FK and S)."""
+        ts = self.model.tree_state(x[:4], x[4:])
+        d = self.mj_data
+        mujoco.mj_resetData(self.mj_model, d)
+        d.qpos[self._dst] = ts.q[self._src]
+        d.qvel[self._dst] = ts.v[self._src]
+        d.qpos[self._i_upper] = -self._screw * ts.q[self._i_phi]
+        d.qvel[self._i_upper] = -self._screw * ts.v[self._i_phi]
+
+    def step(self, x: Array, tau: Array, dt: float) -> Array:
+        """x(t + dt) from x(t) under constant tau, in integrator.substeps steps."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (8,) or not np.isfinite(x).all():
+            raise StateError(f"x must be a finite array of shape (8,), got {x!r}")
+        tau = saturate(check_vector(tau, "tau"), self.config.limits)
+        if not (dt > 0.0 and np.isfinite(dt)):
+            raise StateError(f"dt must be positive and finite, got {dt!r}")
+        if self._last is None or self._last != x.tolist():
+            self.set_state(x)
+        m, d, it = self.mj_model, self.mj_data, self._i_theta
+        n = self.config.integrator.substeps
+        h = dt / n
+        m.opt.timestep = h  # MuJoCo's solref floor (2 timesteps) follows it
+        fric = self.config.friction
+        if self.config.mujoco.integrator == "RK4":
+            for _ in range(n):
+                self._rk4(tau, h)
+        else:  # MuJoCo's own step; friction held over it
+            for _ in range(n):
+                d.qfrc_applied[it] = tau - friction_torque(d.qvel[it], fric)
+                mujoco.mj_step(m, d)
+        qp = self._q_pin
+        qp[self._src] = d.qpos[self._dst]  # (the guard reads theta and the elbow angles)
+        self._guard.check(self._guard.from_primary(qp))
+        out = np.concatenate([d.qpos[it], d.qvel[it]])
+        self._last = out.tolist()
+        return out
+
+    def pose(self) -> Array:
+        """(x, y, z, phi) of the MuJoCo state (phi from the slide with 'armature')."""
+        q, pose = self.mj_data.qpos, self._pose
+        pose[:3] = q[self._i_xyz]
+        pose[3] = q[self._i_ee] if self.hinge else -q[self._i_upper] / self._screw
+        return pose.copy()
+
+    def _acc(self, q: Array, v: Array, tau: Array) -> Array:
+        """qacc from mj_forward at (q, v), friction at this v (a new array)."""
+        d, it = self.mj_data, self._i_theta
+        d.qpos[:] = q
+        d.qvel[:] = v
+        d.qfrc_applied[it] = tau - friction_torque(v[it], self.config.friction)
+        mujoco.mj_forward(self.mj_model, d)
+        return d.qacc.copy()
+
+    def _rk4(self, tau: Array, h: float) -> None:
+        """Classical RK4 on MuJoCo's (qpos, qvel) (all joints are hinges or slides, so
+        qpos integrates like a vector). mj_step's RK4 would hold qfrc_applied over the
+        step: with friction evaluated per stage this integrates the same ODE as Plant."""
+        d = self.mj_data
+        q, v = d.qpos.copy(), d.qvel.copy()
+        h2 = 0.5 * h
+        a1 = self._acc(q, v, tau)
+        v2 = v + h2 * a1
+        a2 = self._acc(q + h2 * v, v2, tau)
+        v3 = v + h2 * a2
+        a3 = self._acc(q + h2 * v2, v3, tau)
+        v4 = v + h * a3
+        a4 = self._acc(q + h * v3, v4, tau)
+        d.qpos[:] = q + (h / 6.0) * (v + 2.0 * (v2 + v3) + v4)
+        d.qvel[:] = v + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
+
+
+def feedforward_torques(model: ClosedChainDynamics, config: PlantConfig, q: Array, dq: Array,
+                        ddq: Array) -> Array:
+    """Inverse dynamics plus the plant's friction along a sampled path, samples 0..N-2
+    (held over each interval): the open-loop torques of the engine comparison  [N m]."""
+    return np.array([model.inverse(*s) + friction_torque(s[1], config.friction)
+                     for s in zip(q[:-1], dq[:-1], ddq[:-1])])
+
+
+def replay(plant: object, x0: Array, torques: Array, dt: float) -> Array:
+    """States x_0..x_N of `plant` (Plant or MujocoPlant) under the torques, open loop."""
+    xs = [np.asarray(x0, dtype=float)]
+    for tau in torques:
+        xs.append(plant.step(xs[-1], tau, dt))  # type: ignore[attr-defined]
+    return np.array(xs)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m scara_sim.mujoco_plant [--out FILE]`: the MJCF of params/robot.yaml and
+    params/plant.yaml (e.g. for `python -m mujoco.viewer --mjcf FILE`)."""
+    import argparse
+
+    from scara_sim.params import load_robot_params
+    from scara_sim.plant import load_plant_config
+
+    ap = argparse.ArgumentParser(prog="python -m scara_sim.mujoco_plant",
+                                 description=main.__doc__)
+    ap.add_argument("--out", help="file to write (default: print)")
+    args = ap.parse_args(argv)
+    cfg = load_plant_config()
+    text = mjcf(load_robot_params(), cfg.model, cfg.mujoco)
+    if args.out:
+        with open(args.out, "w", encoding="utf-8") as f:
+            f.write(text)
+    else:
+        print(text, end="")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
