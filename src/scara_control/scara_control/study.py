@@ -417,12 +417,9 @@ def sweep_section(folder: Path, docs: Path) -> str:
     from scara_control.sweep.report import study_section
 
     if not (folder / "results.parquet").is_file():
-        return (f"## Across mismatch draws
-
-Not run here: `scripts/sweep.sh "
+        return ("## Across mismatch draws\n\nNot run here: `scripts/sweep.sh "
                 f"params/sweeps/mismatch100.yaml --out {folder}` (part of "
-                "`scripts/run_study.sh`).
-")
+                "`scripts/run_study.sh`).\n")
     return study_section(folder, docs / "figures", "figures")
 
 
