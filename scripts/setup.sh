@@ -19,6 +19,32 @@ fi
 site="$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
 printf '%s\n' "$root/src/scara_common" "$root/src/scara_sim" "$root/src/scara_traj" "$root/src/scara_control" \
   > "$site/scara_src.pth"
+# The compiled plant step (src/scara_step: C++17 against the pin wheel's headers; optional:
+# without it integrator.implementation 'auto' runs the Python step). Built once per source
+# and requirements state; a missing compiler or a failed build is one log line, not a failure.
+ext_stamp=.venv/.scara_step.sha
+ext_want="$(cat src/scara_step/scara_step.cpp src/scara_step/setup.py \
+  src/scara_step/pyproject.toml requirements.txt | sha256sum | cut -d' ' -f1)"
+ext_had="$(cat "$ext_stamp" 2>/dev/null || true)"
+if [ "$ext_had" = "failed $ext_want" ]; then
+  echo "[setup] compiled plant step: its last build failed (.venv/scara_step-build.log; rm $ext_stamp to retry): the plant runs the Python step" >&2
+elif [ "$ext_had" != "$ext_want" ]; then
+  cc="${CC:-$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_config_var("CC"))')}"
+  .venv/bin/python -m pip uninstall -q -y scara_step >/dev/null 2>&1 || true  # stale build
+  if ! echo 'int main() { return 0; }' | $cc -x c++ -std=c++17 - -o /dev/null 2>/dev/null; then
+    echo "[setup] no C++17 compiler ('$cc'): compiled plant step not built, the plant runs the Python step" >&2
+  else
+    echo "[setup] building the compiled plant step src/scara_step (C++, about 2 minutes)" >&2
+    rm -rf src/scara_step/build
+    if .venv/bin/python -m pip install -q --no-build-isolation --no-deps src/scara_step \
+        > .venv/scara_step-build.log 2>&1; then
+      echo "$ext_want" > "$ext_stamp"
+    else
+      echo "failed $ext_want" > "$ext_stamp"
+      echo "[setup] compiled plant step failed to build (.venv/scara_step-build.log): the plant runs the Python step" >&2
+    fi
+  fi
+fi
 # The colcon workspace: installed executables for ros2 run and the integration tests.
 if [ -x scripts/build_ws.sh ]; then scripts/build_ws.sh; fi
 echo "[setup] ready: $root/.venv" >&2
