@@ -16,4 +16,5 @@ plant:
       substeps: 1            # RK4 sub-steps per 1 ms plant step
       method: tree           # 'tree' (constraintDynamics on the Pinocchio tree) or 'reduced'
       stabilization: 20.0    # Baumgarte rate of the tree method's drift correction [rad/s]
-      implementation: fast   # tree step: fast (scalar friction and checks) | reference (numpy)
+      implementation: auto   # tree step: compiled (scara_step C++) | fast (Python, scalar) |
+                             # reference (numpy) | auto (compiled if built, else fast)

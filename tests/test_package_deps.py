@@ -20,6 +20,9 @@ KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yam
 ROS = {"rclpy", "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "std_msgs", "std_srvs",
        "geometry_msgs",
        "nav_msgs", "trajectory_msgs", "rosgraph_msgs", "ament_index_python"}
+# this repository's optional compiled extensions, no ROS packages (src/scara_step, built by
+# scripts/setup.sh where a compiler is): every import of one must handle ImportError
+OPTIONAL = {"scara_step"}
 
 
 def _imports(pkg: str) -> dict[str, set[str]]:
@@ -49,7 +52,7 @@ def test_every_import_is_a_declared_dependency(pkg):
     declared = _declared(pkg)
     missing = []
     for mod, files in sorted(_imports(pkg).items()):
-        if mod in sys.stdlib_module_names or mod == pkg or mod == "__future__":
+        if mod in sys.stdlib_module_names or mod in (pkg, "__future__") or mod in OPTIONAL:
             continue
         key = KEYS.get(mod, mod if (mod in ROS or mod in LAYERS) else None)
         if key is None:
@@ -57,6 +60,33 @@ def test_every_import_is_a_declared_dependency(pkg):
         elif key not in declared:
             missing.append(f"{key} (for 'import {mod}' in {sorted(files)})")
     assert missing == [], f"{pkg}/package.xml lacks: {missing}"
+
+
+def _guarded_imports(tree: ast.AST) -> set[int]:
+    """ids of the import nodes inside a try body with an ImportError (or broader) handler."""
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Try) and any(
+                h.type is None or any(isinstance(n, ast.Name) and n.id in (
+                    "ImportError", "ModuleNotFoundError", "Exception") for n in ast.walk(h.type))
+                for h in node.handlers):
+            out |= {id(n) for stmt in node.body for n in ast.walk(stmt)
+                    if isinstance(n, (ast.Import, ast.ImportFrom))}
+    return out
+
+
+@pytest.mark.parametrize("pkg", LAYERS)
+def test_optional_extensions_are_imported_under_try(pkg):
+    bare = []
+    for f in sorted((SRC / pkg / pkg).rglob("*.py")):
+        tree = ast.parse(f.read_text(), str(f))
+        guarded = _guarded_imports(tree)
+        for node in ast.walk(tree):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module] if isinstance(node, ast.ImportFrom) and node.module else [])
+            if any(n.split(".")[0] in OPTIONAL for n in names) and id(node) not in guarded:
+                bare.append(f"{f.name}:{node.lineno}")
+    assert bare == [], f"unguarded imports of optional extensions: {bare}"
 
 
 @pytest.mark.parametrize("pkg", LAYERS)

@@ -8,7 +8,8 @@ from scara_sim.lumped import LumpedDynamics
 from scara_sim.model_api import StateError
 from scara_sim.params import load_robot_params
 from scara_sim.plant import (FrictionConfig, IntegratorConfig, LimitsConfig, Plant,
-                             PlantConfig, dynamics, free_motion, friction_torque)
+                             PlantConfig, compiled_extension, dynamics, free_motion,
+                             friction_torque)
 
 POSE = np.array([0.02, -0.03, -0.55, 0.3])
 DTH0 = np.array([0.5, -0.3, 0.2, 0.4])
@@ -167,24 +168,37 @@ def test_published_torque_is_the_clipped_one(params) -> None:  # noqa: ANN001
     assert np.array_equal(sim.last_torque, [5.0, -5.0, 1.0, 2.0])
 
 
-@pytest.mark.parametrize("changes", [{}, {"limits.torque": 30.0, "integrator.substeps": 2},
-                                     {"friction.coulomb": 0.0, "friction.viscous": 0.0}])
-def test_fast_step_equals_the_reference_step_over_an_iteration(changes) -> None:  # noqa: ANN001
-    """The default 'fast' tree step against today's numpy step ('reference'), the same
-    closed-loop iteration (PD-type ILC, the default mismatch): states to 1e-12."""
-    from scara_control import engine
-    from scara_control.config import load_experiment
+_EXT, _WHY = compiled_extension()
+_ITERATIONS: dict = {}  # (implementation, changes) -> the iteration record (the fast one twice)
 
-    runs = []
-    for impl in ("reference", "fast"):
+
+def _iteration(impl: str, changes: dict):  # noqa: ANN202
+    key = (impl, tuple(sorted(changes.items())))
+    if key not in _ITERATIONS:
+        from scara_control import engine
+        from scara_control.config import load_experiment
+
         cfg = load_experiment(iterations=1, overrides={
             "controller.name": "pd_ilc", "integrator.implementation": impl, **changes})
-        runs.append(engine.run(engine.build_setup(cfg)).iterations[0])
-    assert np.max(np.abs(runs[0].x - runs[1].x)) < 1e-12  # measured 4e-14
-    np.testing.assert_allclose(runs[0].tau_applied, runs[1].tau_applied, rtol=0, atol=1e-9)
-    assert np.ptp(runs[0].x[:, 0]) > 0.5  # it moved along the path
+        _ITERATIONS[key] = engine.run(engine.build_setup(cfg)).iterations[0]
+    return _ITERATIONS[key]
+
+
+@pytest.mark.parametrize("impl", ["reference", pytest.param("compiled", marks=pytest.mark.skipif(
+    _EXT is None, reason=f"compiled step not available: {_WHY}"))])
+@pytest.mark.parametrize("changes", [{}, {"limits.torque": 30.0, "integrator.substeps": 2},
+                                     {"friction.coulomb": 0.0, "friction.viscous": 0.0}])
+def test_fast_step_equals_the_reference_step_over_an_iteration(changes, impl) -> None:  # noqa: ANN001
+    """The Python 'fast' tree step against today's numpy step ('reference'), and the
+    compiled step (scara_step) against the fast one, the same closed-loop iteration (PD-type
+    ILC, the default mismatch): states to 1e-12."""
+    fast, other = _iteration("fast", changes), _iteration(impl, changes)
+    # measured: reference 4e-14, compiled 0 (bit for bit)
+    assert np.max(np.abs(other.x - fast.x)) < 1e-12
+    np.testing.assert_allclose(other.tau_applied, fast.tau_applied, rtol=0, atol=1e-9)
+    assert np.ptp(fast.x[:, 0]) > 0.5  # it moved along the path
     if "limits.torque" in changes:  # the limit acted
-        assert np.max(np.abs(runs[1].tau_applied)) == pytest.approx(30.0, rel=1e-12)
+        assert np.max(np.abs(other.tau_applied)) == pytest.approx(30.0, rel=1e-12)
 
 
 def test_scalar_check_decides_as_the_reference_check(params) -> None:  # noqa: ANN001

@@ -14,8 +14,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import ModuleType
 from typing import Any, Mapping, cast
 
+import logging
 import math
 
 import numpy as np
@@ -69,9 +71,11 @@ class IntegratorConfig:
         20.0, "Baumgarte rate of the tree method's constraint drift correction "
         "(Kp = w^2, Kd = 2 w)", "rad/s", 0.0, 1.0e3)
     implementation: str = param(
-        "fast", "tree method's step: 'fast' (scalar friction and checks, the default) or "
-        "'reference' (the numpy step it is tested against); both give the same state to "
-        "1e-12", "", choices=("fast", "reference"))
+        "auto", "tree method's step: 'compiled' (the scara_step C++ extension), 'fast' "
+        "(Python, scalar friction and checks), 'reference' (the numpy step 'fast' is tested "
+        "against) or 'auto' (compiled if the extension imports, else fast, with one log "
+        "line); all give the same state to 1e-12", "",
+        choices=("auto", "compiled", "fast", "reference"))
 
     def __post_init__(self) -> None:
         check_fields(self, "integrator.")
@@ -103,6 +107,60 @@ def load_plant_config(path: str | Path | None = None, node_name: str = "plant",
     if unknown:
         raise ParameterError(f"unknown parameter '{unknown[0]}'")
     return build(PlantConfig, sub, "", require_all=require_all)
+
+
+_log = logging.getLogger(__name__)
+_compiled: tuple[ModuleType | None, str] | None = None  # (scara_step or None, why), cached
+_told = False  # the 'auto' choice is logged once per process
+
+
+def compiled_extension() -> tuple[ModuleType | None, str]:
+    """(the scara_step module, '') when the compiled step can be used, else (None, why)."""
+    global _compiled
+    if _compiled is None:
+        try:
+            import scara_step  # optional: src/scara_step, built by scripts/setup.sh
+        except ImportError as e:
+            _compiled = (None, f"the scara_step extension does not import ({e}); "
+                         "scripts/setup.sh builds it where a C++17 compiler is present")
+        else:
+            built = getattr(scara_step, "PINOCCHIO_VERSION", "?")
+            _compiled = ((scara_step, "") if built == pin.__version__ else (None, (
+                f"scara_step was built against pinocchio {built}, {pin.__version__} is "
+                "installed; re-run scripts/setup.sh")))
+    return _compiled
+
+
+def _compiled_step(stepper: ConstraintStepper, config: PlantConfig) -> Any:
+    """scara_step.TreeStep for the plant, or None ('auto' without the extension); the
+    choice is logged once per process. Raises ParameterError for 'compiled' without it."""
+    global _told
+    impl = config.integrator.implementation
+    mod, why = compiled_extension()
+    step = None
+    if mod is not None:
+        idx = np.arange(stepper.nv)
+        fric = config.friction
+        try:
+            step = mod.TreeStep(
+                stepper.model, list(stepper.constraints), stepper.prox,
+                idx[stepper.i_theta].tolist(), stepper._q1_list, stepper._q2_list,
+                [c for u, w in stepper._uw for c in (*u, *w)], stepper._sigma_list,
+                stepper.primary.max_cond, fric.viscous, fric.coulomb,
+                fric.smoothing_velocity, config.limits.torque)
+        except TypeError as e:  # the bindings' types do not match the extension's
+            why = f"scara_step refuses this pinocchio's objects ({e})"
+    if step is None and impl == "compiled":
+        raise ParameterError(f"'integrator.implementation' = 'compiled' is not available: {why}")
+    if impl == "auto" and not _told:
+        _told = True
+        if step is None:
+            _log.warning("plant: integrator.implementation 'auto' runs the Python step "
+                         "('fast'): %s", why)
+        else:
+            _log.info("plant: integrator.implementation 'auto' runs the compiled step "
+                      "(scara_step, pinocchio %s)", pin.__version__)
+    return step
 
 
 def friction_torque(dtheta: Array, config: FrictionConfig) -> Array:
@@ -157,11 +215,19 @@ class Plant:
         if integ.method == "tree" and isinstance(model, ClosedChainDynamics):
             self.stepper = ConstraintStepper(model.params, model.config, integ.stabilization)
         self._cache: tuple[list[float], Array, Array] | None = None  # x, q, v of last step
-        # the fast tree step: its substep count, or None for the reference step
+        # the fast tree step (Python or compiled): its substep count, or None for the
+        # reference step
         self._fast = (integ.substeps if self.stepper is not None
-                      and integ.implementation == "fast" else None)
+                      and integ.implementation != "reference" else None)
+        self._compiled = None  # scara_step.TreeStep when the compiled step runs
         if self.stepper is not None:
             self._tau_tree = np.zeros(self.stepper.nv)
+            if integ.implementation in ("auto", "compiled"):
+                self._compiled = _compiled_step(self.stepper, self.config)
+        # the tree step that runs: 'compiled', 'fast' or 'reference' (None: no tree step)
+        self.implementation = (None if self.stepper is None else "reference"
+                               if self._fast is None else "fast" if self._compiled is None
+                               else "compiled")
 
     def applied_torque(self, tau: Array) -> Array:
         """The motor torque that acts (after clipping)  [N m]."""
@@ -183,6 +249,8 @@ class Plant:
             if (cache is not None and len(tl) == 4 and math.isfinite(sum(tl))
                     and cache[0] == x.tolist() and 0.0 < dt < math.inf):
                 n = self._fast
+                if self._compiled is not None:
+                    return self._step_tree_compiled(cache[1], cache[2], tl, dt / n, n)
                 return self._step_tree_fast(cache[1], cache[2], tl, dt / n, n)
         x = np.asarray(x, dtype=float)
         if x.shape != (8,) or not np.isfinite(x).all():
@@ -195,6 +263,8 @@ class Plant:
         if self.stepper is not None:
             if self._fast is not None:
                 q, v = self.stepper.tree(x[:4], x[4:])
+                if self._compiled is not None:
+                    return self._step_tree_compiled(q, v, tau.tolist(), h, n)
                 return self._step_tree_fast(q, v, tau.tolist(), h, n)
             return self._step_tree(x, tau, h, n)
         f = self.xdot
@@ -255,6 +325,15 @@ class Plant:
         out[:4], out[4:] = q[it], v[it]
         self._cache = (out.tolist(), q, v)
         self._applied = np.array(tl)
+        return out
+
+    def _step_tree_compiled(self, q: Array, v: Array, tl: list[float], h: float, n: int
+                            ) -> Array:
+        """`_step_tree_fast` as one scara_step call (tests hold the two equal)."""
+        out, q, v, ok = self._compiled.step(q, v, tl, h, n)  # type: ignore[union-attr]
+        if not ok:
+            cast(ConstraintStepper, self.stepper).check(q)  # raises the reference message
+        self._cache = (out.tolist(), q, v)
         return out
 
     def _step_tree(self, x: Array, tau: Array, h: float, n: int) -> Array:
