@@ -3,7 +3,10 @@
 
 Timings are the best of several repeats, reported in microseconds and as ratios to one bare
 pinocchio.aba call on the (mimic-free) tree measured in the same run. Writes
-bench/results_sim.json. Goal (issue 2): one 1 ms integration step within 100 us.
+bench/results_sim.json. Goals: one 1 ms integration step within 100 us (issue 2); the
+compiled tree step (scara_step) within 12 aba calls (issue 11), against the floor of four
+constraintDynamics calls. The three tree-step implementations are timed in alternating
+rounds of the same run (best of all rounds), with aba in each round.
 """
 
 from __future__ import annotations
@@ -20,14 +23,16 @@ from scara_sim.dynamics import ClosedChainDynamics, ModelConfig
 from scara_sim.stepper import ConstraintStepper
 from scara_sim.lumped import LumpedDynamics
 from scara_sim.params import load_robot_params
-from scara_sim.plant import (IntegratorConfig, Plant, PlantConfig, free_motion,
-                             load_plant_config)
+from scara_sim.plant import (IntegratorConfig, Plant, PlantConfig, compiled_extension,
+                             free_motion, load_plant_config)
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 POSE = np.array([0.02, -0.03, -0.55, 0.3])
 DTH = np.array([0.5, -0.3, 0.2, 0.4])
 GOAL_STEP_US = 100.0
+GOAL_COMPILED_X_ABA = 12.0
+IMPLEMENTATIONS = ("compiled", "fast", "reference")
 
 
 def best_us(fn, number: int, repeat: int = 7) -> float:  # noqa: ANN001
@@ -74,13 +79,37 @@ def main() -> int:
     tau_tree[stepper.i_theta] = tau
     m, d = stepper.model, stepper.data
 
-    aba = best_us(lambda: pin.aba(m, d, q, v, tau_tree), 2000)
+    def aba_us() -> float:
+        return best_us(lambda: pin.aba(m, d, q, v, tau_tree), 2000)
+
+    aba = aba_us()
     times = {
         "pinocchio_aba_tree": aba,
         "constraint_dynamics_tree": best_us(lambda: stepper.tree_acceleration(q, v, tau), 1000),
         "forward_closed_chain": best_us(lambda: real.forward(th, DTH, tau), 200),
         "forward_lumped": best_us(lambda: lumped.forward(th, DTH, tau), 200),
     }
+    # the tree step's implementations in alternating rounds (aba in each round)
+    ext, why = compiled_extension()
+    impls = [i for i in IMPLEMENTATIONS if i != "compiled" or ext is not None]
+    steps: dict[str, float] = {}
+    for _ in range(3):
+        aba = min(aba, aba_us())
+        for impl in impls:
+            pc = PlantConfig(model=cfg.model, friction=cfg.friction, limits=cfg.limits,
+                             integrator=IntegratorConfig(
+                                 stabilization=cfg.integrator.stabilization,
+                                 implementation=impl))
+            plant = Plant(config=pc, params=params)
+            state = {"x": np.concatenate([th, DTH])}
+
+            def run(plant: Plant = plant, state: dict = state) -> None:
+                state["x"] = plant.step(state["x"], tau, 1e-3)
+            t = best_us(run, 200, 5)
+            steps[impl] = min(steps.get(impl, t), t)
+    times["pinocchio_aba_tree"] = aba
+    for impl in impls:
+        times[f"plant_step_tree_{impl}"] = steps[impl]
     plants = {}
     for method in ("tree", "reduced"):
         pc = PlantConfig(model=cfg.model, friction=cfg.friction, limits=cfg.limits,
@@ -106,7 +135,22 @@ def main() -> int:
         print(f"{k:34s} {t:10.1f} {t / aba:8.1f}")
     step = times["plant_step_tree"]
     verdict = "met" if step <= GOAL_STEP_US else f"missed by {step / GOAL_STEP_US:.2f}x"
-    print(f"goal: 1 ms plant step <= {GOAL_STEP_US:.0f} us (tree method): {verdict}")
+    print(f"goal: 1 ms plant step <= {GOAL_STEP_US:.0f} us (tree method, "
+          f"{plants['tree'].implementation}): {verdict}")
+    fast = times["plant_step_tree_fast"]
+    floor = 4.0 * times["constraint_dynamics_tree"]
+    to_fast = {k: times[f"plant_step_tree_{k}"] / fast for k in impls}
+    for k in impls:
+        print(f"tree step {k:9s}: {to_fast[k]:.2f}x the fast step, "
+              f"{times[f'plant_step_tree_{k}'] / floor:.2f}x 4 constraintDynamics")
+    if ext is None:
+        compiled_met = None
+        print(f"compiled step not measured: {why}")
+    else:
+        x_aba = times["plant_step_tree_compiled"] / aba
+        compiled_met = bool(x_aba <= GOAL_COMPILED_X_ABA)
+        print(f"goal: compiled tree step <= {GOAL_COMPILED_X_ABA:.0f}x aba: {x_aba:.1f}x, "
+              f"{'met' if compiled_met else 'missed'}")
     for k, e in drift.items():
         print(f"energy drift over 1 s, {k:7s}: {e:.3e} (relative, goal < 1e-6)")
     for k, val in diffs.items():
@@ -119,6 +163,10 @@ def main() -> int:
         "ratios_to_aba": {k: t / aba for k, t in times.items()},
         "goal_step_us": GOAL_STEP_US,
         "goal_met": bool(step <= GOAL_STEP_US),
+        "plant_step_tree_implementation": plants["tree"].implementation,
+        "tree_step_ratios_to_fast": to_fast,
+        "goal_compiled_x_aba": GOAL_COMPILED_X_ABA,
+        "goal_compiled_met": compiled_met,
         "energy_drift_1s": drift,
         "model_differences": diffs,
     }
