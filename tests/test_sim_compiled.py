@@ -3,6 +3,7 @@ refusals (singularity, assembly mode) and the check's decision; the 'auto' choic
 one log line. The whole-iteration equality is in test_sim_plant.py."""
 
 import logging
+import re
 import types
 
 import numpy as np
@@ -95,39 +96,53 @@ def test_compiled_step_refuses_as_the_fast_step(params) -> None:  # noqa: ANN001
 
 
 @needs_ext
-def test_compiled_check_decides_as_the_reference_check(params) -> None:  # noqa: ANN001
+def test_compiled_check_decides_as_the_reference_check(params, monkeypatch) -> None:  # noqa: ANN001
     """TreeStep.passes_check (C++) against ConstraintStepper.check (numpy) on random poses,
-    pushed towards singular and into the upper assembly mode."""
+    pushed towards singular and into the upper assembly mode; with the plant's max_cond
+    (1e3) and tightened ones, where the parallel (Hadamard) measure decides too."""
     comp = _plant(params, "compiled")
-    st, ts = comp.stepper, comp._compiled
+    st = comp.stepper
     rng = np.random.default_rng(11)
     outcomes = set()
-    for _ in range(150):
-        pose = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3),
-                         rng.uniform(-0.75, -0.35), rng.uniform(-1.0, 1.0)])
-        try:
-            q, _ = st.tree(st.primary.kin.inverse(pose), np.zeros(4))
-        except ValueError:
-            continue
-        for scale in (0.0, 0.3, 1.0, 2.0):
-            qq = q.copy()
-            qq[st._q2_list] += scale * rng.normal(size=4)
+    for max_cond in (1e3, 3.0, 1.6):
+        monkeypatch.setattr(st.primary, "max_cond", max_cond)
+        ts = plant_mod._compiled_step(st, comp.config)  # reads max_cond
+        for _ in range(50):
+            pose = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3),
+                             rng.uniform(-0.75, -0.35), rng.uniform(-1.0, 1.0)])
             try:
-                st.check(qq)
-                ok = True
-            except (SingularConfigurationError, ForwardKinematicsError):
-                ok = False
-            assert ts.passes_check(qq) == ok
-            outcomes.add(ok)
-    assert outcomes == {True, False}
+                q, _ = st.tree(st.primary.kin.inverse(pose), np.zeros(4))
+            except ValueError:
+                continue
+            for scale in (0.0, 0.3, 1.0, 2.0):
+                qq = q.copy()
+                qq[st._q2_list] += scale * rng.normal(size=4)
+                try:
+                    st.check(qq)
+                    ok = "pass"
+                except ForwardKinematicsError:
+                    ok = "assembly mode"
+                except SingularConfigurationError as e:
+                    serial, parallel, limit = map(float, re.findall(
+                        r"measure ([-0-9.e+]+), parallel measure ([-0-9.e+]+), limit "
+                        r"([-0-9.e+]+)", str(e))[0])
+                    ok = "parallel" if serial > limit else "serial"
+                assert ts.passes_check(qq) == (ok == "pass")
+                outcomes.add(ok)
+    assert outcomes == {"pass", "assembly mode", "serial", "parallel"}
 
 
 @needs_ext
 def test_auto_runs_the_compiled_step(params, monkeypatch, caplog) -> None:  # noqa: ANN001
     monkeypatch.setattr(plant_mod, "_told", False)
     with caplog.at_level(logging.INFO, logger="scara_sim.plant"):
+        plant = _plant(params, "auto")
+        assert plant.implementation == "compiled"
         assert _plant(params, "auto").implementation == "compiled"
-        assert _plant(params, "auto").implementation == "compiled"
+    monkeypatch.setattr(plant, "_step_tree_fast", None)  # not called: the compiled step runs
+    x = np.concatenate([plant.model.kin.inverse(POSE), np.zeros(4)])
+    for _ in range(3):  # rebuilt from x, then from the kept tree state
+        x = plant.step(x, np.ones(4), 1e-3)
     assert [r.getMessage() for r in caplog.records] == [
         "plant: integrator.implementation 'auto' runs the compiled step "
         f"(scara_step, pinocchio {plant_mod.pin.__version__})"]
