@@ -82,19 +82,22 @@ def main() -> int:
     def aba_us() -> float:
         return best_us(lambda: pin.aba(m, d, q, v, tau_tree), 2000)
 
-    aba = aba_us()
+    def cdyn_us() -> float:
+        return best_us(lambda: stepper.tree_acceleration(q, v, tau), 1000)
+
+    aba, cdyn = aba_us(), cdyn_us()
     times = {
         "pinocchio_aba_tree": aba,
-        "constraint_dynamics_tree": best_us(lambda: stepper.tree_acceleration(q, v, tau), 1000),
+        "constraint_dynamics_tree": cdyn,
         "forward_closed_chain": best_us(lambda: real.forward(th, DTH, tau), 200),
         "forward_lumped": best_us(lambda: lumped.forward(th, DTH, tau), 200),
     }
-    # the tree step's implementations in alternating rounds (aba in each round)
+    # the tree step's implementations in alternating rounds (aba, constraintDynamics in each)
     ext, why = compiled_extension()
     impls = [i for i in IMPLEMENTATIONS if i != "compiled" or ext is not None]
     steps: dict[str, float] = {}
     for _ in range(3):
-        aba = min(aba, aba_us())
+        aba, cdyn = min(aba, aba_us()), min(cdyn, cdyn_us())
         for impl in impls:
             pc = PlantConfig(model=cfg.model, friction=cfg.friction, limits=cfg.limits,
                              integrator=IntegratorConfig(
@@ -107,7 +110,7 @@ def main() -> int:
                 state["x"] = plant.step(state["x"], tau, 1e-3)
             t = best_us(run, 200, 5)
             steps[impl] = min(steps.get(impl, t), t)
-    times["pinocchio_aba_tree"] = aba
+    times["pinocchio_aba_tree"], times["constraint_dynamics_tree"] = aba, cdyn
     for impl in impls:
         times[f"plant_step_tree_{impl}"] = steps[impl]
     plants = {}
