@@ -34,7 +34,7 @@ elif [ "$ext_had" != "$ext_want" ]; then
   if ! echo 'int main() { return 0; }' | $cc -x c++ -std=c++17 - -o /dev/null 2>/dev/null; then
     echo "[setup] no C++17 compiler ('$cc'): compiled plant step not built, the plant runs the Python step" >&2
   else
-    echo "[setup] building the compiled plant step src/scara_step (C++, about 2 minutes)" >&2
+    echo "[setup] building the compiled plant step src/scara_step (C++, 1-2 minutes)" >&2
     rm -rf src/scara_step/build
     if .venv/bin/python -m pip install -q --no-build-isolation --no-deps src/scara_step \
         > .venv/scara_step-build.log 2>&1; then
