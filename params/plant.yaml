@@ -16,7 +16,8 @@ plant:
       substeps: 1            # RK4 sub-steps per 1 ms plant step
       method: tree           # 'tree' (constraintDynamics on the Pinocchio tree) or 'reduced'
       stabilization: 20.0    # Baumgarte rate of the tree method's drift correction [rad/s]
-      implementation: fast   # tree step: fast (scalar friction and checks) | reference (numpy)
+      implementation: auto   # tree step: compiled (scara_step C++) | fast (Python, scalar) |
+                             # reference (numpy) | auto (compiled if built, else fast)
     engine: pinocchio        # physics engine: 'pinocchio' (default) or 'mujoco' (generated MJCF)
     mujoco:                  # used with engine: mujoco (src/scara_sim/README.md, "MuJoCo")
       integrator: RK4        # 'RK4' (friction per stage, as Plant), 'mj_RK4', 'implicitfast' or
