@@ -96,7 +96,7 @@ def test_shipped_specs_parse(repo):
     smoke = expand(load_spec(repo / "params/sweeps/smoke.yaml"))
     assert len(smoke) == 2 * 3 and {p.config.iterations for p in smoke} == {2}
     big = load_spec(repo / "params/sweeps/mismatch100.yaml")
-    assert big.draw_count == 100 and big.iterations == 15 and len(big.laws) == 4
+    assert big.draw_count == 100 and big.iterations == 15 and len(big.laws) == 5 and "noilc" in big.laws
 
 
 def test_draws_are_uniform_around_the_truth_and_paired():
@@ -236,6 +236,7 @@ def test_point_summary_records_every_resolved_parameter(tmp_path):
     # every leaf field of every config dataclass (enumerated from the dataclass fields)
     leaves = {"iterations"} | {n for pre, obj in (
         ("controller.", cfg.controller), ("fuzzy.", cfg.fuzzy), ("nominal.", cfg.nominal),
+        ("nominal.", cfg.nominal_extras),
         ("robot.", cfg.robot), ("path.", cfg.path), ("", cfg.plant), ("", cfg.scenario))
         for n, _, _ in leaf_fields(obj, pre)}
     assert set(doc["resolved"]) == leaves and len(leaves) > 90
