@@ -8,8 +8,8 @@ controller:
       kp0: [24000.0, 24000.0, 24000.0, 24000.0]   # Kp0, Eq. 26 [N m/rad]
       kd0: [120.0, 120.0, 120.0, 120.0]           # Kd0, Eq. 26 [N m s/rad]
       feedforward: true        # model torque feedforward of Figure 8 (nominal model)
-      feedforward_sampling: start  # tau_ff held over [t_n, t_n+1]: 'start' sample or the
-                                   # 'average' of both ends (docs/results.md measures both)
+      feedforward_sampling: average  # tau_ff held over [t_n, t_n+1]: the 'average' of both
+                                     # ends, or the 'start' sample (docs/results.md: both)
       fuzzy_enabled: true      # Kp = Kp0 + dKp, Kd = Kd0 + dKd (Eq. 8)
       adaptive:
         enabled: true          # zeta gamma_k term (Eq. 9-10)

@@ -67,7 +67,7 @@ def test_default_scenario_mismatch(exp):
 
 
 def test_feedforward_pd_on_reference_is_model_torque(exp, ref, nominal):
-    c = ctrl_of(exp, ref, nominal, name="feedforward_pd")
+    c = ctrl_of(exp, ref, nominal, name="feedforward_pd", feedforward_sampling="start")
     c.reset_iteration()
     n = 17
     tau = c.command(n, ref.q[n], ref.dq[n])
@@ -287,8 +287,9 @@ def test_q_filter_is_the_zero_phase_butterworth(f):
 def test_feedforward_average_holds_the_mean_of_the_interval_ends(exp, ref, nominal):
     """feedforward_sampling 'average': tau_ff over [t_n, t_n+1] is the mean of the model
     torques at both ends (trapezoid); 'start' holds the one at t_n."""
-    avg = ctrl_of(exp, ref, nominal, name="feedforward_pd", feedforward_sampling="average")
-    start = ctrl_of(exp, ref, nominal, name="feedforward_pd")
+    avg = ctrl_of(exp, ref, nominal, name="feedforward_pd")  # the default
+    start = ctrl_of(exp, ref, nominal, name="feedforward_pd", feedforward_sampling="start")
+    assert exp.controller.feedforward_sampling == "average"
     model = [nominal.inverse(ref.q[n], ref.dq[n], ref.ddq[n]) for n in (16, 17, 18)]
     for c, want in ((avg, 0.5 * (model[1] + model[2])), (start, model[1])):
         c.reset_iteration()

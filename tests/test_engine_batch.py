@@ -100,12 +100,12 @@ def test_divergence_is_a_clear_error(ref, plant):
 
 def test_default_law_cuts_error_over_three_iterations(full_ref, plant):
     # the default fuzzy adaptive ILC (Eq. 6 backbone, deferred Eq. 10) on the full path:
-    # E_rms of iterations 2 and 3 over iteration 1, every joint. Measured: 0.325-0.444 and
-    # 0.203-0.279; bounds about 6 % outside the measured range either side
+    # E_rms of iterations 2 and 3 over iteration 1, every joint. Measured: 0.360-0.495 and
+    # 0.201-0.278; bounds about 6 % outside the measured range either side
     rms = np.array([it.e_rms_deg for it in engine.run(setup_of(full_ref, plant, 3)).errors])
     r2, r3 = rms[1] / rms[0], rms[2] / rms[0]
-    assert np.all(r2 <= 0.47) and np.all(r2 >= 0.30)
-    assert np.all(r3 <= 0.30) and np.all(r3 >= 0.19)
+    assert np.all(r2 <= 0.525) and np.all(r2 >= 0.34)
+    assert np.all(r3 <= 0.295) and np.all(r3 >= 0.19)
 
 
 def test_cli_set_takes_every_nodes_parameters(tmp_path, capsys):

@@ -111,7 +111,7 @@ class ControllerConfig:
     kd0: list[float] = param([120.0] * 4, "Kd0 (Eq. 26)", "N m s/rad", 0.0)
     feedforward: bool = param(True, "model torque feedforward of Figure 8 on/off")
     feedforward_sampling: str = param(
-        "start", "torque feedforward held over [t_n, t_n+1]: the 'start' sample or the "
+        "average", "torque feedforward held over [t_n, t_n+1]: the 'start' sample or the "
         "'average' of its two ends (trapezoid)", "", choices=("start", "average"))
     fuzzy_enabled: bool = param(True, "fuzzy gain tuning Kp = Kp0 + dKp (Eq. 8) on/off")
     adaptive: AdaptiveConfig = field(default_factory=AdaptiveConfig)

@@ -105,12 +105,12 @@ READINGS = (
     ("fuzzy_no_backbone", "fuzzy_adaptive_ilc", {"controller.ilc.backbone": False}),
     ("fuzzy_q_45hz", "fuzzy_adaptive_ilc", {"controller.ilc.q_cutoff": 45.0}),
     ("fuzzy_q_off", "fuzzy_adaptive_ilc", {"controller.ilc.q_cutoff": 0.0}),
-    ("fuzzy_ff_average", "fuzzy_adaptive_ilc", {"controller.feedforward_sampling": "average"}),
-    ("pd_ff_average", "pd_ilc", {"controller.feedforward_sampling": "average"}),
-    ("noilc_ff_average", "noilc", {"controller.feedforward_sampling": "average"}),
-    ("pd_paper_plant_ff_start", "pd_ilc", "paper"),
-    ("pd_paper_plant_ff_average", "pd_ilc",
-     ("paper", {"controller.feedforward_sampling": "average"})),
+    ("fuzzy_ff_start", "fuzzy_adaptive_ilc", {"controller.feedforward_sampling": "start"}),
+    ("pd_default", "pd_ilc", {}),
+    ("pd_ff_start", "pd_ilc", {"controller.feedforward_sampling": "start"}),
+    ("pd_paper_plant_ff_average", "pd_ilc", "paper"),
+    ("pd_paper_plant_ff_start", "pd_ilc",
+     ("paper", {"controller.feedforward_sampling": "start"})),
 )
 NOILC_W = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)
 
@@ -440,11 +440,11 @@ sub-step times against the path itself (`scara_control.intersample`):
 
 Eq. 10 read literally (gamma_k(n) used in the step that computes it) diverges at 1 ms; the
 deferred reading (update at the iteration end, from y(n + 1)) is the default. The
-feedforward is held over [t_n, t_n+1] from the sample at t_n (`feedforward_sampling:
-start`, the ZOH reading). The interval average (trapezoid of both ends) is what an exact
-model needs (PD-type on the paper plant, first iteration, `pd_paper_plant_ff_*`), but with
-the default mismatch it starts worse (`*_ff_average`), and the final error is set by the
-learning either way; both are measured above.
+feedforward held over [t_n, t_n+1] is the mean of the model torques at both ends
+(`feedforward_sampling: average`, the default): the torque sampled at t_n alone (`start`)
+lags the path by half a sample, which with an exact model leaves a 6x larger first error
+(`pd_paper_plant_ff_*`); with the default mismatch the first iteration barely changes and
+the fuzzy law ends lower with the average (`fuzzy_default` against `fuzzy_ff_start`).
 """
 
 
