@@ -326,8 +326,9 @@ def section(data: dict[str, Any], fig_rel: str) -> str:
     no = d["noilc_w_0.0001"].get("noilc", {})
     return TEXT.format(**{
         "floor_rows": floor_rows, "ratio": f"{ratio:.2f}",
-        "pd_paper_err": f"{100 * pd_paper_err:.2f} %",
-        "d_paper_err": f"{100 * d_paper_err:.2f} %",
+        "pd_paper_err": f"{100 * pd_paper_err:.2g} %",
+        "d_paper_err": f"{100 * d_paper_err:.2g} %",
+        "fz_y_err": f"{100 * abs(max(fz_p['e_max_final']) / max(flp['y_lambda']) - 1):.2g} %",
         "pd_paper_run": _mx(pd_p), "pd_paper_floor": _f(max(flp["pd_ilc"])),
         "fz_paper_run": _mx(fz_p), "y_floor": _f(max(flp["y_lambda"])),
         "bb_floor": _f(max(flp["fuzzy_gains"])),
@@ -368,9 +369,9 @@ errors. It holds on any plant, even with a perfect model.
 
 On the paper-structured plant (below) the PD-type run ends {pd_paper_run} against its
 computed floor {pd_paper_floor} ({pd_paper_err} apart), D-type {d_paper_err} from its floor.
-The fuzzy law ends at {fz_paper_run}, on the floor of Eq. 10's target y ({y_floor}), not of
-its backbone's ({bb_floor}): with both learning, the adaptive term's target sets the fixed
-point.
+The fuzzy law ends at {fz_paper_run}, {fz_y_err} from the floor of Eq. 10's target y
+({y_floor}) and well below its backbone's ({bb_floor}): with both learning, the adaptive
+term's target sets the fixed point.
 Halving dt divides the PD-type floor by {ratio}: the floor goes as dt^2. On the default
 plant the laws have not settled after 15 iterations and wander near their floors. The
 study's earlier claim that the Q filter sets the fuzzy law's floor was wrong: the floor is
