@@ -1,6 +1,7 @@
 """Benchmark of the Dask sweeps: writes bench/results_sweep.json.
 
-On one spec (2 laws x 12 draws x 4 iterations, 24 points), all in the same run:
+On one spec (2 laws x 8 draws x 15 iterations, as in the study: 16 points), all in the
+same run:
 - bare: the points' experiments run in this process with engine.build_setup + run (the
   reference of every ratio);
 - in-process sweep (--workers 0): the sweep's own bookkeeping (table, summaries) on top;
@@ -23,8 +24,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SPEC = {"laws": ["fuzzy_adaptive_ilc", "pd_ilc"], "iterations": 4,
-        "draws": {"count": 12, "seed": 11, "parameters": {
+SPEC = {"laws": ["fuzzy_adaptive_ilc", "pd_ilc"], "iterations": 15,
+        "draws": {"count": 8, "seed": 11, "parameters": {
             f"nominal.{m}": {"uniform": [0.85, 1.15], "times": f"robot.{m}"}
             for m in ("m_b", "m_l", "m_1", "m_2")}}}
 

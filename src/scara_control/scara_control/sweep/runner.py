@@ -28,6 +28,7 @@ from scara_control.sweep.spec import Point, Spec, expand, resolved_params
 from scara_control.sweep.store import Store, previous_calls, write_sweep_summary
 
 BLAS_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+FLUSH_SECONDS = 1.0  # results.parquet and summary.json rewritten at most this often
 
 
 @dataclass
@@ -91,20 +92,29 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
     summary()
     bar = _Bar(len(todo), progress)
     results = _execute(todo, n_workers, scheduler, state)
+    last = time.perf_counter()
     try:
         for res in results:
-            store.add(res)
+            # the table and the sweep's summary at most every FLUSH_SECONDS: rewriting and
+            # fsyncing them for every point kept the client busy on a 2-core machine
+            now = time.perf_counter()
+            flush = now - last >= FLUSH_SECONDS or state["ran"] + 1 == len(todo)
+            store.add(res, flush=flush)
             state["ran"] += 1
             state["point_seconds"] += res.seconds
             bar.update(res)
-            summary()
+            if flush:
+                summary()
+                last = now
     except KeyboardInterrupt:
         state["status"] = "interrupted"
+        store.write()
         summary()
         raise
     finally:
         results.close()  # stops the cluster now, not when the traceback is dropped
         bar.close()
+    store.write()
     state["status"] = "complete"
     summary()
     return Outcome(len(pts), len(pts) - len(todo), state["ran"], store.counts(),

@@ -111,14 +111,17 @@ class Store:
         """Points with a result that is a pure function of the point (ok or failed)."""
         return {k for k in self.blocks if self.status(k) in (OK, FAILED)}
 
-    def add(self, res: PointResult) -> None:
-        """Write the point's summary.json, then its rows into the table (atomically)."""
+    def add(self, res: PointResult, flush: bool = True) -> None:
+        """Write the point's summary.json, then its rows into the table (atomically; with
+        flush False the table is rewritten at the next `write`: a crash before it only
+        costs re-running those points on resume)."""
         p = res.point
         write_summary(self.folder / POINTS_DIR / p.key, p.law, ENGINE_NAME, res.dt,
                       res.samples, scenario_dict(p.config), res.iterations,
                       summary_fields(res))
         self.blocks[p.key] = rows(res, self.schema)
-        self.write()
+        if flush:
+            self.write()
 
     def write(self) -> None:
         table = pa.concat_tables(list(self.blocks.values())) if self.blocks else \
