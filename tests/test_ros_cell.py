@@ -74,8 +74,20 @@ def experiment(tmp_path_factory):
                                    EVENT_QOS)
     from visualization_msgs.msg import MarkerArray
 
-    probe.node.create_subscription(MarkerArray, "/robot_markers", markers.append, DEEP_QOS)
     probe.wait_for(lambda: sub.get_publisher_count() > 0, 60, "the plant's /joint_states")
+
+    def viewer_reads(topic: str) -> bool:
+        return "viewer" in {i.node_name for i in
+                            probe.node.get_subscriptions_info_by_topic(topic)}
+    # unwatched, the viewer reads the plan but not the 1 kHz stream (its endpoints are
+    # announced together, so once its plan reader shows, a stream reader would too)
+    probe.wait_for(lambda: viewer_reads("/planned_path_cartesian"), 30, "the viewer")
+    probe.spin(0.5)
+    unwatched_reads = viewer_reads("/joint_states")
+    probe.node.create_subscription(MarkerArray, "/robot_markers", markers.append, DEEP_QOS)
+    # a watched viewer reads /joint_states (an unwatched one does not): wait for its reader
+    probe.wait_for(lambda: viewer_reads("/joint_states"), 30,
+                   "the watched viewer's /joint_states reader")
     out = tmp / "run"
     coord = subprocess.Popen(coordinator_cmd(out, ITER), env=ros_env(domain),
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -100,7 +112,8 @@ def experiment(tmp_path_factory):
         probe.close()
         cell.stop()
     yield {"out": out, "rc": coord.returncode, "stdout": text, "states": states,
-           "errors": errors, "graph": graph, "cell": cell, "markers": markers}
+           "errors": errors, "graph": graph, "cell": cell, "markers": markers,
+           "unwatched_viewer_reads_stream": unwatched_reads}
 
 
 def test_coordinator_finishes_with_progress_lines(experiment):
@@ -187,7 +200,9 @@ def test_bags_read_back_by_rosbags(experiment):
 
 def test_live_viewer_published_the_bags_markers(experiment):
     """The viewer node (live, from /joint_states) and the coordinator (from the recorded
-    samples) build the same MarkerArray for every marked sample of every run."""
+    samples) build the same MarkerArray for every marked sample of every run. Before anyone
+    watched /robot_markers the viewer was no reader of /joint_states."""
+    assert experiment["unwatched_viewer_reads_stream"] is False
     from rclpy.serialization import deserialize_message
     from rosbags.rosbag2 import Reader
     from visualization_msgs.msg import MarkerArray

@@ -107,6 +107,12 @@ class LeanLoop:
         self._ws = None
         return sub
 
+    def remove_hot(self, sub: Any) -> None:
+        """Stop serving (and destroy) a subscription made by `add_hot`."""
+        self.hot = [(s, h) for s, h in self.hot if s is not sub]
+        self._ws = None
+        self.node.destroy_subscription(sub)
+
     def _wait_set(self) -> Any:
         if self._ws is None:
             n_srv = len(list(self.node.services))

@@ -33,6 +33,7 @@ from scara_sim.markers import MarkerConfig, robot_geometry
 from scara_sim.params import RobotParams
 
 BATCH_PERIOD = 0.02  # [s] wake-up period: one batch of queued /joint_states per wake-up
+WATCH_PERIOD = 0.25  # [s] how often the viewer looks for /robot_markers subscribers
 MARKER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
@@ -55,7 +56,20 @@ class ViewerNode:
         node.create_subscription(Path, "planned_path_cartesian", self._on_path, LATCHED_QOS)
         node.create_service(Trigger, "~/clear_trail", self._on_clear)
         self.loop = LeanLoop(node, batch_period=BATCH_PERIOD)
-        self.loop.add_hot(JointState, "joint_states", self._on_state, raw=True)
+        # /joint_states only while someone watches /robot_markers: an unwatched viewer is
+        # no reader of the 1 kHz stream, so it adds nothing to the plant's publish
+        self.state_sub: Any = None
+        node.create_timer(WATCH_PERIOD, self._watch)
+
+    def _watch(self) -> None:
+        watched = (self.pub.get_subscription_count()
+                   + self.pub_path.get_subscription_count()) > 0
+        if watched and self.state_sub is None:
+            self.state_sub = self.loop.add_hot(JointState, "joint_states", self._on_state,
+                                               raw=True)
+        elif not watched and self.state_sub is not None:
+            self.loop.remove_hot(self.state_sub)
+            self.state_sub = None
 
     def _on_clear(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         """Forget the last run's trail (drawn with the held state); a run starts its own."""
