@@ -352,23 +352,12 @@ class Plant:
                           t3 - (visc * w3 + coul * tanh(w3 / v_s)))
                 return cdyn(model, data, qq, vv, tt, cons, cdata, prox)
 
-        h2, h6, hh6 = 0.5 * h, h / 6.0, h * h / 6.0
-        for _ in range(n):
-            a1 = f(v, q)
-            v2 = v + h2 * a1
-            a2 = f(v2, q + h2 * v)
-            v3 = v + h2 * a2
-            a3 = f(v3, q + h2 * v2)
-            a4 = f(v + h * a3, q + h * v3)
-            s23 = a2 + a3
-            q = q + h * v + hh6 * (a1 + s23)
-            v = v + h6 * (a1 + a4 + 2.0 * s23)
+        q, v = _rk4_tree(f, q, v, h, n)
         if not st.passes_check(q):
             st.check(q)  # raises with the reference test's message
         out = np.empty(8)
         out[:4], out[4:] = q[it], v[it]
         self._cache = (out.tolist(), q, v)
-        self._applied = np.array(tl)
         return out
 
     def _step_tree_compiled(self, q: Array, v: Array, tl: list[float], h: float, n: int
@@ -404,18 +393,7 @@ class Plant:
                 w = vv[it]
                 return acc(qq, vv, tau - (visc * w + coul * np.tanh(w / v_s)))
 
-        h2, h6, hh6 = 0.5 * h, h / 6.0, h * h / 6.0
-        for _ in range(n):
-            # classical RK4 on (q, v) with qdot = v: the q stages are q + c h v_stage
-            a1 = f(v, q)
-            v2 = v + h2 * a1
-            a2 = f(v2, q + h2 * v)
-            v3 = v + h2 * a2
-            a3 = f(v3, q + h2 * v2)
-            a4 = f(v + h * a3, q + h * v3)
-            s23 = a2 + a3
-            q = q + h * v + hh6 * (a1 + s23)  # = q + h/6 (v1 + 2 v2 + 2 v3 + v4)
-            v = v + h6 * (a1 + a4 + 2.0 * s23)
+        q, v = _rk4_tree(f, q, v, h, n)
         stepper.check(q)
         out = np.concatenate([q[it], v[it]])
         self._cache = (out.tolist(), q, v)
@@ -430,6 +408,23 @@ def make_plant(config: PlantConfig, robot: RobotParams) -> Plant | MujocoPlant:
         from scara_sim.mujoco_plant import MujocoPlant  # imports mujoco only when asked
         return MujocoPlant(config, robot)
     return Plant(None, config, robot)
+
+
+def _rk4_tree(f: Any, q: Array, v: Array, h: float, n: int) -> tuple[Array, Array]:
+    """n classical RK4 steps of h on (q, v) with qdot = v, vdot = f(v, q): the q stages
+    are q + c h v_stage (the C++ step in src/scara_step repeats these operations)."""
+    h2, h6, hh6 = 0.5 * h, h / 6.0, h * h / 6.0
+    for _ in range(n):
+        a1 = f(v, q)
+        v2 = v + h2 * a1
+        a2 = f(v2, q + h2 * v)
+        v3 = v + h2 * a2
+        a3 = f(v3, q + h2 * v2)
+        a4 = f(v + h * a3, q + h * v3)
+        s23 = a2 + a3
+        q = q + h * v + hh6 * (a1 + s23)  # = q + h/6 (v1 + 2 v2 + 2 v3 + v4)
+        v = v + h6 * (a1 + a4 + 2.0 * s23)
+    return q, v
 
 
 @dataclass(frozen=True)
