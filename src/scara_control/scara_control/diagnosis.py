@@ -91,7 +91,12 @@ def runs() -> list[Run]:
     for law in ("fuzzy_adaptive_ilc", "pd_ilc", "noilc"):
         out.append(Run(f"intersample_{law}", law, {"integrator.substeps": 8},
                        inter_sample=True))
+    for law in ENGINE_LAWS:
+        out.append(Run(f"engine_mujoco_{law}", law, {"engine": "mujoco"}))
     return out
+
+
+ENGINE_LAWS = ("fuzzy_adaptive_ilc", "pd_ilc", "d_ilc", "noilc")
 
 
 MISMATCH_STEPS = ("default", "exact masses", "exact masses, plant ee_inertia 0",
@@ -324,6 +329,12 @@ def section(data: dict[str, Any], fig_rel: str) -> str:
         f"{d[f'intersample_{law}']['between_end_mismatch']:.1e} |"
         for law in ("fuzzy_adaptive_ilc", "pd_ilc", "noilc"))
     no = d["noilc_w_0.0001"].get("noilc", {})
+    default_key = {"fuzzy_adaptive_ilc": "mismatch_fuzzy_adaptive_ilc_0",
+                   "pd_ilc": "mismatch_pd_ilc_0", "d_ilc": "floor_d_ilc_default",
+                   "noilc": "mismatch_noilc_0"}
+    engines = "\n".join(
+        f"| {law} | {_mx(d[default_key[law]])} | {_mx(d[f'engine_mujoco_{law}'])} |"
+        for law in ENGINE_LAWS if f"engine_mujoco_{law}" in d)
     return TEXT.format(**{
         "floor_rows": floor_rows, "ratio": f"{ratio:.2f}",
         "pd_paper_err": f"{100 * pd_paper_err:.2g} %",
@@ -343,6 +354,7 @@ def section(data: dict[str, Any], fig_rel: str) -> str:
         "no_build": f"{no.get('lifted_model', float('nan')):.2f}",
         "no_gain": f"{no.get('learning_gain', float('nan')):.2f}",
         "no_contraction": f"{no.get('contraction', float('nan')):.9f}",
+        "engine_rows": engines,
     })
 
 
@@ -433,7 +445,17 @@ sub-step times against the path itself (`scara_control.intersample`):
 | --- | --- | --- | --- |
 {inter_rows}
 
-### 5. Readings that matter less
+### 5. The same laws on a second physics engine
+
+The default scenario with the plant integrated by MuJoCo instead (`--set engine=mujoco`:
+an MJCF generated from robot.yaml, loops closed by stiff equality constraints, RK4 with the
+friction per stage; src/scara_sim/README.md, "MuJoCo"), 15 iterations:
+
+| law | Pinocchio plant | MuJoCo plant |
+| --- | --- | --- |
+{engine_rows}
+
+### 6. Readings that matter less
 
 | run | first iteration | final (15) |
 | --- | --- | --- |
