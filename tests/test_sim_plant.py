@@ -231,3 +231,18 @@ def test_scalar_check_decides_as_the_reference_check(params) -> None:  # noqa: A
     assert outcomes == {True, False}
     a = rng.normal(size=(4, 4))
     assert _det4([tuple(r) for r in a.tolist()]) == pytest.approx(np.linalg.det(a), rel=1e-12)
+
+
+def test_simulator_refuses_bad_torques(params) -> None:  # noqa: ANN001
+    """PlantSimulator.step's own check (scalar since the fast step): NaN, inf, shape."""
+    from scara_sim.simulator import PlantSimulator, SimulatorError
+
+    plant = _plant(params)
+    sim = PlantSimulator(plant, None, None, 1e-3)
+    sim.reset(np.concatenate([plant.model.kin.inverse(POSE), np.zeros(4)]), 1)
+    for bad in ([0.0, np.nan, 0.0, 0.0], [np.inf, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0]):
+        with pytest.raises(SimulatorError, match=r"^sample 0: torque must be 4 finite values"):
+            sim.step(np.array(bad))
+    x = sim.step(np.zeros(4))
+    assert sim.n == 1 and np.all(np.isfinite(x))
+    np.testing.assert_array_equal(sim.last_torque, np.zeros(4))

@@ -10,6 +10,7 @@ Joint order 1..4, SI units, numpy float64 arrays of shape (4,) or (4, 4).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -79,6 +80,6 @@ def check_vector(v: Array, name: str) -> Array:
     arr = np.asarray(v, dtype=np.float64)
     if arr.shape != (4,):
         raise StateError(f"{name} must have shape (4,), got {arr.shape}")
-    if not np.isfinite(arr).all():
+    if not all(map(math.isfinite, arr.tolist())):  # 4 python floats: ~5x np.isfinite's speed
         raise StateError(f"{name} must be finite, got {arr.tolist()}")
     return arr

@@ -272,9 +272,6 @@ class Plant:
 
     def applied_torque(self, tau: Array) -> Array:
         """The motor torque that acts (after clipping)  [N m]."""
-        if (type(tau) is np.ndarray and tau.shape == (4,) and tau.dtype == np.float64
-                and math.isfinite(sum(tau.tolist()))):
-            return saturate(tau.copy(), self.config.limits)
         return saturate(check_vector(tau, "tau"), self.config.limits)
 
     def xdot(self, x: Array, tau: Array) -> Array:

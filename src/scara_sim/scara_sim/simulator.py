@@ -54,15 +54,13 @@ class PlantSimulator:
 
     def step(self, tau: Array) -> Array:
         """Apply tau (+ disturbance of sample n) over [t_n, t_n+1]; returns the new state."""
-        if type(tau) is not np.ndarray or tau.dtype != np.float64:
-            tau = np.asarray(tau, dtype=float)
-        tl = tau.tolist() if tau.shape == (4,) else None
-        if tl is None or not math.isfinite(sum(tl)):  # sum: finite iff every entry is
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != (4,) or not all(map(math.isfinite, tau.tolist())):
             raise SimulatorError(f"sample {self.n}: torque must be 4 finite values, got {tau!r}")
         if self.disturbance is not None:
             tau = tau + self.disturbance.torque(self.n, self.iteration)
         x = self.plant.step(self.state, tau, self.dt)
-        if not math.isfinite(sum(x.tolist())):
+        if not all(map(math.isfinite, x.tolist())):
             raise SimulatorError(f"sample {self.n}: plant state is not finite")
         self.state, self.last_torque = x, self.plant.applied_torque(tau)
         self.n += 1
