@@ -14,16 +14,16 @@ from scara_control.config import load_experiment
 from scara_control.controllers import make_controller, nominal_model
 from scara_control.lifted import NonMonotoneError, learning_floor, norm_optimal_gain
 
-PAPER = {"model.bar_inertia": "lumped", "model.ee_inertia": 0.0, "friction.viscous": 0.0,
-         "friction.coulomb": 0.0, "nominal.ee_inertia": 0.0}
-
-
 def paper_plant_exact(law: str, iterations: int) -> engine.Setup:
-    """The paper's model structure as the plant, and the controller's masses exact."""
-    robot = load_experiment(iterations=1).robot
-    masses = {f"nominal.{m}": getattr(robot, m) for m in ("m_b", "m_l", "m_1", "m_2")}
+    """The paper's model structure as the plant (point-mass bars, no end-effector inertia,
+    no friction), the controller's masses exact: the study's 'paper plant'."""
+    from scara_control.diagnosis import plant_overrides
+
+    overrides = plant_overrides("paper")
+    assert overrides["model.bar_inertia"] == "lumped" and overrides["friction.coulomb"] == 0.0
     cfg = load_experiment(iterations=iterations,
-                          overrides={"controller.name": law, **PAPER, **masses})
+                          overrides={"controller.name": law, **overrides})
+    assert cfg.nominal.m_1 == cfg.robot.m_1 and cfg.nominal_extras.ee_inertia == 0.0
     return engine.build_setup(cfg)
 
 

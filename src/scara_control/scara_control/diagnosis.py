@@ -11,6 +11,7 @@ markdown from that file (nothing typed in). Runs that diverge are recorded as su
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -57,6 +58,7 @@ class Run:
     overrides: dict[str, Any]
     iterations: int = 15
     inter_sample: bool = False
+    floors: bool = False  # also compute the learning floors on this run's plant
 
 
 def runs() -> list[Run]:
@@ -67,7 +69,8 @@ def runs() -> list[Run]:
             for dt in SAMPLING_DTS:
                 out.append(Run(f"sampling_{law}_{plant}_{dt * 1e3:g}ms", law,
                                {**plant_overrides(plant), "path.dt": dt},
-                               SAMPLING_ITERATIONS))
+                               SAMPLING_ITERATIONS,
+                               floors=law == "pd_ilc" and dt in FLOOR_DTS))
     out.append(Run("floor_d_ilc_paper", "d_ilc", plant_overrides("paper"), 60))
     out.append(Run("floor_d_ilc_default", "d_ilc", {}))
     exact = exact_masses()
@@ -150,8 +153,7 @@ def run_one(run: Run, folder: Path) -> dict[str, Any]:
                                   Kinematics(cfg.robot), 8)
         out["between_e_max"] = ise.e_max_deg
         out["between_end_mismatch"] = ise.end_mismatch
-    if run.key.startswith("sampling_pd_ilc") and run.key.endswith(
-            tuple(f"_{dt * 1e3:g}ms" for dt in FLOOR_DTS)):
+    if run.floors:
         out["floors"] = floors(setup, res)
     return out
 
@@ -167,30 +169,26 @@ def floors(setup: Any, result: Any) -> dict[str, list[float]]:
     first = result.iterations[0]
     e0 = np.hstack([first.e[1:], first.de[1:]])
     s = e0.shape[0]
-    kp0, kd0 = np.array(c.kp0), np.array(c.kd0)
-    from scara_control.fuzzy import FuzzyScheduler
-    corr = FuzzyScheduler(setup.config.fuzzy).gains(np.zeros(4), np.zeros(4))
     lam = c.adaptive.lam
+    linear = dataclasses.replace(setup.config.fuzzy, mapping="linear")
     directions = {
         "pd_ilc": gain_direction(c.ilc.pd_gamma_p, c.ilc.pd_gamma_d, s),
         "d_ilc": gain_direction(0.0, c.ilc.d_gamma_d, s),
-        "fuzzy_gains": gain_direction(kp0 + corr.d_kp, kd0 + corr.d_kd, s),
-        "fuzzy_gains_linear": _linear_direction(setup, kp0, kd0, s),
+        "fuzzy_gains": _backbone_direction(setup.config.fuzzy, c, s),
+        "fuzzy_gains_linear": _backbone_direction(linear, c, s),
         "y_lambda": gain_direction(lam, 1.0, s)}
     return {k: [float(v) for v in np.degrees(np.max(np.abs(learning_floor(g, e0, d)[:, :4]),
                                                     axis=0))]
             for k, d in directions.items()}
 
 
-def _linear_direction(setup: Any, kp0: np.ndarray, kd0: np.ndarray, s: int) -> np.ndarray:
-    import dataclasses
-
+def _backbone_direction(fuzzy: Any, c: Any, s: int) -> np.ndarray:
+    """The fuzzy law's Eq. 6 backbone gains at e = de = 0: Kp0 + dKp, Kd0 + dKd (Eq. 8)."""
     from scara_control.fuzzy import FuzzyScheduler
     from scara_control.gain_design import gain_direction
 
-    lin = dataclasses.replace(setup.config.fuzzy, mapping="linear")
-    corr = FuzzyScheduler(lin).gains(np.zeros(4), np.zeros(4))
-    return gain_direction(kp0 + corr.d_kp, kd0 + corr.d_kd, s)
+    corr = FuzzyScheduler(fuzzy).gains(np.zeros(4), np.zeros(4))
+    return gain_direction(np.array(c.kp0) + corr.d_kp, np.array(c.kd0) + corr.d_kd, s)
 
 
 def run_all(folder: Path, only: Sequence[str] | None = None) -> dict[str, Any]:
