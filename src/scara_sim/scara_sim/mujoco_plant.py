@@ -29,7 +29,8 @@ from scara_sim.dynamics import ClosedChainDynamics, ModelConfig
 from scara_sim.kinematics import UPPER, Kinematics
 from scara_sim.model_api import Array, StateError, check_vector
 from scara_sim.params import RobotParams
-from scara_sim.plant import MujocoConfig, PlantConfig, friction_torque, saturate
+from scara_sim.plant import (MujocoConfig, PlantConfig, friction_torque, rk4_second_order,
+                             saturate)
 from scara_sim.stepper import ConstraintStepper
 
 # MuJoCo refuses moving bodies with zero mass or inertia; Pinocchio's zero entries (a rod's
@@ -215,8 +216,12 @@ class MujocoPlant:
         m.opt.timestep = h  # MuJoCo's solref floor (2 timesteps) follows it
         fric = self.config.friction
         if self.config.mujoco.integrator == "RK4":
-            for _ in range(n):
-                self._rk4(tau, h)
+            # classical RK4 on MuJoCo's (qpos, qvel): every joint is a hinge or a slide, so
+            # qpos integrates like a vector. mj_step's RK4 would hold qfrc_applied over the
+            # step; with friction evaluated per stage this integrates the same ODE as Plant
+            q, v = rk4_second_order(lambda vv, qq: self._acc(qq, vv, tau),
+                                    d.qpos.copy(), d.qvel.copy(), h, n)
+            d.qpos[:], d.qvel[:] = q, v
         else:  # MuJoCo's own step; friction held over it
             for _ in range(n):
                 d.qfrc_applied[it] = tau - friction_torque(d.qvel[it], fric)
@@ -243,23 +248,6 @@ class MujocoPlant:
         d.qfrc_applied[it] = tau - friction_torque(v[it], self.config.friction)
         mujoco.mj_forward(self.mj_model, d)
         return d.qacc.copy()
-
-    def _rk4(self, tau: Array, h: float) -> None:
-        """Classical RK4 on MuJoCo's (qpos, qvel) (all joints are hinges or slides, so
-        qpos integrates like a vector). mj_step's RK4 would hold qfrc_applied over the
-        step: with friction evaluated per stage this integrates the same ODE as Plant."""
-        d = self.mj_data
-        q, v = d.qpos.copy(), d.qvel.copy()
-        h2 = 0.5 * h
-        a1 = self._acc(q, v, tau)
-        v2 = v + h2 * a1
-        a2 = self._acc(q + h2 * v, v2, tau)
-        v3 = v + h2 * a2
-        a3 = self._acc(q + h2 * v2, v3, tau)
-        v4 = v + h * a3
-        a4 = self._acc(q + h * v3, v4, tau)
-        d.qpos[:] = q + (h / 6.0) * (v + 2.0 * (v2 + v3) + v4)
-        d.qvel[:] = v + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
 
 
 def feedforward_torques(model: ClosedChainDynamics, config: PlantConfig, q: Array, dq: Array,

@@ -349,7 +349,7 @@ class Plant:
                           t3 - (visc * w3 + coul * tanh(w3 / v_s)))
                 return cdyn(model, data, qq, vv, tt, cons, cdata, prox)
 
-        q, v = _rk4_tree(f, q, v, h, n)
+        q, v = rk4_second_order(f, q, v, h, n)
         if not st.passes_check(q):
             st.check(q)  # raises with the reference test's message
         out = np.empty(8)
@@ -390,7 +390,7 @@ class Plant:
                 w = vv[it]
                 return acc(qq, vv, tau - (visc * w + coul * np.tanh(w / v_s)))
 
-        q, v = _rk4_tree(f, q, v, h, n)
+        q, v = rk4_second_order(f, q, v, h, n)
         stepper.check(q)
         out = np.concatenate([q[it], v[it]])
         self._cache = (out.tolist(), q, v)
@@ -407,9 +407,10 @@ def make_plant(config: PlantConfig, robot: RobotParams) -> Plant | MujocoPlant:
     return Plant(None, config, robot)
 
 
-def _rk4_tree(f: Any, q: Array, v: Array, h: float, n: int) -> tuple[Array, Array]:
+def rk4_second_order(f: Any, q: Array, v: Array, h: float, n: int) -> tuple[Array, Array]:
     """n classical RK4 steps of h on (q, v) with qdot = v, vdot = f(v, q): the q stages
-    are q + c h v_stage (the C++ step in src/scara_step repeats these operations)."""
+    are q + c h v_stage (the tree steps and MujocoPlant; the C++ step in src/scara_step
+    repeats these operations)."""
     h2, h6, hh6 = 0.5 * h, h / 6.0, h * h / 6.0
     for _ in range(n):
         a1 = f(v, q)
