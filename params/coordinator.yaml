@@ -7,3 +7,4 @@ coordinator:
     service_timeout: 10.0   # wait for one service answer [s]
     run_timeout: 10.0       # a run that gets no sample for this long stops the coordinator [s]
     record: true            # one rosbag2 MCAP bag per iteration under <out_dir>/bags
+    session: ""             # run ids are '<session>-<k>'; "" = 8 random hex digits

@@ -31,6 +31,7 @@ STREAM_TYPES = {
     "/iteration_errors": "std_msgs/msg/Float64MultiArray"}
 BAG_TYPES = {**STREAM_TYPES, "/robot_markers": "visualization_msgs/msg/MarkerArray"}
 EVERY = 10  # params/viewer.yaml markers.every
+SESSION = "5e55a0e1"  # the module experiment's run ids: '5e55a0e1-<k>'
 
 
 def _deep_qos():
@@ -89,7 +90,8 @@ def experiment(tmp_path_factory):
     probe.wait_for(lambda: viewer_reads("/joint_states"), 30,
                    "the watched viewer's /joint_states reader")
     out = tmp / "run"
-    coord = subprocess.Popen(coordinator_cmd(out, ITER), env=ros_env(domain),
+    coord = subprocess.Popen(coordinator_cmd(out, ITER, extra=["-p", f"session:={SESSION}"]),
+                             env=ros_env(domain),
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         end = time.monotonic() + 180
@@ -463,6 +465,47 @@ def test_killing_controller_stops_coordinator(tmp_path):
     for bag in bags:
         with Reader(bag) as r:
             assert {c.topic: c.msgcount for c in r.connections}["/joint_states"] == N
+
+
+def _bag_messages(bag: Path) -> list[tuple[str, int, bytes]]:
+    """(topic, log time, message) of a bag in file order, each message re-serialized by
+    rosbags (canonical CDR: rclpy leaves padding and trailing bytes unzeroed)."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(bag) as r:
+        return [(c.topic, t, bytes(ts.serialize_cdr(ts.deserialize_cdr(raw, c.msgtype),
+                                                   c.msgtype)))
+                for c, t, raw in r.messages()]
+
+
+def test_single_process_cell_equals_the_four_process_cell(experiment, tmp_path):
+    """run_experiment.sh --single-process (through `ros2 run`): one process, one thread,
+    the same errors bit for bit and the same bags, message for message with the same
+    stamps, as the module's four-process run of the same session id."""
+    out = tmp_path / "single"
+    res = subprocess.run([str(REPO / "scripts" / "run_experiment.sh"), "--single-process",
+                          "--iterations", str(ITER), "--out", str(out),
+                          "--set", f"session={SESSION}"],
+                         env=ros_env(new_domain(), ros2=True), capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "(single process)" in res.stderr
+    assert (out / "logs" / "cell.log").is_file()
+    assert not (out / "logs" / "plant.log").exists()
+    four = json.loads((experiment["out"] / "summary.json").read_text())
+    one = json.loads((out / "summary.json").read_text())
+    assert one["iterations"] == four["iterations"]
+    assert one["status"] == "complete" and one["mode"] == "lockstep"
+    for k in range(1, ITER + 1):
+        name = f"iteration_{k:02d}"
+        a, b = out / "bags" / name, experiment["out"] / "bags" / name
+        assert (a / "metadata.yaml").read_text() == (b / "metadata.yaml").read_text()
+        msgs = _bag_messages(a)
+        marked = [n for n in range(N) if n % EVERY == 0 or n == N - 1]
+        assert len(msgs) == (4 * N - 1) + 3 + (1 + len(marked))  # streams, latched, markers
+        assert msgs == _bag_messages(b)
 
 
 def test_summary_reports_timing(experiment):

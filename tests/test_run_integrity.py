@@ -67,23 +67,6 @@ def test_run_record_needs_a_real_run():
         RunRecord("s-1", START, DT, 1)
 
 
-@pytest.mark.parametrize("sec,nsec,frame", [(0, 0, ""), (1797432059, 653427305, "s-12"),
-                                            (-3, 999_999_999, "run with spaces é")])
-def test_cdr_header_agrees_with_rclpy_deserialization(sec, nsec, frame):
-    from rclpy.serialization import serialize_message
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import JointState
-
-    from scara_common.ros_io import cdr_header, cdr_time
-
-    js = JointState(name=["j1"], position=[1.0], effort=[2.0, 3.0])
-    js.header.stamp.sec, js.header.stamp.nanosec, js.header.frame_id = sec, nsec, frame
-    assert cdr_header(serialize_message(js)) == (sec * 10**9 + nsec, frame)
-    clk = Clock()
-    clk.clock.sec, clk.clock.nanosec = sec, nsec
-    assert cdr_time(serialize_message(clk)) == sec * 10**9 + nsec
-
-
 # -- launcher options -----------------------------------------------------------------
 def _cell(argv, env=None, capsys=None):
     from scara_control import cell

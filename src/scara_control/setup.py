@@ -22,6 +22,7 @@ setup(
             'controller = scara_control.controller_node:main',
             'coordinator = scara_control.coordinator_node:main',
             'replay = scara_control.replay_node:main',
+            'single_process_cell = scara_control.single_process:main',
         ],
     },
 )

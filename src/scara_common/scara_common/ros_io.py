@@ -9,7 +9,6 @@ a normal executor, polled whenever one of them is ready or the wait times out.
 from __future__ import annotations
 
 import signal
-import struct
 import sys
 import time
 from typing import Any, Callable
@@ -20,6 +19,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+
 
 # Per-step topics: reliable and deep enough that an observer draining its queue every few
 # tens of ms (recorder, trajectory) never makes a writer drop a sample; deeper histories cost
@@ -41,27 +41,6 @@ def stamp_ns(t: Any) -> int:
     return int(t.sec) * 1_000_000_000 + int(t.nanosec)
 
 
-def cdr_header(data: bytes) -> tuple[int, str]:
-    """(stamp ns, frame_id) of a CDR-serialized message whose first field is a
-    std_msgs/Header (JointState, JointTrajectory), without deserializing the rest.
-
-    Header = builtin_interfaces/Time stamp (int32 sec, uint32 nanosec), string frame_id
-    (uint32 length including the NUL, bytes); after the 4-byte CDR encapsulation header.
-    """
-    little = data[1] == 1  # encapsulation kind CDR_LE (1) or CDR_BE (0)
-    order = "<" if little else ">"
-    sec, nsec, n = struct.unpack_from(order + "iII", data, 4)
-    frame = data[16:16 + max(n - 1, 0)].decode()
-    return sec * 1_000_000_000 + nsec, frame
-
-
-def cdr_time(data: bytes) -> int:
-    """Nanoseconds of a CDR-serialized message whose first field is a Time (Clock)."""
-    order = "<" if data[1] == 1 else ">"
-    sec, nsec = struct.unpack_from(order + "iI", data, 4)
-    return sec * 1_000_000_000 + nsec
-
-
 def publisher_names(node: Node, topic: str) -> list[str]:
     """Fully qualified names of the nodes publishing `topic` (one entry per publisher)."""
     out = []
@@ -72,6 +51,10 @@ def publisher_names(node: Node, topic: str) -> list[str]:
 
 
 OTHERS_PERIOD = 0.02  # [s] longest time the executor's entities wait behind hot messages
+# lockstep passes (about one plant step each) between two drains of the observer queues in
+# a single-process cell: a queue holds at most ~OBSERVER_EVERY samples, far below
+# STREAM_QOS's depth, so nothing is dropped
+OBSERVER_EVERY = 64
 
 
 class LeanLoop:
@@ -83,52 +66,123 @@ class LeanLoop:
     between two processes here against 1,400-1,500/s with `SingleThreadedExecutor`.
     """
 
-    def __init__(self, node: Node, idle_timeout: float = 0.05, batch_period: float = 0.0
-                 ) -> None:
+    def __init__(self, node: Node | None, idle_timeout: float = 0.05,
+                 batch_period: float = 0.0, context: Any = None) -> None:
         """`batch_period` > 0: wake at most that often and take every queued message at once
-        (for observers off the lockstep path: fewer wake-ups, less CPU taken from it)."""
-        self.node = node
+        (for observers off the lockstep path: fewer wake-ups, less CPU taken from it).
+        `node` None: a loop of `context` that nodes join with add_node (one thread for a
+        single-process cell): spin_once first takes queued lockstep messages without a
+        wait, and drains the `observer` subscriptions only every OBSERVER_EVERY passes or
+        when no lockstep message is queued."""
+        self.node: Any = node
+        self.single_process = node is None
+        self.context = node.context if node is not None else context
+        self.nodes: list[Node] = []
         self.batch_period = batch_period
         self._last_wake = 0.0
         self._last_others = 0.0
-        self.executor = SingleThreadedExecutor(context=node.context)
-        self.executor.add_node(node)
+        self.executor = SingleThreadedExecutor(context=self.context)
         self.hot: list[tuple[Any, Callable[[Any], None]]] = []
+        self.observers: set[Any] = set()  # hot subscriptions served in batches (add_node)
+        self.after_spin: list[Callable[[], None]] = []
         self.idle_ns = int(idle_timeout * 1e9)
         self.stopped = False
         self._ws: Any = None
+        self._since_batch = 0
+        if node is not None:
+            self.add_node(node)
+
+    def add_node(self, node: Node) -> None:
+        """Serve (another) node of the loop's context: its hot subscriptions join the wait
+        set (add_hot with `node`), its other entities the executor."""
+        self.nodes.append(node)
+        self.node = self.node or node
+        self.executor.add_node(node)
+        self._ws = None
 
     def add_hot(self, msg_type: Any, topic: str, handler: Callable[[Any], None],
-                qos: QoSProfile = STREAM_QOS, raw: bool = False) -> Any:
+                qos: QoSProfile = STREAM_QOS, raw: bool = False, node: Node | None = None,
+                observer: bool = False) -> Any:
         """A subscription served on the fast path; the executor path calls the same handler,
-        so no message is lost or doubled whichever path takes it."""
-        sub = self.node.create_subscription(msg_type, topic, handler, qos, raw=raw)
+        so no message is lost or doubled whichever path takes it. `observer`: off the
+        lockstep path (batched in a single-process loop)."""
+        sub = (node or self.node).create_subscription(msg_type, topic, handler, qos, raw=raw)
         self.hot.append((sub, handler))
+        if observer:
+            self.observers.add(sub)
         self._ws = None
         return sub
 
     def remove_hot(self, sub: Any) -> None:
         """Stop serving (and destroy) a subscription made by `add_hot`."""
         self.hot = [(s, h) for s, h in self.hot if s is not sub]
+        self.observers.discard(sub)
         self._ws = None
-        self.node.destroy_subscription(sub)
+        for node in self.nodes:
+            if sub in node.subscriptions:
+                node.destroy_subscription(sub)
+                break
 
     def _wait_set(self) -> Any:
+        """The wait set and its entities: the hot subscriptions, every service and client
+        of the loop's nodes (rebuilt when a node or hot subscription comes or goes)."""
         if self._ws is None:
-            n_srv = len(list(self.node.services))
-            self._ws = _rclpy.WaitSet(len(self.hot), 0, 0, 0, n_srv, 0,
-                                      self.node.context.handle)
+            self._services = [srv.handle for n in self.nodes for srv in n.services]
+            self._clients = [cli.handle for n in self.nodes for cli in n.clients]
+            self._ws = _rclpy.WaitSet(len(self.hot), 0, 0, len(self._clients),
+                                      len(self._services), 0, self.context.handle)
         return self._ws
 
     def _others(self, n_ready: int) -> None:
-        """Executor callbacks (one per spin_once): the ready services, then one more for
-        timers and other entities."""
+        """Executor callbacks (one per spin_once): the ready services and client responses,
+        then one more for timers and other entities."""
         for _ in range(n_ready + 1):
             self.executor.spin_once(timeout_sec=0.0)
+
+    def _drain(self, sub: Any, handler: Callable[[Any], None]) -> int:
+        """Take and handle every queued message of `sub`; how many."""
+        n = 0
+        while True:
+            with sub.handle:
+                got = sub.handle.take_message(sub.msg_type, sub.raw)
+            if got is None:
+                return n
+            handler(got[0])
+            n += 1
+
+    def _lockstep_pass(self) -> int:
+        """Single-process cell: take the queued lockstep messages without a wait (publisher
+        and reader share the process, so a message is queued when `publish` returns), and
+        the observers' queues every OBSERVER_EVERY passes. 0: nothing was queued."""
+        handled = 0
+        for sub, handler in self.hot:  # one each: lockstep queues hold one message at most
+            if sub not in self.observers:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, sub.raw)
+                if got is not None:
+                    handler(got[0])
+                    handled += 1
+        if handled:
+            self._since_batch += 1
+            if self._since_batch >= OBSERVER_EVERY:
+                self._since_batch = 0
+                handled += sum(self._drain(sub, h) for sub, h in self.hot
+                               if sub in self.observers)
+            now = time.monotonic()
+            if now - self._last_others > OTHERS_PERIOD:
+                self._last_others = now
+                self._others(0)
+        return handled
 
     def spin_once(self, timeout_ns: int | None = None) -> int:
         """Wait once; dispatch every ready hot message; return how many were handled."""
         check_interrupted()
+        if self.single_process:
+            handled = self._lockstep_pass()
+            if handled:
+                for hook in self.after_spin:
+                    hook()
+                return handled
         if self.batch_period > 0.0:
             pause = self._last_wake + self.batch_period - time.monotonic()
             if pause > 0.0:
@@ -138,41 +192,47 @@ class LeanLoop:
         ws.clear_entities()
         for sub, _ in self.hot:
             ws.add_subscription(sub.handle)
-        services = list(self.node.services)
-        for srv in services:
-            ws.add_service(srv.handle)
+        for srv in self._services:
+            ws.add_service(srv)
+        for cli in self._clients:
+            ws.add_client(cli)
         ws.wait(self.idle_ns if timeout_ns is None else timeout_ns)
         ready = set(ws.get_ready_entities("subscription"))
         handled = 0
         for sub, handler in self.hot:
-            if sub.handle.pointer not in ready:
-                continue
-            while True:
-                with sub.handle:
-                    got = sub.handle.take_message(sub.msg_type, sub.raw)
-                if got is None:
-                    break
-                handler(got[0])
-                handled += 1
-        services_ready = ws.get_ready_entities("service")
+            if sub.handle.pointer in ready:
+                handled += self._drain(sub, handler)
+        services_ready = len(ws.get_ready_entities("service")) + len(
+            ws.get_ready_entities("client"))
         now = time.monotonic()
         # the executor's entities (timers, other subscriptions) also get a turn at least
         # every OTHERS_PERIOD: a flood on a hot topic (a foreign publisher) must not starve
         # them (it kept a plant from its planned path for 54 s)
         if services_ready or not ready or now - self._last_others > OTHERS_PERIOD:
             self._last_others = now
-            self._others(len(services_ready))
+            self._others(services_ready)
+        for hook in self.after_spin:
+            hook()
         return handled
 
     def spin(self, until: Callable[[], bool] | None = None) -> None:
         """Spin until stop() or `until()` is true or the context shuts down."""
-        while not self.stopped and self.node.context.ok():
+        while not self.stopped and self.context.ok():
             if until is not None and until():
                 return
             self.spin_once()
 
     def stop(self) -> None:
         self.stopped = True
+
+
+def node_loop(node: Node, shared: LeanLoop | None, **options: Any) -> LeanLoop:
+    """A node's loop: its own (`options` as LeanLoop's), or `shared` (a single-process
+    cell's one loop, whose options stay), which it then joins."""
+    if shared is None:
+        return LeanLoop(node, **options)
+    shared.add_node(node)
+    return shared
 
 
 class Interrupted(Exception):
@@ -229,7 +289,8 @@ def run_node(tag: str, args: list[str] | None, build: Callable[[Any], Any],
     exits 2. SIGINT and SIGTERM stop the node cleanly (destroy_node, context shutdown) and
     exit 128 + signal number, or what `on_interrupt(obj, signum)` returns (a coordinator
     writing its partial results). `build(context)` returns an object with a `.node`;
-    `spin(obj)` returns the exit code (None for 0).
+    `spin(obj)` returns the exit code (None for 0). An object with `.nodes` (a
+    single-process cell) has all of them destroyed.
     """
     install_stop_handlers()
     obj: Any = None
@@ -256,7 +317,7 @@ def run_node(tag: str, args: list[str] | None, build: Callable[[Any], Any],
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # no second signal during clean-up
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        if obj is not None:
-            obj.node.destroy_node()
+        for node in getattr(obj, "nodes", [obj.node] if obj is not None else []):
+            node.destroy_node()
         if ctx is not None:
             ctx.try_shutdown()

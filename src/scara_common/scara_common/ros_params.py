@@ -181,7 +181,12 @@ class NodeParameters:
             raise ParameterError(f"unknown parameter '{name}' for node '{self.node.get_name()}'")
 
 
-def make_node(name: str, context: Any) -> tuple[Node, NodeParameters]:
-    """A node whose command-line parameter values are read through NodeParameters."""
-    node = Node(name, context=context, automatically_declare_parameters_from_overrides=True)
+def make_node(name: str, context: Any, args: list[str] | None = None
+              ) -> tuple[Node, NodeParameters]:
+    """A node whose command-line parameter values are read through NodeParameters.
+
+    `args`: the node's own `--ros-args ...` (as a component container passes them): they
+    come before the process's global arguments, which still apply (remapping, namespace)."""
+    node = Node(name, context=context, cli_args=args,
+                automatically_declare_parameters_from_overrides=True)
     return node, NodeParameters(node)

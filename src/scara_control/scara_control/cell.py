@@ -74,6 +74,9 @@ def parser() -> argparse.ArgumentParser:
                      "same params and compare the errors")
     run.add_argument("--realtime", action="store_true",
                      help="free-running plant at 1 kHz of wall time instead of lockstep")
+    run.add_argument("--single-process", action="store_true",
+                     help="all nodes in one process on one thread (lockstep; the same "
+                     "results and bags as the four-process graph)")
     _set_options(run)
     start = sub.add_parser("start", prog="scripts/start_cell.sh",
                            help="plant, trajectory, controller in the background")
@@ -151,6 +154,9 @@ def _check_first(source: Path, sets: dict[str, Any], iterations: int) -> None:
 def cmd_run(args: argparse.Namespace, env: dict[str, str]) -> int:
     if args.iterations < 1:
         raise CellLaunchError(f"--iterations must be at least 1, got {args.iterations}")
+    if args.single_process and args.realtime:
+        raise CellLaunchError("--single-process runs lockstep only: a free-running plant "
+                              "would hold the one thread the whole cell shares")
     domain = domain_id(env)
     sets = _sets(args)
     source = Path(args.params).absolute() if args.params else params_dir()
@@ -176,18 +182,14 @@ def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[
     rc = 0
     death = ""
     try:
-        launcher.start("plant", [*ros_args(params, "plant"), "-p", f"mode:={mode}"],
-                       out / "logs" / "plant.log")
-        launcher.start("trajectory", ros_args(params, "trajectory"),
-                       out / "logs" / "trajectory.log")
-        launcher.start("controller", ros_args(params, "controller"),
-                       out / "logs" / "controller.log")
-        launcher.start("viewer", ros_args(params, "viewer"), out / "logs" / "viewer.log")
-        log(tag, f"ROS_DOMAIN_ID={domain}, {args.iterations} iterations -> {out}")
-        coord = launcher.start("coordinator", [
-            *ros_args(params, "coordinator"), "-p", f"iterations:={args.iterations}",
-            "-p", f"out_dir:={out}", "-p", f"mode:={mode}", "-p", f"params_dir:={params}"],
-            out / "logs" / "coordinator.log", tee=True)
+        if args.single_process:
+            log(tag, f"ROS_DOMAIN_ID={domain}, {args.iterations} iterations -> {out} "
+                "(single process)")
+            coord = launcher.start("single_process_cell", [
+                "--params", str(params), "--iterations", str(args.iterations),
+                "--out", str(out)], out / "logs" / "cell.log", tee=True)
+        else:
+            coord = _start_graph(launcher, params, out, mode, args.iterations, domain)
         dead = _wait_up(launcher, lambda: coord.poll() is not None)
         if dead is not None:
             started = any("cell up" in ln for ln in coord.lines)
@@ -199,7 +201,7 @@ def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[
         else:
             rc = coord.wait()
             if rc not in (0, 1, 2):  # not its own verdict: killed, or a crash
-                death = f"node /coordinator {describe_exit(rc)}"
+                death = f"node /{coord.name} {describe_exit(rc)}"
                 rc = _report_death(tag, coord, "during the run")
                 _mark_failed(out, death)
     except Stop as stop:
@@ -222,6 +224,23 @@ def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[
         rc = _compare_batch(out, params, args.iterations, mode)
     log(tag, f"run folder: {out}")
     return rc
+
+
+def _start_graph(launcher: Launcher, params: Path, out: Path, mode: str, iterations: int,
+                 domain: int) -> NodeProcess:
+    """The four-process graph (and the viewer); returns the coordinator."""
+    launcher.start("plant", [*ros_args(params, "plant"), "-p", f"mode:={mode}"],
+                   out / "logs" / "plant.log")
+    launcher.start("trajectory", ros_args(params, "trajectory"),
+                   out / "logs" / "trajectory.log")
+    launcher.start("controller", ros_args(params, "controller"),
+                   out / "logs" / "controller.log")
+    launcher.start("viewer", ros_args(params, "viewer"), out / "logs" / "viewer.log")
+    log(launcher.tag, f"ROS_DOMAIN_ID={domain}, {iterations} iterations -> {out}")
+    return launcher.start("coordinator", [
+        *ros_args(params, "coordinator"), "-p", f"iterations:={iterations}",
+        "-p", f"out_dir:={out}", "-p", f"mode:={mode}", "-p", f"params_dir:={params}"],
+        out / "logs" / "coordinator.log", tee=True)
 
 
 def _compare_batch(out: Path, params: Path, iterations: int, mode: str) -> int:

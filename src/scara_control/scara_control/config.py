@@ -187,6 +187,8 @@ class CoordinatorConfig:
     record: bool = param(True, "write one bag per iteration")
     mode: str = param("lockstep", "the plant's mode, for the report",
                       choices=("lockstep", "realtime"))
+    session: str = param("", "prefix of the run ids '<session>-<k>' ('' = 8 random hex "
+                         "digits; fix it to compare two cells' bags byte for byte)")
 
 
 @dataclass(frozen=True)

@@ -28,8 +28,9 @@ from scara_control.config import ControllerConfig, NominalExtras, check_controll
 from scara_control.controllers import make_controller, nominal_model
 from scara_control.fuzzy import FuzzyConfig
 from scara_control.memory import ILCMemory, check_memory_file
+from scara_common.cdr import cdr_header, joint_state_arrays, joint_state_cdr
 from scara_common.config import ParameterError, field_names
-from scara_common.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, run_node, stamp_ns
+from scara_common.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, node_loop, run_node
 from scara_common.ros_params import make_node
 from scara_sim.params import RobotParams
 
@@ -55,8 +56,10 @@ def timing_stats(arrivals: list[float], computes: list[float], dt: float) -> dic
 
 
 class ControllerNode:
-    def __init__(self, context: Any) -> None:
-        node, p = make_node("controller", context)
+    def __init__(self, context: Any, args: list[str] | None = None,
+                 loop: LeanLoop | None = None) -> None:
+        """`args`: the node's own --ros-args; `loop`: a single-process cell's shared loop."""
+        node, p = make_node("controller", context, args)
         self.node = node
         if p.value("controller.name") is not None:
             try:
@@ -85,7 +88,6 @@ class ControllerNode:
         self.run_id = ""
         self.next_ns = -1
         self.diverged = ""
-        self.cmd = JointState(name=list(JOINTS))
         self.pub = node.create_publisher(JointState, "joint_torque_cmd", STREAM_QOS)
         node.create_subscription(JointTrajectory, "planned_path", self._on_path, LATCHED_QOS)
         node.create_service(Trigger, "~/reset_iteration", self._on_reset)
@@ -95,8 +97,8 @@ class ControllerNode:
         self.arrivals: list[float] = []
         self.computes: list[float] = []
         self.timing: dict[str, Any] = {}
-        self.loop = LeanLoop(node)
-        self.loop.add_hot(JointState, "joint_states", self._on_state)
+        self.loop = node_loop(node, loop)
+        self.loop.add_hot(JointState, "joint_states", self._on_state, node=node, raw=True)
 
     def _on_path(self, msg: JointTrajectory) -> None:
         from scara_traj.ros_convert import reference_from_msg
@@ -166,13 +168,13 @@ class ControllerNode:
         self.timing = {"diverged": why}
         self.node.get_logger().error(f"run stopped: {why}")  # once per run
 
-    def _on_state(self, msg: JointState) -> None:
-        if not self.armed or not msg.header.frame_id:
+    def _on_state(self, data: bytes) -> None:
+        stamp, frame = cdr_header(data)  # CDR read in place (scara_common.cdr)
+        if not self.armed or not frame:
             self.ignored += 1  # between runs, or the plant's held state
             return
-        stamp = stamp_ns(msg.header.stamp)
-        if msg.header.frame_id != self.run_id:
-            self._stop(f"sample {self.n}: /joint_states of run '{msg.header.frame_id}' "
+        if frame != self.run_id:
+            self._stop(f"sample {self.n}: /joint_states of run '{frame}' "
                        f"(this run is '{self.run_id}'): another plant on the domain?")
             return
         if self.next_ns >= 0 and stamp != self.next_ns:
@@ -180,8 +182,7 @@ class ControllerNode:
                        f"{self.next_ns} ns (a duplicate or a lost sample)")
             return
         self.next_ns = stamp + int(round(self.dt * 1e9))
-        q = np.array(msg.position, dtype=float)
-        dq = np.array(msg.velocity, dtype=float)
+        q, dq, _ = joint_state_arrays(data)
         t0 = time.perf_counter()
         self.arrivals.append(t0)
         err = float(np.max(np.abs(self.ctrl.q_d[self.n] - q)))
@@ -190,10 +191,9 @@ class ControllerNode:
                        f"controller.stability.divergence_limit = {self.limit:g}")
             return
         if self.n < self.samples - 1:
-            cmd = self.cmd
-            cmd.header = msg.header  # the sample's stamp and run id
-            cmd.effort = self.ctrl.command(self.n, q, dq).tolist()
-            self.pub.publish(cmd)
+            tau = self.ctrl.command(self.n, q, dq)
+            # the sample's stamp and run id; effort = tau
+            self.pub.publish(joint_state_cdr(stamp, frame, JOINTS, (), (), tau))
             self.computes.append(time.perf_counter() - t0)
             self.n += 1
             return

@@ -230,6 +230,9 @@ class FuzzyAdaptiveIlc(Controller):
         self.zy = np.zeros((self.samples, 5))  # zeta^T y per sample (deferred update)
         self.kp_used = np.tile(self.kp0, (self.samples, 1))  # fuzzy-tuned gains (Eq. 8)
         self.kd_used = np.tile(self.kd0, (self.samples, 1))
+        if config.ilc.backbone and config.ilc.q_cutoff > 0.0:  # scipy.signal's import and
+            q_filter(self.tau_ff, config.ilc.q_cutoff, self.dt)  # the coefficients: now,
+            # not in the first learning step (0.5-0.9 s between a cell's first two runs)
 
     def _memory_shapes(self) -> dict[str, int]:
         return {"gamma": 5, "u": 4}

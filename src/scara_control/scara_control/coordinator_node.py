@@ -41,10 +41,12 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop, cdr_header,
-                                 cdr_time, check_interrupted, publisher_names, run_node)
+from scara_common.cdr import cdr_header, cdr_time, joint_state_arrays
+from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop,
+                                 check_interrupted, node_loop, publisher_names, run_node)
 from scara_common.ros_params import make_node
 from scara_control.bag import BagWriter, QosInfo
+from scara_control.bag import prepare as prepare_types
 from scara_control.bag_markers import MARKERS_TOPIC, bag_markers
 from scara_control.config import CoordinatorConfig, load_experiment
 from scara_control.engine import format_table, scenario_dict
@@ -84,8 +86,11 @@ def _header_of(topic: str, data: bytes) -> tuple[int, str]:
 
 
 class Coordinator:
-    def __init__(self, context: Any) -> None:
-        node, p = make_node("coordinator", context)
+    def __init__(self, context: Any, args: list[str] | None = None,
+                 loop: LeanLoop | None = None) -> None:
+        """`args`: the node's own --ros-args; `loop`: a single-process cell's shared loop
+        (then the coordinator's waits serve the whole cell, and it never sleeps)."""
+        node, p = make_node("coordinator", context, args)
         self.node = node
         cfg = p.declare_config(CoordinatorConfig)
         self.iterations = cfg.iterations
@@ -101,11 +106,13 @@ class Coordinator:
         folder = None if str(self.params_dir) in ("", ".") else self.params_dir
         self.experiment = load_experiment(None, self.iterations, params_dir=folder)
         self.kin, self.marker_config = bag_markers(folder)
-        self.loop = LeanLoop(node, batch_period=BATCH_PERIOD)
+        self.shared = loop is not None
+        self.loop = node_loop(node, loop, batch_period=BATCH_PERIOD)
         self.run: RunRecord | None = None
-        for topic, (typ, _, _) in STREAMS.items():
+        self.stream_subs = [
             self.loop.add_hot(typ, topic[1:], lambda b, t=topic: self._on_stream(t, b),
-                              raw=True)
+                              raw=True, node=node, observer=True)
+            for topic, (typ, _, _) in STREAMS.items()]
         self.latched: dict[str, bytes] = {}
         for topic, (typ, _) in LATCHED.items():
             node.create_subscription(typ, topic[1:], lambda b, t=topic: self.latched.__setitem__(
@@ -124,8 +131,10 @@ class Coordinator:
         self.timing: list[dict[str, Any]] = []
         self.k = 0
         self.t_up = time.monotonic()
-        self.session = secrets.token_hex(4)
+        self.session = cfg.session or secrets.token_hex(4)
         self.reference: Any = None
+        self._reports: tuple[dict[str, Any], dict[str, Any]] = ({}, {})
+        self._path_markers: tuple[bytes, np.ndarray, bytes] | None = None
 
     # -- plumbing -----------------------------------------------------------------------
     def _on_stream(self, topic: str, data: bytes) -> None:
@@ -176,8 +185,12 @@ class Coordinator:
     def _wait_future(self, fut: Any, what: str) -> Any:
         end = time.monotonic() + self.service_timeout
         while not fut.done() and time.monotonic() < end:
-            # short waits: a stop signal is handled between them, never after the timeout
-            self.loop.executor.spin_once(timeout_sec=0.05)
+            # short waits: a stop signal is handled between them, never after the timeout;
+            # a shared loop (single-process cell) also serves the other nodes' hot path
+            if self.shared:
+                self.loop.spin_once(timeout_ns=50_000_000)
+            else:
+                self.loop.executor.spin_once(timeout_sec=0.05)
             check_interrupted()
         if not fut.done():
             missing = self._missing_nodes()
@@ -211,7 +224,7 @@ class Coordinator:
         clients = list(self.clients.values()) + list(self.set_params.values())
         while time.monotonic() < end:
             ready = all(c.service_is_ready() for c in clients) and len(self.latched) == 2
-            matched = all(sub.get_publisher_count() > 0 for sub, _ in self.loop.hot)
+            matched = all(sub.get_publisher_count() > 0 for sub in self.stream_subs)
             if ready and matched:
                 break
             self.loop.spin_once(timeout_ns=20_000_000)
@@ -222,6 +235,9 @@ class Coordinator:
         self.check_graph()
         self.reference = reference_from_msg(
             deserialize_message(self.latched["/planned_path"], JointTrajectory))
+        if self.record:  # the bags' type definitions: at start-up, not in the first pause
+            prepare_types([t for _, t in LATCHED.values()] + [t for _, t, _ in STREAMS.values()]
+                          + [ERRORS_TOPIC[1], MARKERS_TOPIC[1]])
         # first calls carry the services' discovery delay: make them here, not in a run;
         # plant and controller answer once they too have the planned path
         self._set("plant", iteration=1)
@@ -252,10 +268,12 @@ class Coordinator:
         seen = 0
         try:
             while not run.complete():
-                # batched wake-ups during the run, every message near its end (no idle tail)
+                # batched wake-ups during the run, every message near its end (no idle tail);
+                # a shared loop batches by itself (LeanLoop observers) and must not sleep
                 left = n_s - len(run.messages["/joint_states"])
-                self.loop.batch_period = (BATCH_PERIOD if left * self.reference.dt >
-                                          2 * BATCH_PERIOD else 0.0)
+                if not self.shared:
+                    self.loop.batch_period = (BATCH_PERIOD if left * self.reference.dt >
+                                              2 * BATCH_PERIOD else 0.0)
                 self.loop.spin_once(timeout_ns=50_000_000)
                 now = time.monotonic()
                 total = sum(len(m) for m in run.messages.values())
@@ -276,13 +294,13 @@ class Coordinator:
                 f"{t} {', '.join(p) or 'none'}" for t, p in pubs.items())) from exc
         finally:
             self.run = None
-        self._check_stopped(k)
+        self._check_stopped(k)  # the reports of the finished run, kept for its timing
         self._trigger("ctrl_learn")
-        self.timing.append({"plant": json.loads(self._trigger("plant_report")),
+        self.timing.append({"plant": self._reports[0],
                             "controller": json.loads(self._trigger("ctrl_timing"))})
-        states = [deserialize_message(b, JointState) for _, b in run.messages["/joint_states"]]
-        q = np.array([m.position for m in states])
-        dq = np.array([m.velocity for m in states])
+        states = [joint_state_arrays(b) for _, b in run.messages["/joint_states"]]
+        q = np.array([m[0] for m in states])
+        dq = np.array([m[1] for m in states])
         e, de = tracking_errors(self.reference.q, self.reference.dq, q, dq)
         errs = iteration_errors(k, e, de)
         msg = Float64MultiArray(data=[float(k), *errs.e_max_deg, *errs.e_rms_deg])
@@ -292,13 +310,14 @@ class Coordinator:
         return errs, e, de
 
     def _check_stopped(self, k: int) -> None:
-        report = json.loads(self._trigger("plant_report"))
-        if report.get("aborted"):
-            raise CellError(f"iteration {k}: the plant aborted the run: {report['aborted']}")
-        report = json.loads(self._trigger("ctrl_timing"))
-        if report.get("diverged"):
+        plant = json.loads(self._trigger("plant_report"))
+        if plant.get("aborted"):
+            raise CellError(f"iteration {k}: the plant aborted the run: {plant['aborted']}")
+        ctrl = json.loads(self._trigger("ctrl_timing"))
+        if ctrl.get("diverged"):
             raise CellError(f"iteration {k}: the controller stopped the run: "
-                            f"{report['diverged']}")
+                            f"{ctrl['diverged']}")
+        self._reports = (plant, ctrl)
 
     def _write_bag(self, k: int, run: RunRecord, err_cdr: bytes, q: np.ndarray) -> None:
         m = run.messages
@@ -311,11 +330,8 @@ class Coordinator:
             items += [(ts, order, topic, b) for ts, b in m[topic]]
         items.append((last_ns, 6, ERRORS_TOPIC[0], err_cdr))
         # the viewer's markers of this run: the planned path once, then every k-th sample
-        cart = deserialize_message(self.latched["/planned_path_cartesian"], PathMsg)
-        planned = path_poses(cart)
-        stamp = cart.header.stamp.sec * 1_000_000_000 + cart.header.stamp.nanosec
-        items.append((first, 7, MARKERS_TOPIC[0],
-                      serialize_message(path_markers(planned[:, :3], stamp))))
+        planned, path_cdr = self._planned_markers()
+        items.append((first, 7, MARKERS_TOPIC[0], path_cdr))
         items += [(ts, 7, MARKERS_TOPIC[0], serialize_message(arr)) for ts, arr in run_markers(
             self.kin, self.marker_config, run.run_id, run.start_ns, run.dt_ns, q, planned)]
         items.sort(key=lambda x: (x[0], x[1]))
@@ -328,6 +344,17 @@ class Coordinator:
             bag.add_topic(MARKERS_TOPIC[0], MARKERS_TOPIC[1], _qos_info(LATCHED_QOS))
             for ts, _, topic, data in items:
                 bag.write(topic, ts, data)
+
+    def _planned_markers(self) -> tuple[np.ndarray, bytes]:
+        """The planned path's poses and its marker (CDR), built once per latched path."""
+        raw = self.latched["/planned_path_cartesian"]
+        if self._path_markers is None or self._path_markers[0] is not raw:
+            cart = deserialize_message(raw, PathMsg)
+            planned = path_poses(cart)
+            stamp = cart.header.stamp.sec * 1_000_000_000 + cart.header.stamp.nanosec
+            self._path_markers = (raw, planned,
+                                  serialize_message(path_markers(planned[:, :3], stamp)))
+        return self._path_markers[1], self._path_markers[2]
 
     # -- results ------------------------------------------------------------------------
     def write_results(self, status: str, reason: str = "") -> None:

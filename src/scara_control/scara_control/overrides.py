@@ -47,7 +47,7 @@ def node_heads() -> dict[str, set[str]]:
         "trajectory": {"robot", "path"},
         "controller": {"controller", "fuzzy", "nominal", "memory"},
         "coordinator": {"iterations", "startup_timeout", "service_timeout", "run_timeout",
-                        "record"},
+                        "record", "session"},
         "viewer": {"robot", "markers"},
     }
 

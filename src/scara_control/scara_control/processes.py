@@ -25,7 +25,8 @@ if TYPE_CHECKING:
     from scara_control.domains import DomainClaim
 
 PACKAGES = {"plant": "scara_sim", "trajectory": "scara_traj", "controller": "scara_control",
-            "coordinator": "scara_control", "replay": "scara_control", "viewer": "scara_sim"}
+            "coordinator": "scara_control", "replay": "scara_control", "viewer": "scara_sim",
+            "single_process_cell": "scara_control"}
 CELL_NODES = ("plant", "trajectory", "controller", "viewer")
 GRACE_S = 5.0  # SIGINT -> SIGTERM
 KILL_S = 2.0  # SIGTERM -> SIGKILL

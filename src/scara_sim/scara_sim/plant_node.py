@@ -27,10 +27,11 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from scara_common.cdr import cdr_header, clock_cdr, joint_state_arrays, joint_state_cdr
 from scara_common.config import ParameterError
 from scara_common.path_msg import ConvertError, parse_planned_path
-from scara_common.ros_io import (LATCHED_QOS, STREAM_QOS, LeanLoop, publisher_names,
-                                 run_node, stamp_ns)
+from scara_common.ros_io import (LATCHED_QOS, STREAM_QOS, LeanLoop, node_loop,
+                                 publisher_names, run_node)
 from scara_common.ros_params import make_node
 from scara_sim.disturbance import Disturbance, ScenarioConfig, Sensor
 from scara_sim.params import RobotParams
@@ -42,8 +43,10 @@ CMD_TOPIC = "joint_torque_cmd"
 
 
 class PlantNode:
-    def __init__(self, context: Any) -> None:
-        node, p = make_node("plant", context)
+    def __init__(self, context: Any, args: list[str] | None = None,
+                 loop: LeanLoop | None = None) -> None:
+        """`args`: the node's own --ros-args; `loop`: a single-process cell's shared loop."""
+        node, p = make_node("plant", context, args)
         self.node = node
         self.robot = p.declare_config(RobotParams, "robot.")
         self.config = p.declare_config(PlantConfig, "")
@@ -86,10 +89,9 @@ class PlantNode:
         self.report: dict[str, Any] = {}
         self.rt_pending = False
         self.last_idle = 0.0
-        self.loop = LeanLoop(node)
-        self.loop.add_hot(JointState, CMD_TOPIC, self._on_cmd)
-        self.js = JointState(name=list(JOINTS))
-        self.clk = Clock()
+        self.loop = node_loop(node, loop)
+        self.loop.add_hot(JointState, CMD_TOPIC, self._on_cmd, node=node, raw=True)
+        self.loop.after_spin.append(self._idle_tick)
 
     # -- path and reset ---------------------------------------------------------------
     def _on_path(self, msg: JointTrajectory) -> None:
@@ -163,16 +165,11 @@ class PlantNode:
         sim = self.sim
         stamp = self._stamp(sim.n)
         self.clock_ns = stamp + self.dt_ns  # the next run starts one sample later
-        clk = self.clk
-        clk.clock.sec, clk.clock.nanosec = divmod(stamp, 1_000_000_000)
         q, dq = sim.measure()
-        js = self.js
-        js.header.stamp = clk.clock
-        js.header.frame_id = self.run_id
-        js.position, js.velocity, js.effort = q.tolist(), dq.tolist(), \
-            sim.last_torque.tolist()
-        self.pub_js.publish(js)  # first: the controller waits for it
-        self.pub_clock.publish(clk)
+        # first: the controller waits for it (CDR written in place: scara_common.cdr)
+        self.pub_js.publish(joint_state_cdr(stamp, self.run_id, JOINTS, q, dq,
+                                            sim.last_torque))
+        self.pub_clock.publish(clock_cdr(stamp))
         if sim.n == self.reference.n_samples - 1:
             self.running = False
             self.report["wall_s"] = time.perf_counter() - self.t_start
@@ -189,39 +186,36 @@ class PlantNode:
         js.effort = [0.0] * 4
         self.pub_js.publish(js)
 
-    def _command_index(self, msg: JointState) -> tuple[int, str]:
+    def _command_index(self, stamp: int, frame: str, tau: np.ndarray) -> tuple[int, str]:
         """Sample index a command answers, or -1 and why it is refused."""
-        stamp = stamp_ns(msg.header.stamp)
         n = (stamp - self.run_start_ns) // self.dt_ns
-        if msg.header.frame_id != self.run_id:
-            return -1, (f"a command of run '{msg.header.frame_id}' (this run is "
-                        f"'{self.run_id}')")
-        tau = msg.effort
+        if frame != self.run_id:
+            return -1, f"a command of run '{frame}' (this run is '{self.run_id}')"
         if len(tau) != 4 or not all(np.isfinite(tau)):
-            return -1, f"a command without 4 finite torques: {list(tau)!r}"
+            return -1, f"a command without 4 finite torques: {tau.tolist()!r}"
         if (stamp - self.run_start_ns) % self.dt_ns or not 0 <= n < self.sim.n + 1:
             return -1, f"a command stamped {stamp} ns, for no sample asked for so far"
         if n in self.cmds or (self.mode == "lockstep" and n != self.sim.n):
             return -1, f"a second command for sample {n}"
         return int(n), ""
 
-    def _on_cmd(self, msg: JointState) -> None:
+    def _on_cmd(self, data: bytes) -> None:
         if not self.running:
             if self.report:
                 self.report["stray"] = self.report.get("stray", 0) + 1
             return
-        n, why = self._command_index(msg)
+        stamp, frame = cdr_header(data)
+        tau = joint_state_arrays(data)[2]
+        n, why = self._command_index(stamp, frame, tau)
         if n < 0:
             self.report["refused"] += 1
             pubs = ", ".join(publisher_names(self.node, CMD_TOPIC)) or "none"
             self._abort(f"refused {why} at sample {self.sim.n}; publishers of "
                         f"/{CMD_TOPIC}: {pubs}")
             return
-        tau = np.array(msg.effort, dtype=float)
-        if self.mode == "realtime":
-            self.cmds[n] = tau
-            return
         self.cmds[n] = tau
+        if self.mode == "realtime":
+            return
         try:
             self.sim.step(tau)
         except ValueError as exc:
@@ -272,13 +266,16 @@ class PlantNode:
             self._abort(aborted)
         self.node.get_logger().info(f"realtime run: {late} of {len(lateness)} steps late")
 
+    def _idle_tick(self) -> None:
+        """After every wake-up of the loop: the held state, when due between runs."""
+        if not (self.running or self.armed) and \
+                time.monotonic() - self.last_idle >= self.idle_period:
+            self._publish_idle()
+
     def spin(self) -> None:
         while self.node.context.ok():
             if self.rt_pending:
                 self.run_realtime()
-            elif not (self.running or self.armed) and \
-                    time.monotonic() - self.last_idle >= self.idle_period:
-                self._publish_idle()
             self.loop.spin_once(timeout_ns=None if self.running or self.armed else
                                 int(min(self.idle_period, 0.05) * 1e9))
 

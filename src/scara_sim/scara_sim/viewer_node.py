@@ -24,7 +24,8 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from scara_common.ros_io import LATCHED_QOS, LeanLoop, cdr_header, run_node
+from scara_common.cdr import cdr_header
+from scara_common.ros_io import LATCHED_QOS, LeanLoop, node_loop, run_node
 from scara_common.ros_io import stamp_ns as time_ns
 from scara_common.ros_params import make_node
 from scara_sim.kinematics import Kinematics
@@ -40,8 +41,10 @@ MARKER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 
 
 class ViewerNode:
-    def __init__(self, context: Any) -> None:
-        node, p = make_node("viewer", context)
+    def __init__(self, context: Any, args: list[str] | None = None,
+                 loop: LeanLoop | None = None) -> None:
+        """`args`: the node's own --ros-args; `loop`: a single-process cell's shared loop."""
+        node, p = make_node("viewer", context, args)
         self.node = node
         robot = p.declare_config(RobotParams, "robot.")
         self.config = p.declare_config(MarkerConfig, "markers.")
@@ -55,7 +58,7 @@ class ViewerNode:
         self.run: RunMarkers | None = None
         node.create_subscription(Path, "planned_path_cartesian", self._on_path, LATCHED_QOS)
         node.create_service(Trigger, "~/clear_trail", self._on_clear)
-        self.loop = LeanLoop(node, batch_period=BATCH_PERIOD)
+        self.loop = node_loop(node, loop, batch_period=BATCH_PERIOD)
         # /joint_states only while someone watches /robot_markers: an unwatched viewer is
         # no reader of the 1 kHz stream, so it adds nothing to the plant's publish
         self.state_sub: Any = None
@@ -66,7 +69,7 @@ class ViewerNode:
                    + self.pub_path.get_subscription_count()) > 0
         if watched and self.state_sub is None:
             self.state_sub = self.loop.add_hot(JointState, "joint_states", self._on_state,
-                                               raw=True)
+                                               raw=True, node=self.node, observer=True)
         elif not watched and self.state_sub is not None:
             self.loop.remove_hot(self.state_sub)
             self.state_sub = None

@@ -17,15 +17,19 @@ from trajectory_msgs.msg import JointTrajectory
 
 from scara_sim.kinematics import Kinematics
 from scara_sim.params import RobotParams
-from scara_common.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, run_node
+from scara_common.cdr import cdr_time, trajectory_point_cdr, with_stamp
+from scara_common.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, node_loop, run_node
 from scara_common.ros_params import make_node
 from scara_traj.path import PathConfig, make_reference
-from scara_traj.ros_convert import cartesian_path, planned_path, sample_msg
+from scara_traj.ros_convert import (FRAME, JOINT_NAMES, cartesian_path, dt_ns,
+                                    planned_path)
 
 
 class TrajectoryNode:
-    def __init__(self, context: Any) -> None:
-        node, p = make_node("trajectory", context)
+    def __init__(self, context: Any, args: list[str] | None = None,
+                 loop: LeanLoop | None = None) -> None:
+        """`args`: the node's own --ros-args; `loop`: a single-process cell's shared loop."""
+        node, p = make_node("trajectory", context, args)
         self.node = node
         robot = p.declare_config(RobotParams, "robot.")
         config = p.declare_config(PathConfig, "path.")
@@ -38,10 +42,13 @@ class TrajectoryNode:
         self.pub_plan.publish(planned_path(self.reference))
         self.pub_cart.publish(cartesian_path(self.reference))
         node.create_service(Trigger, "~/reset", self._on_reset)
-        self.samples = [sample_msg(self.reference, n, 0)
-                        for n in range(self.reference.n_samples)]
-        self.loop = LeanLoop(node, batch_period=0.005)
-        self.loop.add_hot(Clock, "clock", self._on_clock)
+        # each sample serialized once; a /clock tick restamps it (scara_common.cdr)
+        ref = self.reference
+        self.samples = [trajectory_point_cdr(0, FRAME, JOINT_NAMES, ref.q[n], ref.dq[n],
+                                             ref.ddq[n], (), n * dt_ns(ref.dt))
+                        for n in range(ref.n_samples)]
+        self.loop = node_loop(node, loop, batch_period=0.005)
+        self.loop.add_hot(Clock, "clock", self._on_clock, node=node, observer=True, raw=True)
         node.get_logger().info(f"planned path published: {self.reference.n_samples} samples")
 
     def _on_reset(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
@@ -49,12 +56,10 @@ class TrajectoryNode:
         res.success, res.message = True, "reference rewound to sample 0"
         return res
 
-    def _on_clock(self, msg: Clock) -> None:
+    def _on_clock(self, data: bytes) -> None:
         if self.n >= self.reference.n_samples:
             return
-        out = self.samples[self.n]
-        out.header.stamp = msg.clock
-        self.pub_ref.publish(out)
+        self.pub_ref.publish(with_stamp(self.samples[self.n], cdr_time(data)))
         self.n += 1
 
 
