@@ -2,7 +2,7 @@
 
 Measures ms per batch iteration (251 steps, plant + controller) for every law, us per
 controller step, and the plant-only iteration as the same-run reference (ratios). The goal
-is a batch iteration within 20 ms; the paper reports 0.3-0.5 s per iteration.
+is a batch iteration of the fuzzy adaptive law within 15 ms; the paper reports 0.3-0.5 s per iteration.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from scara_control import engine
 from scara_control.config import CONTROLLER_NAMES, load_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
-GOAL_MS = 20.0
+GOAL_MS = 15.0  # issue 11 (issue 5 asked 20 ms)
 
 
 def best_of(fn, repeat: int) -> float:
@@ -64,8 +64,11 @@ def main() -> None:
         if name == "fuzzy_adaptive_ilc":
             variants.append((name + "/exact_fuzzy", {"fuzzy.evaluation": "exact"}))
             variants.append((name + "/no_fuzzy", {"controller.fuzzy_enabled": False}))
+            variants.append((name + "/general_law", {}))  # the law unfused (reference)
         for label, over in variants:
             s = engine.build_setup(load_experiment(iterations=1, overrides=over), ref, plant)
+            if label.endswith("/general_law"):
+                s.controller.fused = False
             k = [0]
 
             def one_iteration() -> None:
@@ -84,7 +87,7 @@ def main() -> None:
             t_ctrl = best_of(steps, 7) / (n_s - 1)
             rows[label] = {"ms_per_iteration": 1e3 * t_it, "us_per_controller_step": 1e6 * t_ctrl,
                            "ratio_to_plant_only_iteration": t_it / t_plant,
-                           "ratio_to_goal_20ms": 1e3 * t_it / GOAL_MS,
+                           "ratio_to_goal": 1e3 * t_it / GOAL_MS,
                            "speedup_vs_paper_0.3s": 0.3 / t_it}
             if hasattr(c, "build_seconds"):  # noilc: the lifted model and L, once per path
                 rows[label]["build_seconds"] = dict(c.build_seconds)
@@ -96,7 +99,7 @@ def main() -> None:
     print(f"{'controller':32s} {'ms/iter':>9s} {'us/step':>9s} {'x plant':>8s} {'x goal':>8s}")
     for label, r in rows.items():
         print(f"{label:32s} {r['ms_per_iteration']:9.1f} {r['us_per_controller_step']:9.1f} "
-              f"{r['ratio_to_plant_only_iteration']:8.2f} {r['ratio_to_goal_20ms']:8.2f}")
+              f"{r['ratio_to_plant_only_iteration']:8.2f} {r['ratio_to_goal']:8.2f}")
     b = rows["noilc"].get("build_seconds", {})
     print(f"noilc iteration / pd_ilc iteration: {out['noilc_over_pd_ilc_iteration']:.3f} "
           f"(goal <= 1.2); noilc build once per path: lifted model "

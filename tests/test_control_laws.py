@@ -297,3 +297,42 @@ def test_feedforward_average_holds_the_mean_of_the_interval_ends(exp, ref, nomin
     assert not np.allclose(model[1], model[2], rtol=1e-6)
     with pytest.raises(ParameterError, match="feedforward_sampling"):
         build_controller_config({"controller.feedforward_sampling": "middle"})
+
+
+@pytest.mark.parametrize("changes", [{}, {"fuzzy_enabled": False},
+                                     {"robust_off": True, "backbone_off": True},
+                                     {"exact_fuzzy": True}])
+def test_fused_law_is_the_general_law(exp, changes):
+    """The default fuzzy adaptive law runs fused (plain floats, memory terms summed once per
+    iteration); three iterations of the plant with both disturbances give the general
+    path's torques and errors to rounding (measured: 6e-12 N m of 36, 2e-16 rad)."""
+    from scara_control.config import load_experiment
+    from scara_control.engine import build_setup, run_iteration
+
+    over = {"disturbance.periodic.enabled": True, "disturbance.non_periodic.enabled": True}
+    if changes.get("robust_off"):
+        over["controller.robust.enabled"] = False
+    if changes.get("backbone_off"):
+        over["controller.ilc.backbone"] = False
+    if "fuzzy_enabled" in changes:
+        over["controller.fuzzy_enabled"] = False
+    if changes.get("exact_fuzzy"):
+        over["fuzzy.evaluation"] = "exact"
+    runs = []
+    for fused in (True, False):
+        s = build_setup(load_experiment(iterations=3, overrides=over))
+        assert s.controller.fused
+        s.controller.fused = fused
+        runs.append([run_iteration(s.controller, s.simulator, s.reference, k)
+                     for k in range(1, 4)])
+    for a, b in zip(*runs):
+        np.testing.assert_allclose(a.tau, b.tau, rtol=0, atol=2e-11)
+        np.testing.assert_allclose(a.e, b.e, rtol=0, atol=1e-15)
+    assert np.max(np.abs(runs[0][-1].tau)) > 10.0
+
+
+def test_fused_law_needs_the_reference_regressor_and_deferred_update(exp, ref, nominal):
+    for ad in (dataclasses.replace(exp.controller.adaptive, current_iteration=True),
+               dataclasses.replace(exp.controller.adaptive, regressor_at="measured")):
+        assert not ctrl_of(exp, ref, nominal, adaptive=ad).fused
+    assert ctrl_of(exp, ref, nominal).fused

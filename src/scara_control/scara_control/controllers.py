@@ -202,7 +202,10 @@ class FuzzyAdaptiveIlc(Controller):
     name = "fuzzy_adaptive_ilc"
 
     def __init__(self, config: ControllerConfig, reference: Any, nominal: Any,
-                 fuzzy: Any = None) -> None:
+                 fuzzy: Any = None, fused: bool = True) -> None:
+        """`fused` (default): the per-step law in plain floats when Phi is evaluated at the
+        reference and gamma learnt at the iteration end (the defaults): the same law,
+        summed in another order (tests hold it to the general path to 1e-12)."""
         super().__init__(config, reference, nominal)
         if config.fuzzy_enabled and fuzzy is None:
             raise ControllerError("fuzzy_enabled needs a FuzzyScheduler")
@@ -227,9 +230,17 @@ class FuzzyAdaptiveIlc(Controller):
         self._zeta = np.zeros((self.samples, 4, 5))  # zeta = [Phi sat(y)] per sample;
         self._zeta[:, :, :4] = self.phi  # the command fills the sat(y) column in place
         self.gamma_new = np.zeros((self.samples, 5))
-        self.zy = np.zeros((self.samples, 5))  # zeta^T y per sample (deferred update)
         self.kp_used = np.tile(self.kp0, (self.samples, 1))  # fuzzy-tuned gains (Eq. 8)
         self.kd_used = np.tile(self.kd0, (self.samples, 1))
+        ad = config.adaptive
+        self.fused = fused and ad.regressor_at == "reference" and not ad.current_iteration
+        self._qd, self._dqd = self.q_d.tolist(), self.dq_d.tolist()
+        self._floats = (self.kp0.tolist(), self.kd0.tolist(), float(self.lam),
+                        1.0 / float(self.width),
+                        self.d.tolist() if config.robust.enabled else [0.0] * 4)
+        self._base: list[list[float]] = []
+        self._g4: list[float] = []
+        self._prepare()
         if config.ilc.backbone and config.ilc.q_cutoff > 0.0:  # scipy.signal's import and
             q_filter(self.tau_ff, config.ilc.q_cutoff, self.dt)  # the coefficients: now,
             # not in the first learning step (0.5-0.9 s between a cell's first two runs)
@@ -240,7 +251,51 @@ class FuzzyAdaptiveIlc(Controller):
     def reset_iteration(self) -> None:
         super().reset_iteration()
         self.gamma_new[:] = self.memory.get("gamma")
-        self.zy[:] = 0.0
+        self._prepare()
+
+    def _prepare(self) -> None:
+        """Fused law: what this iteration's memory adds at each sample (Eq. 6, 9)."""
+        if self.fused:
+            cfg = self.config
+            base = self.tau_ff.copy()
+            if cfg.ilc.backbone:
+                base += self.memory.get("u")
+            gamma = self.memory.get("gamma")
+            if cfg.adaptive.enabled:  # zeta gamma = Phi gamma[:4] + sat(y) gamma[4]
+                base += np.einsum("nij,nj->ni", self.phi, gamma[:, :4])
+            self._base = base.tolist()
+            self._g4 = (gamma[:, 4] if cfg.adaptive.enabled else np.zeros(self.samples)
+                        ).tolist()
+
+    def command(self, n: int, q: Array, dq: Array) -> Array:
+        if not self.fused:
+            return super().command(n, q, dq)
+        if not 0 <= n < self.samples:
+            raise ControllerError(f"sample {n} outside 0..{self.samples - 1}")
+        ql = q.tolist() if isinstance(q, np.ndarray) else [float(v) for v in q]
+        dql = dq.tolist() if isinstance(dq, np.ndarray) else [float(v) for v in dq]
+        qd, dqd = self._qd[n], self._dqd[n]
+        e = [qd[0] - ql[0], qd[1] - ql[1], qd[2] - ql[2], qd[3] - ql[3]]
+        de = [dqd[0] - dql[0], dqd[1] - dql[1], dqd[2] - dql[2], dqd[3] - dql[3]]
+        self.e[n], self.de[n] = e, de
+        self.observed[n] = True
+        kp, kd, lam, inv_w, d = self._floats
+        if self.fuzzy is not None:  # Eq. 8
+            if self.fuzzy.table is not None:
+                dkp, dkd = self.fuzzy.surface_lists(e, de)
+            else:
+                corr = self.fuzzy.gains(np.array(e), np.array(de))
+                dkp, dkd = corr.d_kp.tolist(), corr.d_kd.tolist()
+            kp = [kp[j] + dkp[j] for j in range(4)]
+            kd = [kd[j] + dkd[j] for j in range(4)]
+            self.kp_used[n], self.kd_used[n] = kp, kd
+        base, g4 = self._base[n], self._g4[n]
+        tau = [0.0] * 4
+        for j in range(4):  # Eq. 6 + 9: Kp e + Kd de + u + zeta gamma + D sat(y)
+            s = (de[j] + lam * e[j]) * inv_w
+            s = -1.0 if s < -1.0 else (1.0 if s > 1.0 else s)
+            tau[j] = base[j] + kp[j] * e[j] + kd[j] * de[j] + s * (g4 + d[j])
+        return np.array(tau)
 
     def _phi(self, n: int, e: Array, de: Array) -> Array:
         if self.config.adaptive.regressor_at == "reference":
@@ -266,13 +321,11 @@ class FuzzyAdaptiveIlc(Controller):
             if cfg.adaptive.regressor_at != "reference":
                 zeta[:, :4] = self._phi(n, e, de)
             zeta[:, 4] = sat
-            zy = zeta.T @ y
             if cfg.adaptive.current_iteration:  # Eq. 10 in the same step
-                g = self.memory.get("gamma")[n] + self.alpha * zy
+                g = self.memory.get("gamma")[n] + self.alpha * (zeta.T @ y)
                 self.gamma_new[n] = g
-            else:
+            else:  # gamma_k-1; Eq. 10's update at the iteration end (_learn)
                 g = self.memory.get("gamma")[n]
-                self.zy[n] = zy
             tau += zeta @ g
         if cfg.robust.enabled:
             tau += self.d * sat

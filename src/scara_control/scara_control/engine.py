@@ -117,10 +117,11 @@ def run_iteration(ctrl: Controller, sim: PlantSimulator, reference: Any, iterati
     sim.reset(np.concatenate([reference.q[0], reference.dq[0]]), iteration)
     ctrl.reset_iteration()
     limit = ctrl.config.stability.divergence_limit
+    q_d = reference.q
     for n in range(n_s - 1):
         q, dq = sim.measure()
         q_meas[n], dq_meas[n], x_true[n] = q, dq, sim.state
-        err = float(np.max(np.abs(reference.q[n] - q)))
+        err = float(np.abs(q_d[n] - q).max())
         if err > limit:
             raise DivergenceError(f"iteration {iteration}, sample {n}: |e| = {err:.3g} rad "
                                   f"exceeds controller.stability.divergence_limit = {limit:g}")

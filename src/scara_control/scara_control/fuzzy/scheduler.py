@@ -119,24 +119,32 @@ class FuzzyScheduler:
                                memoryview(self.table.main))
 
     def _surface_gains(self, e: Array, de: Array) -> GainCorrection:
-        """`gains` by the surface, in plain floats: four joints are too few for numpy's
-        per-call overhead (same interpolation as `SurfaceTable.at`; tests compare the two)."""
+        """`gains` by the surface (checks, then `surface_lists`)."""
         xe = np.asarray(e, dtype=np.float64)
         xd = np.asarray(de, dtype=np.float64)
         if xe.shape != (N_JOINTS,) or xd.shape != (N_JOINTS,):
             self._check(e, "e")
             self._check(de, "de")
-        le, ld = xe.tolist(), xd.tolist()
+        kp, kd = self.surface_lists(xe.tolist(), xd.tolist())
+        return GainCorrection(d_kp=np.array(kp), d_kd=np.array(kd))
+
+    def surface_lists(self, le: list[float], ld: list[float]) -> tuple[list[float],
+                                                                          list[float]]:
+        """dKp, dKd of 4 joints by the surface, in plain floats from plain floats (four
+        joints are too few for numpy's per-call overhead; the same interpolation as
+        `SurfaceTable.at`, which the tests compare it with). Needs evaluation 'surface';
+        refuses non-finite input, and input outside the domain under outside 'raise'."""
         if not all(map(isfinite, le + ld)):
-            self._check(e, "e")
-            self._check(de, "de")
+            self._check(np.array(le), "e")
+            self._check(np.array(ld), "de")
         if self.outside is OutsidePolicy.RAISE:
-            self._fuzzify(xe, self._e_lo, self._e_hi, "e")
-            self._fuzzify(xd, self._de_lo, self._de_hi, "de")
+            self._fuzzify(np.array(le), self._e_lo, self._e_hi, "e")
+            self._fuzzify(np.array(ld), self._de_lo, self._de_hi, "de")
         neg, pos, off, ((kp_neg, kp_pos, kp_off), (kd_neg, kd_pos, kd_off)) = self._py_maps
         planes, main = self._py_tables
-        cells = float(self._cells)
-        top = self._cells - 1
+        n_cells = self._cells
+        cells = float(n_cells)
+        top = n_cells - 1
         kp, kd = [0.0] * N_JOINTS, [0.0] * N_JOINTS
         for j in range(N_JOINTS):
             x, w = le[j], ld[j]
@@ -144,15 +152,16 @@ class FuzzyScheduler:
             gv = w * (neg[j + 4] if w < 0.0 else pos[j + 4]) + off[j + 4]
             gu = 0.0 if gu < 0.0 else (cells if gu > cells else gu)  # saturate
             gv = 0.0 if gv < 0.0 else (cells if gv > cells else gv)
-            iu, iv = min(int(gu), top), min(int(gv), top)
+            iu, iv = int(gu), int(gv)
+            iu, iv = (top if iu > top else iu), (top if iv > top else iv)
             a, b = gu - iu, gv - iv
-            c = iu * self._cells + iv
+            c = iu * n_cells + iv
             k = 6 * (2 * c + ((b > a) if main[c] else (a + b > 1.0)))
             yp = planes[k] + a * planes[k + 2] + b * planes[k + 4]
             yd = planes[k + 1] + a * planes[k + 3] + b * planes[k + 5]
             kp[j] = yp * (kp_neg if yp < 0.0 else kp_pos) + kp_off
             kd[j] = yd * (kd_neg if yd < 0.0 else kd_pos) + kd_off
-        return GainCorrection(d_kp=np.array(kp), d_kd=np.array(kd))
+        return kp, kd
 
     # -- internals ------------------------------------------------------------------------
     @staticmethod
