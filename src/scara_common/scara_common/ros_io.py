@@ -127,17 +127,43 @@ class LeanLoop:
         """The wait set and its entities: the hot subscriptions, every service and client
         of the loop's nodes (rebuilt when a node or hot subscription comes or goes)."""
         if self._ws is None:
-            self._services = [srv.handle for n in self.nodes for srv in n.services]
-            self._clients = [cli.handle for n in self.nodes for cli in n.clients]
+            srvs = [srv for n in self.nodes for srv in n.services]
+            clis = [cli for n in self.nodes for cli in n.clients]
+            self._services = [srv.handle for srv in srvs]
+            self._clients = [cli.handle for cli in clis]
+            self._by_pointer = {e.handle.pointer: e for e in (*srvs, *clis)}
             self._ws = _rclpy.WaitSet(len(self.hot), 0, 0, len(self._clients),
                                       len(self._services), 0, self.context.handle)
         return self._ws
 
-    def _others(self, n_ready: int) -> None:
-        """Executor callbacks (one per spin_once): the ready services and client responses,
-        then one more for timers and other entities."""
-        for _ in range(n_ready + 1):
-            self.executor.spin_once(timeout_sec=0.0)
+    def _others(self) -> None:
+        """One executor callback: timers, the other subscriptions, anything the wait set
+        does not serve."""
+        self.executor.spin_once(timeout_sec=0.0)
+
+    def _serve(self, srv: Any) -> None:
+        """One request of a ready service, answered here (what the executor does, without
+        its per-callback scan of every entity: a Trigger call between the single-process
+        cell's nodes took 1.6-2.4 ms that way, 0.7-0.9 ms this way)."""
+        with srv.handle:
+            got = srv.handle.service_take_request(srv.srv_type.Request)
+        if got is None or got[1] is None:
+            return  # the executor took it
+        request, header = got
+        srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
+
+    def _answer(self, client: Any) -> None:
+        """One response of a ready client: completes the future of its request."""
+        with client.handle:
+            got = client.handle.take_response(client.srv_type.Response)
+        if got is None or got[0] is None:
+            return
+        header, response = got
+        try:
+            future = client.get_pending_request(header.request_id.sequence_number)
+        except KeyError:
+            return  # cancelled
+        future.set_result(response)
 
     def _drain(self, sub: Any, handler: Callable[[Any], None]) -> int:
         """Take and handle every queued message of `sub`; how many."""
@@ -171,7 +197,7 @@ class LeanLoop:
             now = time.monotonic()
             if now - self._last_others > OTHERS_PERIOD:
                 self._last_others = now
-                self._others(0)
+                self._others()
         return handled
 
     def spin_once(self, timeout_ns: int | None = None) -> int:
@@ -202,15 +228,17 @@ class LeanLoop:
         for sub, handler in self.hot:
             if sub.handle.pointer in ready:
                 handled += self._drain(sub, handler)
-        services_ready = len(ws.get_ready_entities("service")) + len(
-            ws.get_ready_entities("client"))
+        for ptr in ws.get_ready_entities("service"):
+            self._serve(self._by_pointer[ptr])
+        for ptr in ws.get_ready_entities("client"):
+            self._answer(self._by_pointer[ptr])
         now = time.monotonic()
         # the executor's entities (timers, other subscriptions) also get a turn at least
         # every OTHERS_PERIOD: a flood on a hot topic (a foreign publisher) must not starve
         # them (it kept a plant from its planned path for 54 s)
-        if services_ready or not ready or now - self._last_others > OTHERS_PERIOD:
+        if not ready or now - self._last_others > OTHERS_PERIOD:
             self._last_others = now
-            self._others(services_ready)
+            self._others()
         for hook in self.after_spin:
             hook()
         return handled

@@ -184,14 +184,15 @@ class Coordinator:
 
     def _wait_future(self, fut: Any, what: str) -> Any:
         end = time.monotonic() + self.service_timeout
-        while not fut.done() and time.monotonic() < end:
-            # short waits: a stop signal is handled between them, never after the timeout;
-            # a shared loop (single-process cell) also serves the other nodes' hot path
-            if self.shared:
+        batch, self.loop.batch_period = self.loop.batch_period, 0.0
+        try:
+            while not fut.done() and time.monotonic() < end:
+                # short waits: a stop signal is handled between them, never after the
+                # timeout (a shared loop also serves the other nodes meanwhile)
                 self.loop.spin_once(timeout_ns=50_000_000)
-            else:
-                self.loop.executor.spin_once(timeout_sec=0.05)
-            check_interrupted()
+                check_interrupted()
+        finally:
+            self.loop.batch_period = batch
         if not fut.done():
             missing = self._missing_nodes()
             raise CellError(f"{what}: no answer in {self.service_timeout:g} s"
