@@ -72,3 +72,24 @@ def test_memory_round_trip_and_checks(tmp_path):
         mem.get("u")
     with pytest.raises(ILCMemoryError, match="cannot read ILC memory"):
         ILCMemory.load(tmp_path / "missing.npz")
+
+
+def test_errors_csv_is_csv_writers_output(tmp_path):
+    """errors.csv byte for byte as the csv module writes the same rows (repr floats)."""
+    import csv
+    import io
+
+    from scara_control.metrics import ERROR_COLUMNS
+
+    rng = np.random.default_rng(3)
+    t = np.arange(7) * 1e-3
+    e, de = rng.normal(size=(7, 4)) * 1e-5, rng.normal(size=(7, 4))
+    e[2, 1], de[3, 0], de[4, 2] = -0.0, 1e300, 5e-324
+    runs = [(1, e, de), (12, -e, de * 0.5)]
+    fh = io.StringIO()
+    w = csv.writer(fh)
+    w.writerow(ERROR_COLUMNS)
+    for it, a, b in runs:
+        for n in range(t.size):
+            w.writerow([it, n, repr(float(t[n]))] + [repr(float(v)) for v in (*a[n], *b[n])])
+    assert write_errors(tmp_path, t, runs).read_bytes() == fh.getvalue().encode()

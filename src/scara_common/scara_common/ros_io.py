@@ -51,6 +51,9 @@ def publisher_names(node: Node, topic: str) -> list[str]:
 
 
 OTHERS_PERIOD = 0.02  # [s] longest time the executor's entities wait behind hot messages
+# the same in a single-process cell: its executor scans five nodes' entities (2.8 ms a turn
+# here), and hot messages keep coming while the cell runs
+SHARED_OTHERS_PERIOD = 0.1
 # lockstep passes (about one plant step each) between two drains of the observer queues in
 # a single-process cell: a queue holds at most ~OBSERVER_EVERY samples, far below
 # STREAM_QOS's depth, so nothing is dropped
@@ -76,6 +79,7 @@ class LeanLoop:
         when no lockstep message is queued."""
         self.node: Any = node
         self.single_process = node is None
+        self.others_period = SHARED_OTHERS_PERIOD if node is None else OTHERS_PERIOD
         self.context = node.context if node is not None else context
         self.nodes: list[Node] = []
         self.batch_period = batch_period
@@ -195,7 +199,7 @@ class LeanLoop:
                 handled += sum(self._drain(sub, h) for sub, h in self.hot
                                if sub in self.observers)
             now = time.monotonic()
-            if now - self._last_others > OTHERS_PERIOD:
+            if now - self._last_others > self.others_period:
                 self._last_others = now
                 self._others()
         return handled
@@ -228,15 +232,19 @@ class LeanLoop:
         for sub, handler in self.hot:
             if sub.handle.pointer in ready:
                 handled += self._drain(sub, handler)
-        for ptr in ws.get_ready_entities("service"):
+        served = ws.get_ready_entities("service")
+        answered = ws.get_ready_entities("client")
+        for ptr in served:
             self._serve(self._by_pointer[ptr])
-        for ptr in ws.get_ready_entities("client"):
+        for ptr in answered:
             self._answer(self._by_pointer[ptr])
         now = time.monotonic()
-        # the executor's entities (timers, other subscriptions) also get a turn at least
-        # every OTHERS_PERIOD: a flood on a hot topic (a foreign publisher) must not starve
-        # them (it kept a plant from its planned path for 54 s)
-        if not ready or now - self._last_others > OTHERS_PERIOD:
+        # the executor's entities (timers, other subscriptions) get a turn when the wait
+        # found nothing, and at least every others_period: a flood on a hot topic (a
+        # foreign publisher) must not starve them (it kept a plant from its planned path
+        # for 54 s)
+        idle = not (ready or served or answered)
+        if idle or now - self._last_others > self.others_period:
             self._last_others = now
             self._others()
         for hook in self.after_spin:
