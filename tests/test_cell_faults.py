@@ -68,24 +68,27 @@ def test_back_to_back_runs_through_ros2_run_are_identical_and_leave_nothing(tmp_
     assert _fastdds_shm() - shm_before == set()
 
 
-def _start_run(out: Path, domain: int, iterations: int, background: bool
-               ) -> subprocess.Popen:
+def _start_run(out: Path, domain: int, iterations: int, background: bool,
+               extra: tuple[str, ...] = ()) -> subprocess.Popen:
     """run_experiment.sh as from a terminal (its own process group, like a foreground job)
     or as `cmd &` from a non-interactive bash (SIGINT inherited as ignored)."""
     cmd = [str(SCRIPTS / "run_experiment.sh"), "--iterations", str(iterations), "--out",
-           str(out)]
+           str(out), *extra]
     if background:
         cmd = ["bash", "-c", '"$@" & wait $!', "bash", *cmd]
     return subprocess.Popen(cmd, env=ros_env(domain, ros2=True), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)
 
 
-@pytest.mark.parametrize("background", [False, True], ids=["terminal", "background"])
-def test_ctrl_c_mid_run_stops_every_node_and_keeps_finished_iterations(tmp_path, background):
+@pytest.mark.parametrize("background,extra", [(False, ()), (True, ()),
+                                              (False, ("--single-process",))],
+                         ids=["terminal", "background", "single-process"])
+def test_ctrl_c_mid_run_stops_every_node_and_keeps_finished_iterations(tmp_path, background,
+                                                                       extra):
     domain = new_domain()
     out = tmp_path / "run"
     shm_before = _fastdds_shm()
-    p = _start_run(out, domain, 20, background)
+    p = _start_run(out, domain, 20 if not extra else 60, background, extra)
     lines = []
     for line in p.stdout:
         lines.append(line)
@@ -113,7 +116,7 @@ def test_ctrl_c_mid_run_stops_every_node_and_keeps_finished_iterations(tmp_path,
     assert doc["status"] == "interrupted" and doc["complete"] is False
     assert doc["interrupted"].startswith("SIGINT during iteration")
     done = len(doc["iterations"])
-    assert done >= 2 and doc["iterations_planned"] == 20
+    assert done >= 2 and doc["iterations_planned"] == (20 if not extra else 60)
     bags = sorted(b.name for b in (out / "bags").iterdir() if not b.name.startswith("."))
     assert bags == [f"iteration_{k:02d}" for k in range(1, done + 1)]  # complete bags only
     assert not any((out / "bags" / ".partial").glob("*"))
@@ -323,3 +326,22 @@ def test_replay_script_through_ros2_run_leaves_nothing(tmp_path):
     assert res.returncode == 0, res.stderr
     assert _procs_with(str(bag)) == []
     assert _fastdds_shm() - shm_before == set()
+
+
+def test_single_process_cell_refuses_a_bad_start_with_the_nodes_name(tmp_path):
+    """The single-process executable on its own (as `ros2 run` starts it): a node that
+    cannot start is named, exit 2, before anything runs."""
+    import shutil
+
+    params = tmp_path / "params"
+    shutil.copytree(PARAMS, params)
+    text = (params / "controller.yaml").read_text()
+    (params / "controller.yaml").write_text(text.replace("name: fuzzy_adaptive_ilc",
+                                                         "name: fuzzy_adaptive_ilx"))
+    res = subprocess.run([exe("scara_control", "single_process_cell"), "--params", str(params), "--iterations", "1", "--out",
+                          str(tmp_path / "run")], env=ros_env(new_domain()),
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert "[single_process_cell] parameter error: node /controller: parameter " \
+        "'controller.name'" in res.stderr, res.stderr
+    assert not (tmp_path / "run" / "summary.json").exists()

@@ -100,6 +100,7 @@ def test_domain_id_refused_with_its_value(text):
      "cell has 'frobnicate' parameters\\)"),
     (["run", "--controller", "bogus"], "controller"),
     (["run", "--iterations", "0"], "--iterations must be at least 1, got 0"),
+    (["run", "--single-process", "--realtime"], "--single-process runs lockstep only"),
     (["replay", "/nonexistent/bag", "--rate", "0"], "--rate must be positive, got 0.0"),
 ])
 def test_bad_options_exit_2_before_anything_starts(argv, message, capsys, tmp_path):
