@@ -1,12 +1,14 @@
 #!/usr/bin/env python3
-"""Benchmark of the ROS cell: sim time / wall time of the lockstep four-node graph.
+"""Benchmark of the ROS cell: sim time / wall time of the lockstep graph.
 
-In one run: the batch engine (in-process, same params) and the ROS graph (plant, trajectory,
-controller, coordinator as separate processes) for 15 iterations each; the ROS figure
-excludes start-up (the coordinator's clock starts once the cell answers). Also the per-step
-compute floor (plant step + control law, in-process) and, for reference, the same graph with
-the cheap feedforward_pd law (transport cost without the fuzzy law). Writes
-bench/results_ros.json. Goal (issue 5): ROS sim/wall >= 1.0 on this machine.
+In one run: the batch engine (in-process, same params), the four-process graph (plant,
+trajectory, controller, coordinator as separate processes) and the single-process cell
+(`single_process_cell`: the same nodes on one thread) for 15 iterations each; the ROS
+figures exclude start-up (the coordinator's clock starts once the cell answers). Also the
+per-step compute floor (plant step + control law, in-process), the four-process graph with
+the cheap feedforward_pd law (transport cost without the fuzzy law), and the viewer's cost.
+Writes bench/results_ros.json with the load average. Goals (issue 11): four processes
+sim/wall >= 1.2, single process >= 2.0.
 """
 
 from __future__ import annotations
@@ -25,7 +27,9 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
 ITERATIONS = 15
-GOAL = 1.0
+PAIRS = 3
+GOAL = 1.2  # four processes (issue 11; issue 5 asked 1.0)
+GOAL_SINGLE = 2.0
 
 
 def batch(iterations: int) -> dict:
@@ -128,6 +132,32 @@ def ros(iterations: int, controller: str | None, domain: int, viewer: bool = Fal
             "iterations_completed": len(doc["iterations"]), "error": None}
 
 
+def single(iterations: int, domain: int) -> dict:
+    """One lockstep run of the single-process cell (its own executable, as `ros2 run`
+    starts it); CPU seconds of the process from getrusage."""
+    import resource
+
+    from ros_helpers import PARAMS, exe, ros_env
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "run"
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        res = subprocess.run([exe("scara_control", "single_process_cell"), "--params",
+                              str(PARAMS), "--iterations", str(iterations), "--out", str(out)],
+                             env=ros_env(domain), capture_output=True, text=True, timeout=600)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if res.returncode != 0:
+            return {"sim_to_wall": 0.0, "error": res.stderr.strip()[-300:]}
+        doc = json.loads((out / "summary.json").read_text())
+    period = [t["controller"]["period_us"]["p50"] for t in doc["timing"]]
+    return {"cpu_s": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime),
+            "sim_to_wall": doc["sim_to_wall"],
+            "seconds_per_iteration": doc["seconds_per_iteration"],
+            "step_period_us_p50": float(np.median(period)),
+            "final_e_max_deg": doc["iterations"][-1]["e_max_deg"],
+            "iterations_completed": len(doc["iterations"]), "error": None}
+
+
 def bench_viewer(first: dict, domain: int) -> dict:
     """The viewer node (/robot_markers) beside the cell: runs with it alternate with runs
     without it (`first` is the run before the first one with it): first with nobody
@@ -162,29 +192,57 @@ def main() -> int:
     subprocess.run([str(REPO / "scripts" / "build_ws.sh")], check=True)  # no-op if built
     load_before = os.getloadavg()[0]
     b = batch(ITERATIONS)
-    r = ros(ITERATIONS, None, domain)
+    # four processes and single process alternate (PAIRS each): this VM's speed drifts by
+    # +-20 % within minutes, so the ratio is taken per pair and the medians are reported
+    fours, ones = [], []
+    for _ in range(PAIRS):
+        fours.append(ros(ITERATIONS, None, domain))
+        ones.append(single(ITERATIONS, domain))
+    r = sorted(fours, key=lambda d: d["sim_to_wall"])[PAIRS // 2]
+    one = sorted(ones, key=lambda d: d["sim_to_wall"])[PAIRS // 2]
+    pair_ratios = [b["sim_to_wall"] / a["sim_to_wall"] if a["sim_to_wall"] else None
+                   for a, b in zip(fours, ones)]
     pd = ros(ITERATIONS, "feedforward_pd", domain)
-    viewer = bench_viewer(r, domain)
+    viewer = bench_viewer(fours[-1], domain)
     floor_us = b["law_us"] + b["plant_step_us"]
     out = {
         "iterations": ITERATIONS, "goal_sim_to_wall": GOAL,
-        "batch": b, "ros_lockstep": r, "ros_lockstep_feedforward_pd": pd,
+        "goal_single_process_sim_to_wall": GOAL_SINGLE,
+        "batch": b, "ros_lockstep": r, "ros_single_process": one,
+        "ros_lockstep_feedforward_pd": pd,
         "ros_over_batch": r["sim_to_wall"] / b["sim_to_wall"],
+        "four_process_sim_to_wall_runs": [d["sim_to_wall"] for d in fours],
+        "single_process_sim_to_wall_runs": [d["sim_to_wall"] for d in ones],
+        "single_over_four_process_per_pair": pair_ratios,
+        "single_over_four_process": float(np.median([x for x in pair_ratios if x]))
+        if any(pair_ratios) else None,
+        "single_same_errors_as_four_process": one.get("final_e_max_deg") == r.get(
+            "final_e_max_deg"),
         "viewer": viewer,
         "compute_floor_us_per_step": floor_us,
         "transport_us_per_step": r["step_period_us_p50"] - floor_us,
         "goal_met": r["sim_to_wall"] >= GOAL,
-        "load_average_1min_before": load_before, "cpus": os.cpu_count(),
+        "goal_single_process_met": one["sim_to_wall"] >= GOAL_SINGLE,
+        "load_average_1min_before": load_before, "load_average_1min_after": os.getloadavg()[0],
+        "cpus": os.cpu_count(),
         "machine": platform.platform(), "python": platform.python_version(),
     }
     print(f"{'engine':32s}{'sim/wall':>10s}{'s/iter':>9s}")
-    for name, d in (("batch (in-process)", b), ("ROS lockstep, fuzzy adaptive ILC", r),
+    for name, d in (("batch (in-process)", b), ("ROS lockstep, fuzzy (median)", r),
+                    ("ROS single process, fuzzy (median)", one),
                     ("ROS lockstep, feedforward_pd", pd)):
         print(f"{name:32s}{d['sim_to_wall']:10.2f}{d['seconds_per_iteration']:9.3f}")
     print(f"compute floor {floor_us:.0f} us/step (law {b['law_us']:.0f} + plant "
           f"{b['plant_step_us']:.0f}); ROS step period p50 {r['step_period_us_p50']:.0f} us, "
           f"p99 {r['step_period_us_p99']:.0f} us; goal sim/wall >= {GOAL}: "
-          f"{'met' if out['goal_met'] else 'MISSED'} (load avg {load_before:.2f} on "
+          f"{'met' if out['goal_met'] else 'MISSED'}; single process "
+          f"{one['sim_to_wall']:.2f} = {out['single_over_four_process'] or 0:.2f}x the four "
+          f"processes (median of {PAIRS} pairs; runs four "
+          f"{' '.join(f'{d:.2f}' for d in out['four_process_sim_to_wall_runs'])}, single "
+          f"{' '.join(f'{d:.2f}' for d in out['single_process_sim_to_wall_runs'])}), "
+          f"goal >= {GOAL_SINGLE}: "
+          f"{'met' if out['goal_single_process_met'] else 'MISSED'}, same final errors: "
+          f"{out['single_same_errors_as_four_process']} (load avg {load_before:.2f} on "
           f"{os.cpu_count()} CPUs)")
     fmt = lambda xs: " ".join(f"{x:.0f}" for x in xs)  # noqa: E731
     print(f"viewer: step period p50 [us] with (unwatched, watched) "

@@ -117,3 +117,17 @@ def test_trajectory_nodes_samples_equal_sample_msg():
                                     (), n * dt_ns(ref.dt))
         assert deserialize_message(with_stamp(ours, stamp), JointTrajectory) == sample_msg(
             ref, n, stamp)
+
+
+def test_reading_after_a_message_of_the_same_length_but_other_counts():
+    """joint_state_arrays reuses the last layout: messages alike in length, frame_id and
+    names but not in their counts (2/0/2, 3/0/1, 4/0/0, 0/0/4 are all 76 bytes) in turn."""
+    from rclpy.serialization import serialize_message
+
+    for counts in ((2, 0, 2), (3, 0, 1), (4, 0, 0), (0, 0, 4), (2, 0, 2)):
+        js = _msg(1, 2, "r", ["a"], *counts)
+        data = serialize_message(js)
+        got = joint_state_arrays(data)
+        assert [len(g) for g in got] == list(counts)
+        for g, want in zip(got, (js.position, js.velocity, js.effort)):
+            assert np.array_equal(g, np.array(want, dtype=float))

@@ -49,30 +49,54 @@ def with_stamp(data: bytes, stamp_ns: int) -> bytes:
     return bytes(data[:4]) + struct.pack(order + "iI", sec, nsec) + bytes(data[12:])
 
 
-def joint_state_arrays(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(position, velocity, effort) of a CDR sensor_msgs/JointState."""
+def _js_layout(data: bytes) -> tuple[int, int, bytes, struct.Struct, tuple[int, int, int]]:
+    """Where a JointState's numbers are: (length, end of the name block, the bytes from the
+    frame_id length to there, a Struct reading the three counts and every double from
+    there, the counts)."""
     order = "<" if data[1] == 1 else ">"
-    body = memoryview(data)[4:]
-    o = 8  # stamp
-    (n,) = struct.unpack_from(order + "I", body, o)
+    o = 12  # absolute offsets: 4-byte encapsulation + the stamp
+    (n,) = struct.unpack_from(order + "I", data, o)
     o += 4 + n
-    o += -o % 4
-    (count,) = struct.unpack_from(order + "I", body, o)
+    o += -(o - 4) % 4
+    (count,) = struct.unpack_from(order + "I", data, o)
     o += 4
     for _ in range(count):
-        o += -o % 4
-        (n,) = struct.unpack_from(order + "I", body, o)
+        o += -(o - 4) % 4
+        (n,) = struct.unpack_from(order + "I", data, o)
         o += 4 + n
-    out = []
+    end = o
+    fmt, counts = order, []
     for _ in range(3):
-        o += -o % 4
-        (n,) = struct.unpack_from(order + "I", body, o)
-        o += 4
-        o += -o % 8 if n else 0
-        out.append(np.frombuffer(body, dtype=np.dtype(float).newbyteorder(order), count=n,
-                                 offset=o).astype(float))
-        o += 8 * n
-    return out[0], out[1], out[2]
+        pad = -(o - 4) % 4
+        (n,) = struct.unpack_from(order + "I", data, o + pad)
+        o += pad + 4
+        pad8 = -(o - 4) % 8 if n else 0
+        fmt += f"{pad}xI{pad8}x{n}d"
+        o += pad8 + 8 * n
+        counts.append(n)
+    return len(data), end, bytes(data[12:end]), struct.Struct(fmt), (counts[0], counts[1],
+                                                                       counts[2])
+
+
+_LAYOUT: dict[int, tuple[int, int, bytes, struct.Struct, tuple[int, int, int]]] = {}
+
+
+def joint_state_arrays(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(position, velocity, effort) of a CDR sensor_msgs/JointState. The layout of the last
+    message of each byte order is kept and reused when the next one has the same frame_id,
+    names and counts (one Struct call instead of a parse; the result never depends on it)."""
+    lay = _LAYOUT.get(data[1])
+    if lay is None or lay[0] != len(data) or data[12:lay[1]] != lay[2]:
+        lay = _LAYOUT[data[1]] = _js_layout(data)
+    vals = lay[3].unpack_from(data, lay[1])
+    n_p, n_v, n_e = lay[4]
+    if vals[0] != n_p or vals[1 + n_p] != n_v or vals[2 + n_p + n_v] != n_e:
+        lay = _LAYOUT[data[1]] = _js_layout(data)  # same length and names, other counts
+        vals = lay[3].unpack_from(data, lay[1])
+        n_p, n_v, n_e = lay[4]
+    return (np.array(vals[1:1 + n_p], dtype=float),
+            np.array(vals[2 + n_p:2 + n_p + n_v], dtype=float),
+            np.array(vals[3 + n_p + n_v:], dtype=float))
 
 
 class _Out:
@@ -134,12 +158,25 @@ def joint_state_cdr(stamp_ns: int, frame_id: str, names: Sequence[str],
                     position: Sequence[float], velocity: Sequence[float],
                     effort: Sequence[float]) -> bytes:
     """A sensor_msgs/JointState in CDR (little endian), padding zeroed."""
-    out = _Out()
-    out.time(stamp_ns)
-    out.put(_header_tail(frame_id, tuple(names)))
-    for values in (position, velocity, effort):
-        out.doubles(values)
-    return out.bytes()
+    head, numbers = _js_writer(frame_id, tuple(names), len(position), len(velocity),
+                               len(effort))
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    return _LE + struct.pack("<iI", sec, nsec) + head + numbers.pack(
+        len(position), *position, len(velocity), *velocity, len(effort), *effort)
+
+
+@lru_cache(maxsize=64)
+def _js_writer(frame_id: str, names: tuple[str, ...], n_p: int, n_v: int, n_e: int
+               ) -> tuple[bytes, struct.Struct]:
+    """frame_id and names as bytes, and a Struct for the counts and doubles after them."""
+    head = _header_tail(frame_id, names)
+    o, fmt = 8 + len(head), "<"
+    for n in (n_p, n_v, n_e):
+        pad4 = -o % 4
+        pad8 = -(o + pad4 + 4) % 8 if n else 0
+        fmt += f"{pad4}xI{pad8}x{n}d"
+        o += pad4 + 4 + pad8 + 8 * n
+    return head, struct.Struct(fmt)
 
 
 def trajectory_point_cdr(stamp_ns: int, frame_id: str, names: Sequence[str],
