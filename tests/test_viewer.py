@@ -269,3 +269,29 @@ def test_set_markers_every_reaches_the_viewer_and_the_bag_markers(tmp_path):
     write_run_params(REPO / "params", tmp_path / "q", {"markers.every": 0})
     with pytest.raises(ParameterError, match=r"'markers.every' = 0 is below its minimum 1"):
         bag_markers(tmp_path / "q")
+
+
+def test_bag_markers_cdr_is_the_viewers_message():
+    """run_markers(cdr=True) (the bags' path: MarkerArray serialized in place) against the
+    viewer's rclpy messages, both through rclpy's deserializer (float32 colours)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from visualization_msgs.msg import MarkerArray
+
+    from scara_sim.kinematics import Kinematics
+    from scara_sim.marker_msgs import marker_array_cdr, path_markers, path_spec, run_markers
+    from scara_sim.markers import MarkerConfig
+    from scara_sim.params import RobotParams
+
+    kin = Kinematics(RobotParams())
+    rng = np.random.default_rng(5)
+    theta = kin.inverse(np.array([0.0, 0.0, -0.7, 0.1])) + rng.normal(size=(31, 4)) * 1e-3
+    for config in (MarkerConfig(every=10), MarkerConfig(every=3, trail=False)):
+        msgs = run_markers(kin, config, "s-3", 7_000_000_000, 1_000_000, theta)
+        cdrs = run_markers(kin, config, "s-3", 7_000_000_000, 1_000_000, theta, cdr=True)
+        assert [t for t, _ in msgs] == [t for t, _ in cdrs] and len(msgs) > 3
+        for (_, m), (_, c) in zip(msgs, cdrs):
+            assert deserialize_message(c, MarkerArray) == deserialize_message(
+                serialize_message(m), MarkerArray)
+    pts = rng.normal(size=(5, 3))
+    assert deserialize_message(marker_array_cdr([path_spec(pts)], 42), MarkerArray) == \
+        deserialize_message(serialize_message(path_markers(pts, 42)), MarkerArray)

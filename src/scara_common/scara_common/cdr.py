@@ -99,8 +99,10 @@ def joint_state_arrays(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]
             np.array(vals[3 + n_p + n_v:], dtype=float))
 
 
-class _Out:
-    """Little-endian CDR body being written, with its alignment offset."""
+class CdrWriter:
+    """A little-endian CDR message being written: each method aligns its field (classic
+    CDR: to the field's primitive size, counted from the end of the encapsulation header)
+    and appends it."""
 
     def __init__(self) -> None:
         self.parts = [_LE]
@@ -118,6 +120,22 @@ class _Out:
         self.align(4)
         self.put(struct.pack("<I", n))
 
+    def int32s(self, *values: int) -> None:
+        self.align(4)
+        self.put(struct.pack(f"<{len(values)}i", *values))
+
+    def float32s(self, values: Sequence[float]) -> None:
+        self.align(4)
+        self.put(struct.pack(f"<{len(values)}f", *values))
+
+    def float64s(self, values: Sequence[float]) -> None:
+        """A fixed number of doubles (a struct's fields, no count)."""
+        self.align(8)
+        self.put(struct.pack(f"<{len(values)}d", *values))
+
+    def boolean(self, value: bool) -> None:
+        self.put(b"\x01" if value else b"\x00")
+
     def time(self, ns: int) -> None:
         self.align(4)
         self.put(struct.pack("<iI", *divmod(int(ns), 1_000_000_000)))
@@ -133,6 +151,7 @@ class _Out:
             self.string(text)
 
     def doubles(self, values: Sequence[float]) -> None:
+        """A float64 sequence: its count, then the values."""
         n = len(values)
         self.uint32(n)
         if n:
@@ -146,7 +165,7 @@ class _Out:
 @lru_cache(maxsize=64)
 def _header_tail(frame_id: str, names: tuple[str, ...]) -> bytes:
     """frame_id and a name sequence as written from body offset 8 (after the stamp)."""
-    out = _Out()
+    out = CdrWriter()
     out.o = 8
     out.parts = []
     out.string(frame_id)
@@ -186,7 +205,7 @@ def trajectory_point_cdr(stamp_ns: int, frame_id: str, names: Sequence[str],
     """A trajectory_msgs/JointTrajectory of one point in CDR (little endian): Header,
     string[] joint_names, JointTrajectoryPoint[] points (float64[] positions, velocities,
     accelerations, effort; Duration time_from_start)."""
-    out = _Out()
+    out = CdrWriter()
     out.time(stamp_ns)
     out.put(_header_tail(frame_id, tuple(names)))
     out.uint32(1)

@@ -333,8 +333,9 @@ class Coordinator:
         # the viewer's markers of this run: the planned path once, then every k-th sample
         planned, path_cdr = self._planned_markers()
         items.append((first, 7, MARKERS_TOPIC[0], path_cdr))
-        items += [(ts, 7, MARKERS_TOPIC[0], serialize_message(arr)) for ts, arr in run_markers(
-            self.kin, self.marker_config, run.run_id, run.start_ns, run.dt_ns, q, planned)]
+        items += [(ts, 7, MARKERS_TOPIC[0], cdr) for ts, cdr in run_markers(
+            self.kin, self.marker_config, run.run_id, run.start_ns, run.dt_ns, q, planned,
+            cdr=True)]
         items.sort(key=lambda x: (x[0], x[1]))
         with BagWriter(self.out / "bags" / f"iteration_{k:02d}") as bag:
             for topic, (_, typ) in LATCHED.items():

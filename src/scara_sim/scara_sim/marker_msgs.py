@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable, NamedTuple, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -23,6 +23,7 @@ from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
+from scara_common.cdr import CdrWriter
 from scara_sim.kinematics import Kinematics
 from scara_sim.markers import MarkerConfig, RobotGeometry, marker_due, robot_geometry
 from scara_sim.model_api import Array
@@ -49,31 +50,117 @@ def _points(rows: Iterable[Sequence[float]]) -> list[Point]:
     return [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in rows]
 
 
-def _marker(ns: str, typ: int, stamp: Time, width: float, rgb: Sequence[float],
-            a: float = 1.0) -> Marker:
-    m = Marker(ns=ns, id=0, type=typ, action=Marker.ADD)
+class MarkerSpec(NamedTuple):
+    """What one marker shows, before it is a message: `to_message` makes the rclpy
+    Marker, `marker_array_cdr` the serialized MarkerArray (the same message; tested)."""
+
+    ns: str
+    type: int
+    width: float  # scale x = y = z
+    rgb: tuple[float, float, float]
+    alpha: float = 1.0
+    points: Array | None = None  # (k, 3)
+    colors: tuple[tuple[float, float, float], ...] = ()  # per point, alpha 1
+    position: Array | None = None  # pose position (else the origin)
+    scale_xy: float | None = None  # a disc's diameter (scale z stays `width`)
+    text: str = ""
+
+
+def to_message(spec: MarkerSpec, stamp: Time) -> Marker:
+    m = Marker(ns=spec.ns, id=0, type=spec.type, action=Marker.ADD)
     m.header.frame_id = FRAME
     m.header.stamp = stamp
     m.pose.orientation.w = 1.0
-    m.scale.x = m.scale.y = m.scale.z = float(width)
-    m.color = _rgba(rgb, a)
+    m.scale.x = m.scale.y = m.scale.z = float(spec.width)
+    if spec.scale_xy is not None:
+        m.scale.x = m.scale.y = float(spec.scale_xy)
+    m.color = _rgba(spec.rgb, spec.alpha)
+    if spec.position is not None:
+        m.pose.position = Point(x=float(spec.position[0]), y=float(spec.position[1]),
+                                z=float(spec.position[2]))
+    if spec.points is not None:
+        m.points = _points(spec.points)
+    if spec.colors:
+        m.colors = [_rgba(rgb) for rgb in spec.colors]
+    m.text = spec.text
     return m
 
 
-def _limb_lines(ns: str, stamp: Time, width: float, ends: Array) -> Marker:
-    """LINE_LIST of one segment per limb, `ends` (4, 2, 3), coloured by limb."""
-    m = _marker(ns, Marker.LINE_LIST, stamp, width, (0.5, 0.5, 0.5))
-    m.points = _points(ends.reshape(-1, 3))
-    m.colors = [_rgba(LIMB_RGB[i]) for i in range(4) for _ in (0, 1)]
-    return m
+def marker_array_cdr(specs: Sequence[MarkerSpec], stamp_ns: int) -> bytes:
+    """The MarkerArray of `specs` at `stamp_ns`, serialized (CDR, little endian) without
+    building rclpy messages: 4-5x faster for the bags' 26 arrays per run."""
+    w = CdrWriter()
+    w.uint32(len(specs))
+    for sp in specs:
+        w.time(stamp_ns)
+        w.string(FRAME)
+        w.string(sp.ns)
+        w.int32s(0, sp.type, Marker.ADD)
+        pos = (0.0, 0.0, 0.0) if sp.position is None else sp.position
+        xy = sp.width if sp.scale_xy is None else sp.scale_xy
+        w.float64s((float(pos[0]), float(pos[1]), float(pos[2]), 0.0, 0.0, 0.0, 1.0,
+                    float(xy), float(xy), float(sp.width)))  # pose, scale
+        w.float32s((*sp.rgb, sp.alpha))
+        w.int32s(0, 0)  # lifetime
+        w.boolean(False)  # frame_locked
+        pts = () if sp.points is None else np.asarray(sp.points, dtype=float)
+        w.uint32(len(pts))
+        if len(pts):
+            w.float64s(pts.ravel().tolist())
+        w.uint32(len(sp.colors))
+        if sp.colors:
+            w.float32s([c for rgb in sp.colors for c in (*rgb, 1.0)])
+        w.string("")  # texture_resource
+        w.time(0)  # texture: CompressedImage (header, format, data)
+        w.string("")
+        w.string("")
+        w.uint32(0)
+        w.uint32(0)  # uv_coordinates
+        w.string(sp.text)
+        w.string("")  # mesh_resource
+        w.string("")  # mesh_file: filename, data
+        w.uint32(0)
+        w.boolean(False)  # mesh_use_embedded_materials
+    return w.bytes()
 
 
-def _disc(ns: str, stamp: Time, centre: Array, radius: float, rgb: Sequence[float]
-          ) -> Marker:
-    m = _marker(ns, Marker.CYLINDER, stamp, 0.006, rgb, 0.6)
-    m.pose.position = Point(x=float(centre[0]), y=float(centre[1]), z=float(centre[2]))
-    m.scale.x = m.scale.y = 2.0 * float(radius)
-    return m
+def robot_specs(geom: RobotGeometry, radius: float, trail: Sequence[Array] = (),
+                label: str = "", config: MarkerConfig = MarkerConfig()) -> list[MarkerSpec]:
+    """The robot at one sample (namespaces in ROBOT_NS, in that order)."""
+    upper_idx, lower_idx = (0, 2), (1, 3)
+    spokes = np.array([[geom.upper, geom.C[i]] for i in upper_idx]
+                      + [[geom.lower, geom.C[i]] for i in lower_idx])
+    limb = tuple(LIMB_RGB[i] for i in range(4) for _ in (0, 1))
+    path = list(trail) if len(trail) >= 2 else [geom.tool, geom.tool]
+    grey = (0.5, 0.5, 0.5)
+    return [
+        MarkerSpec("proximal_links", Marker.LINE_LIST, 0.02, grey,
+                   points=np.stack([geom.A, geom.B], axis=1).reshape(-1, 3), colors=limb),
+        MarkerSpec("distal_bars", Marker.LINE_LIST, 0.01, grey,
+                   points=np.stack([geom.B, geom.C], axis=1).reshape(-1, 3), colors=limb),
+        MarkerSpec("actuator_axes", Marker.LINE_LIST, 0.006, grey,
+                   points=np.asarray(geom.axes).reshape(-1, 3), colors=limb),
+        MarkerSpec("upper_platform", Marker.CYLINDER, 0.006, (0.75, 0.2, 0.75), 0.6,
+                   position=geom.upper, scale_xy=2.0 * float(radius)),
+        MarkerSpec("lower_platform", Marker.CYLINDER, 0.006, (0.2, 0.2, 0.2), 0.6,
+                   position=geom.lower, scale_xy=2.0 * float(radius)),
+        MarkerSpec("platform_spokes", Marker.LINE_LIST, 0.008, (0.3, 0.3, 0.3),
+                   points=spokes.reshape(-1, 3)),
+        MarkerSpec("screw", Marker.LINE_LIST, 0.01, (0.55, 0.55, 0.6),
+                   points=np.asarray(geom.screw, dtype=float).reshape(-1, 3)),
+        MarkerSpec("end_effector", Marker.SPHERE, 0.025, (0.1, 0.1, 0.1),
+                   position=geom.tool),
+        MarkerSpec("tool_triad", Marker.LINE_LIST, 0.006, (1.0, 1.0, 1.0),
+                   points=np.concatenate([[geom.tool, geom.tool + config.triad_length * ax]
+                                          for ax in geom.tool_axes]),
+                   colors=((1, 0, 0), (1, 0, 0), (0, 0.8, 0), (0, 0.8, 0), (0, 0, 1),
+                           (0, 0, 1))),
+        MarkerSpec("trail", Marker.LINE_STRIP, 0.004, (0.85, 0.1, 0.1),
+                   points=np.array(path if config.trail else [geom.tool, geom.tool],
+                                   dtype=float).reshape(-1, 3)),
+        MarkerSpec("label", Marker.TEXT_VIEW_FACING, 0.03, (0.1, 0.1, 0.1),
+                   position=np.array([geom.upper[0], geom.upper[1], geom.screw[0][2] + 0.04]),
+                   text=label)]
 
 
 def robot_markers(geom: RobotGeometry, stamp_ns: int, radius: float,
@@ -81,43 +168,18 @@ def robot_markers(geom: RobotGeometry, stamp_ns: int, radius: float,
                   config: MarkerConfig = MarkerConfig()) -> MarkerArray:
     """The robot at one sample (namespaces in ROBOT_NS, in that order)."""
     st = _time(stamp_ns)
-    upper_idx, lower_idx = (0, 2), (1, 3)
-    spokes = np.array([[geom.upper, geom.C[i]] for i in upper_idx]
-                      + [[geom.lower, geom.C[i]] for i in lower_idx])
-    spokes_m = _marker("platform_spokes", Marker.LINE_LIST, st, 0.008, (0.3, 0.3, 0.3))
-    spokes_m.points = _points(spokes.reshape(-1, 3))
-    screw = _marker("screw", Marker.LINE_LIST, st, 0.01, (0.55, 0.55, 0.6))
-    screw.points = _points(geom.screw)
-    tip = _marker("end_effector", Marker.SPHERE, st, 0.025, (0.1, 0.1, 0.1))
-    tip.pose.position = Point(x=float(geom.tool[0]), y=float(geom.tool[1]),
-                              z=float(geom.tool[2]))
-    triad = _marker("tool_triad", Marker.LINE_LIST, st, 0.006, (1.0, 1.0, 1.0))
-    triad.points = _points(np.concatenate(
-        [[geom.tool, geom.tool + config.triad_length * ax] for ax in geom.tool_axes]))
-    triad.colors = [_rgba(rgb) for rgb in ((1, 0, 0), (1, 0, 0), (0, 0.8, 0), (0, 0.8, 0),
-                                            (0, 0, 1), (0, 0, 1))]
-    path = list(trail) if len(trail) >= 2 else [geom.tool, geom.tool]
-    trail_m = _marker("trail", Marker.LINE_STRIP, st, 0.004, (0.85, 0.1, 0.1))
-    trail_m.points = _points(path if config.trail else [geom.tool, geom.tool])
-    text = _marker("label", Marker.TEXT_VIEW_FACING, st, 0.03, (0.1, 0.1, 0.1))
-    text.pose.position = Point(x=float(geom.upper[0]), y=float(geom.upper[1]),
-                               z=float(geom.screw[0][2] + 0.04))
-    text.text = label
-    markers = [
-        _limb_lines("proximal_links", st, 0.02, np.stack([geom.A, geom.B], axis=1)),
-        _limb_lines("distal_bars", st, 0.01, np.stack([geom.B, geom.C], axis=1)),
-        _limb_lines("actuator_axes", st, 0.006, geom.axes),
-        _disc("upper_platform", st, geom.upper, radius, (0.75, 0.2, 0.75)),
-        _disc("lower_platform", st, geom.lower, radius, (0.2, 0.2, 0.2)),
-        spokes_m, screw, tip, triad, trail_m, text]
-    return MarkerArray(markers=markers)
+    return MarkerArray(markers=[to_message(sp, st) for sp in robot_specs(
+        geom, radius, trail, label, config)])
+
+
+def path_spec(points: Array) -> MarkerSpec:
+    return MarkerSpec(PATH_NS, Marker.LINE_STRIP, 0.003, (0.1, 0.65, 0.2),
+                      points=np.asarray(points, dtype=float).reshape(-1, 3))
 
 
 def path_markers(points: Array, stamp_ns: int = 0) -> MarkerArray:
     """The planned Cartesian path X_d (N, 3) as one LINE_STRIP (ns `planned_path`)."""
-    m = _marker(PATH_NS, Marker.LINE_STRIP, _time(stamp_ns), 0.003, (0.1, 0.65, 0.2))
-    m.points = _points(np.asarray(points, dtype=float))
-    return MarkerArray(markers=[m])
+    return MarkerArray(markers=[to_message(path_spec(points), _time(stamp_ns))])
 
 
 def path_poses(msg: Any) -> Array:
@@ -152,24 +214,32 @@ class RunMarkers:
             return None
         return n if marker_due(n, self.n_samples, self.config.every) else None
 
-    def sample(self, n: int, theta: Array) -> MarkerArray:
-        """Markers of sample `n` at measured joint angles `theta` (a due sample)."""
+    def specs(self, n: int, theta: Array) -> list[MarkerSpec]:
+        """The markers of sample `n` at measured joint angles `theta` (a due sample)."""
         guess = None if self.planned is None else self.planned[n, :4]
         geom = robot_geometry(self.kin, theta, self.config, guess)
         if self.config.trail:
             self.trail.append(geom.tool)
-        return robot_markers(geom, self.start_ns + n * self.dt_ns, self.kin.params.r,
-                             self.trail, run_label(self.run_id, n, self.dt_ns), self.config)
+        return robot_specs(geom, self.kin.params.r, self.trail,
+                           run_label(self.run_id, n, self.dt_ns), self.config)
+
+    def sample(self, n: int, theta: Array) -> MarkerArray:
+        """Markers of sample `n` at measured joint angles `theta` (a due sample)."""
+        st = _time(self.start_ns + n * self.dt_ns)
+        return MarkerArray(markers=[to_message(sp, st) for sp in self.specs(n, theta)])
 
 
 def run_markers(kin: Kinematics, config: MarkerConfig, run_id: str, start_ns: int,
-                dt_ns: int, theta: Array, planned: Array | None = None
-                ) -> list[tuple[int, MarkerArray]]:
-    """(stamp ns, markers) of a whole recorded run, `theta` (N, 4) per sample."""
+                dt_ns: int, theta: Array, planned: Array | None = None, cdr: bool = False
+                ) -> list[tuple[int, Any]]:
+    """(stamp ns, markers) of a whole recorded run, `theta` (N, 4) per sample; `cdr`:
+    each MarkerArray serialized (marker_array_cdr) instead of as a message."""
     theta = np.asarray(theta, dtype=float)
     run = RunMarkers(kin, config, len(theta), dt_ns, run_id, start_ns, planned)
-    out = []
+    out: list[tuple[int, Any]] = []
     for n in range(len(theta)):
         if marker_due(n, len(theta), config.every):
-            out.append((start_ns + n * dt_ns, run.sample(n, theta[n])))
+            stamp = start_ns + n * dt_ns
+            out.append((stamp, marker_array_cdr(run.specs(n, theta[n]), stamp) if cdr
+                        else run.sample(n, theta[n])))
     return out
