@@ -43,6 +43,39 @@ def interleaved_ratio(ref, plant, a: str, b: str, repeat: int = 9) -> float:  # 
     return best[a] / best[b]
 
 
+def interleaved_fuzzy(ref, plant, sim, x0, tau0, repeat: int = 9) -> dict:  # noqa: ANN001
+    """The default fuzzy adaptive law fused and unfused, and the plant-only iteration,
+    timed alternately (this VM's speed drifts by tens of % within a minute): min times
+    [ms] and their ratios."""
+    setups = {}
+    for fused in (True, False):
+        s = engine.build_setup(load_experiment(iterations=1), ref, plant)
+        s.controller.fused = fused
+        setups["fused" if fused else "general"] = s
+    n_s = ref.n_samples
+
+    def plant_only() -> None:
+        sim.reset(x0, 1)
+        for n in range(n_s - 1):
+            sim.measure()
+            sim.step(tau0[n])
+
+    best = {"fused": float("inf"), "general": float("inf"), "plant_only": float("inf")}
+    for k in range(repeat):
+        for name in best:
+            t0 = time.perf_counter()
+            if name == "plant_only":
+                plant_only()
+            else:
+                engine.run_iteration(setups[name].controller, setups[name].simulator, ref, k + 1)
+            best[name] = min(best[name], time.perf_counter() - t0)
+    return {"ms": {k: 1e3 * v for k, v in best.items()},
+            "fused_over_plant_only": best["fused"] / best["plant_only"],
+            "general_over_plant_only": best["general"] / best["plant_only"],
+            "fused_over_general": best["fused"] / best["general"],
+            "fused_over_goal": 1e3 * best["fused"] / GOAL_MS}
+
+
 def main() -> None:
     warnings.simplefilter("ignore")
     base = engine.build_setup(load_experiment(iterations=1))
@@ -94,12 +127,18 @@ def main() -> None:
     out = {"samples": n_s, "plant_only_ms_per_iteration": 1e3 * t_plant,
            "plant_us_per_step": 1e6 * t_plant / (n_s - 1), "goal_ms_per_iteration": GOAL_MS,
            "paper_s_per_iteration": [0.3, 0.5], "controllers": rows,
-           "noilc_over_pd_ilc_iteration": interleaved_ratio(ref, plant, "noilc", "pd_ilc")}
+           "noilc_over_pd_ilc_iteration": interleaved_ratio(ref, plant, "noilc", "pd_ilc"),
+           "fuzzy_interleaved": interleaved_fuzzy(ref, plant, sim, x0, tau0)}
     print(f"plant only: {1e3 * t_plant:.1f} ms per iteration ({n_s - 1} steps)")
     print(f"{'controller':32s} {'ms/iter':>9s} {'us/step':>9s} {'x plant':>8s} {'x goal':>8s}")
     for label, r in rows.items():
         print(f"{label:32s} {r['ms_per_iteration']:9.1f} {r['us_per_controller_step']:9.1f} "
               f"{r['ratio_to_plant_only_iteration']:8.2f} {r['ratio_to_goal']:8.2f}")
+    f = out["fuzzy_interleaved"]
+    print(f"fuzzy adaptive ILC, interleaved: fused {f['ms']['fused']:.1f} ms, general "
+          f"{f['ms']['general']:.1f} ms, plant only {f['ms']['plant_only']:.1f} ms: fused "
+          f"{f['fused_over_plant_only']:.2f}x plant only, {f['fused_over_general']:.2f}x "
+          f"general, {f['fused_over_goal']:.2f}x the {GOAL_MS:.0f} ms goal")
     b = rows["noilc"].get("build_seconds", {})
     print(f"noilc iteration / pd_ilc iteration: {out['noilc_over_pd_ilc_iteration']:.3f} "
           f"(goal <= 1.2); noilc build once per path: lifted model "
