@@ -1,9 +1,11 @@
 """ROS adapter shared by the cell's nodes: QoS profiles and a lean spin loop.
 
-`LeanLoop` serves the per-step ("hot") subscriptions from one rcl wait set and takes their
-messages directly (what `rclpy.wait_for_message` does), about three times faster than a
-SingleThreadedExecutor round trip; services, timers and parameter services still go through
-a normal executor, polled whenever one of them is ready or the wait times out.
+`LeanLoop` serves the per-step ("hot") subscriptions, the services and the clients of its
+node(s) from one rcl wait set and takes their messages directly (what
+`rclpy.wait_for_message` does), about three times faster than a SingleThreadedExecutor
+round trip; timers and the other subscriptions still go through a normal executor, given a
+turn when a wait finds nothing and at least every `others_period`. One LeanLoop may serve
+all the nodes of a single-process cell.
 """
 
 from __future__ import annotations
@@ -19,7 +21,6 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-
 
 # Per-step topics: reliable and deep enough that an observer draining its queue every few
 # tens of ms (recorder, trajectory) never makes a writer drop a sample; deeper histories cost
@@ -51,7 +52,7 @@ def publisher_names(node: Node, topic: str) -> list[str]:
 
 
 OTHERS_PERIOD = 0.02  # [s] longest time the executor's entities wait behind hot messages
-# the same in a single-process cell: its executor scans five nodes' entities (2.8 ms a turn
+# the same in a single-process cell: its executor scans five nodes' entities (1-3 ms a turn
 # here), and hot messages keep coming while the cell runs
 SHARED_OTHERS_PERIOD = 0.1
 # lockstep passes (about one plant step each) between two drains of the observer queues in
