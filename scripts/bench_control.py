@@ -43,7 +43,7 @@ def interleaved_ratio(ref, plant, a: str, b: str, repeat: int = 9) -> float:  # 
     return best[a] / best[b]
 
 
-def interleaved_fuzzy(ref, plant, sim, x0, tau0, repeat: int = 9) -> dict:  # noqa: ANN001
+def interleaved_fuzzy(ref, plant, plant_only, repeat: int = 9) -> dict:  # noqa: ANN001
     """The default fuzzy adaptive law fused and unfused, and the plant-only iteration,
     timed alternately (this VM's speed drifts by tens of % within a minute): min times
     [ms] and their ratios."""
@@ -52,14 +52,6 @@ def interleaved_fuzzy(ref, plant, sim, x0, tau0, repeat: int = 9) -> dict:  # no
         s = engine.build_setup(load_experiment(iterations=1), ref, plant)
         s.controller.fused = fused
         setups["fused" if fused else "general"] = s
-    n_s = ref.n_samples
-
-    def plant_only() -> None:
-        sim.reset(x0, 1)
-        for n in range(n_s - 1):
-            sim.measure()
-            sim.step(tau0[n])
-
     best = {"fused": float("inf"), "general": float("inf"), "plant_only": float("inf")}
     for k in range(repeat):
         for name in best:
@@ -128,7 +120,7 @@ def main() -> None:
            "plant_us_per_step": 1e6 * t_plant / (n_s - 1), "goal_ms_per_iteration": GOAL_MS,
            "paper_s_per_iteration": [0.3, 0.5], "controllers": rows,
            "noilc_over_pd_ilc_iteration": interleaved_ratio(ref, plant, "noilc", "pd_ilc"),
-           "fuzzy_interleaved": interleaved_fuzzy(ref, plant, sim, x0, tau0)}
+           "fuzzy_interleaved": interleaved_fuzzy(ref, plant, plant_only)}
     print(f"plant only: {1e3 * t_plant:.1f} ms per iteration ({n_s - 1} steps)")
     print(f"{'controller':32s} {'ms/iter':>9s} {'us/step':>9s} {'x plant':>8s} {'x goal':>8s}")
     for label, r in rows.items():

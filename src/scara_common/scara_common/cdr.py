@@ -104,9 +104,11 @@ class CdrWriter:
     CDR: to the field's primitive size, counted from the end of the encapsulation header)
     and appends it."""
 
-    def __init__(self) -> None:
-        self.parts = [_LE]
-        self.o = 0
+    def __init__(self, at: int | None = None) -> None:
+        """`at`: write a piece of a message's body from that offset (no encapsulation
+        header; `bytes()` is then that piece alone)."""
+        self.parts = [_LE] if at is None else []
+        self.o = 0 if at is None else at
 
     def put(self, raw: bytes) -> None:
         self.parts.append(raw)
@@ -165,12 +167,10 @@ class CdrWriter:
 @lru_cache(maxsize=64)
 def _header_tail(frame_id: str, names: tuple[str, ...]) -> bytes:
     """frame_id and a name sequence as written from body offset 8 (after the stamp)."""
-    out = CdrWriter()
-    out.o = 8
-    out.parts = []
+    out = CdrWriter(at=8)
     out.string(frame_id)
     out.strings(names)
-    return b"".join(out.parts)
+    return out.bytes()
 
 
 def joint_state_cdr(stamp_ns: int, frame_id: str, names: Sequence[str],

@@ -68,13 +68,16 @@ class Controller:
 
     def observe(self, n: int, q: Array, dq: Array) -> tuple[Array, Array]:
         """Record the errors e = q_d - q, de = dq_d - dq of sample n; returns them."""
-        if not 0 <= n < self.samples:
-            raise ControllerError(f"sample {n} outside 0..{self.samples - 1}")
+        self._check_sample(n)
         e = self.q_d[n] - q
         de = self.dq_d[n] - dq
         self.e[n], self.de[n] = e, de
         self.observed[n] = True
         return e, de
+
+    def _check_sample(self, n: int) -> None:
+        if not 0 <= n < self.samples:
+            raise ControllerError(f"sample {n} outside 0..{self.samples - 1}")
 
     def command(self, n: int, q: Array, dq: Array) -> Array:
         """Torque (4,) to hold over [t_n, t_n+1] from the measurement of sample n."""
@@ -270,8 +273,7 @@ class FuzzyAdaptiveIlc(Controller):
     def command(self, n: int, q: Array, dq: Array) -> Array:
         if not self.fused:
             return super().command(n, q, dq)
-        if not 0 <= n < self.samples:
-            raise ControllerError(f"sample {n} outside 0..{self.samples - 1}")
+        self._check_sample(n)
         ql = q.tolist() if isinstance(q, np.ndarray) else [float(v) for v in q]
         dql = dq.tolist() if isinstance(dq, np.ndarray) else [float(v) for v in dq]
         qd, dqd = self._qd[n], self._dqd[n]

@@ -52,7 +52,7 @@ from scara_control.config import CoordinatorConfig, load_experiment
 from scara_control.engine import format_table, scenario_dict
 from scara_control.metrics import iteration_errors, tracking_errors, write_errors, write_summary
 from scara_control.recording import ForeignMessageError, RunRecord
-from scara_sim.marker_msgs import path_markers, path_poses, run_markers
+from scara_sim.marker_msgs import marker_array_cdr, path_poses, path_spec, run_markers
 from scara_traj.ros_convert import reference_from_msg
 
 # topic -> (type, type name, the node that alone may publish it)
@@ -355,7 +355,7 @@ class Coordinator:
             planned = path_poses(cart)
             stamp = cart.header.stamp.sec * 1_000_000_000 + cart.header.stamp.nanosec
             self._path_markers = (raw, planned,
-                                  serialize_message(path_markers(planned[:, :3], stamp)))
+                                  marker_array_cdr([path_spec(planned[:, :3])], stamp))
         return self._path_markers[1], self._path_markers[2]
 
     # -- results ------------------------------------------------------------------------

@@ -86,6 +86,12 @@ def to_message(spec: MarkerSpec, stamp: Time) -> Marker:
     return m
 
 
+def marker_array(specs: Iterable[MarkerSpec], stamp_ns: int) -> MarkerArray:
+    """The MarkerArray of `specs` at `stamp_ns` (rclpy messages)."""
+    st = _time(stamp_ns)
+    return MarkerArray(markers=[to_message(sp, st) for sp in specs])
+
+
 def marker_array_cdr(specs: Sequence[MarkerSpec], stamp_ns: int) -> bytes:
     """The MarkerArray of `specs` at `stamp_ns`, serialized (CDR, little endian) without
     building rclpy messages: 4-5x faster for the bags' 26 arrays per run."""
@@ -167,9 +173,7 @@ def robot_markers(geom: RobotGeometry, stamp_ns: int, radius: float,
                   trail: Sequence[Array] = (), label: str = "",
                   config: MarkerConfig = MarkerConfig()) -> MarkerArray:
     """The robot at one sample (namespaces in ROBOT_NS, in that order)."""
-    st = _time(stamp_ns)
-    return MarkerArray(markers=[to_message(sp, st) for sp in robot_specs(
-        geom, radius, trail, label, config)])
+    return marker_array(robot_specs(geom, radius, trail, label, config), stamp_ns)
 
 
 def path_spec(points: Array) -> MarkerSpec:
@@ -179,7 +183,7 @@ def path_spec(points: Array) -> MarkerSpec:
 
 def path_markers(points: Array, stamp_ns: int = 0) -> MarkerArray:
     """The planned Cartesian path X_d (N, 3) as one LINE_STRIP (ns `planned_path`)."""
-    return MarkerArray(markers=[to_message(path_spec(points), _time(stamp_ns))])
+    return marker_array([path_spec(points)], stamp_ns)
 
 
 def path_poses(msg: Any) -> Array:
@@ -225,8 +229,7 @@ class RunMarkers:
 
     def sample(self, n: int, theta: Array) -> MarkerArray:
         """Markers of sample `n` at measured joint angles `theta` (a due sample)."""
-        st = _time(self.start_ns + n * self.dt_ns)
-        return MarkerArray(markers=[to_message(sp, st) for sp in self.specs(n, theta)])
+        return marker_array(self.specs(n, theta), self.start_ns + n * self.dt_ns)
 
 
 def run_markers(kin: Kinematics, config: MarkerConfig, run_id: str, start_ns: int,
