@@ -24,3 +24,5 @@
       quantization_enabled: false
       counts_per_rev: 8388608  # 23-bit encoder
     seed: 12345
+    dense_points: 8            # the continuous error: true motion vs the B-spline path at
+                               # t_n + j dt / 8 (j = 0..7) of every interval (1: samples only)

@@ -93,3 +93,47 @@ def test_errors_csv_is_csv_writers_output(tmp_path):
         for n in range(t.size):
             w.writerow([it, n, repr(float(t[n]))] + [repr(float(v)) for v in (*a[n], *b[n])])
     assert write_errors(tmp_path, t, runs).read_bytes() == fh.getvalue().encode()
+
+
+def test_true_and_continuous_readings_by_hand():
+    from scara_control.metrics import dense_positions, interval_worst
+
+    m, n = 4, 3  # 3 samples, 4 points per interval: 9 dense points
+    x = np.zeros((n, 8))
+    x[:, 0] = [0.0, 1.0, 2.0]
+    x_dense = np.zeros((n - 1, m - 1, 8))
+    x_dense[0, :, 0] = [0.25, 0.5, 0.75]
+    x_dense[1, :, 0] = [1.25, 1.5, 5.0]
+    q = dense_positions(x, x_dense)
+    assert q[:, 0].tolist() == [0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 5.0, 2.0]
+    e_cont = np.zeros((9, 4))
+    e_cont[:, 0] = np.radians([0.0, 1.0, -2.0, 0.0, 0.5, 0.0, 0.0, -4.0, 3.0])
+    e_true = e_cont[::m]  # samples: 0, 0.5, 3 deg
+    it = iteration_errors(1, e_true, np.zeros((3, 4)), e_true, e_cont, m)
+    assert it.e_true_max_deg[0] == pytest.approx(3.0)
+    assert it.e_true_rms_deg[0] == pytest.approx(np.sqrt((0.25 + 9.0) / 3))
+    assert it.e_cont_max_deg[0] == pytest.approx(4.0)
+    assert it.e_cont_rms_deg[0] == pytest.approx(np.sqrt((1 + 4 + 0.25 + 16 + 9) / 9))
+    worst = np.degrees(interval_worst(e_cont, m))
+    # interval 0 covers points 0..4 (its end sample included), interval 1 points 4..8
+    assert worst[:, 0] == pytest.approx([2.0, 4.0, 3.0])
+    with pytest.raises(MetricsError, match=r"do not fit 3 samples with 5 points"):
+        iteration_errors(1, e_true, np.zeros((3, 4)), e_true, e_cont, 5)
+    with pytest.raises(MetricsError, match="e_true and e_cont come together"):
+        iteration_errors(1, e_true, np.zeros((3, 4)), e_true)
+
+
+def test_errors_csv_true_columns_round_trip(tmp_path):
+    from scara_control.metrics import error_rows
+
+    rng = np.random.default_rng(5)
+    t = np.arange(5) * 1e-3
+    e, de = rng.normal(size=(5, 4)), rng.normal(size=(5, 4))
+    e_cont = rng.normal(size=(4 * 3 + 1, 4))
+    write_errors(tmp_path, t, [error_rows(2, e, de, e * 0.5, e_cont, 3)])
+    back = read_errors(tmp_path)[2]
+    np.testing.assert_array_equal(back.e_true, e * 0.5)
+    np.testing.assert_array_equal(back.e_worst[1], np.abs(e_cont[3:7]).max(axis=0))
+    np.testing.assert_array_equal(back.e, e)
+    write_errors(tmp_path, t, [error_rows(2, e, de)])  # no true motion: the old columns
+    assert read_errors(tmp_path)[2].e_true is None

@@ -142,3 +142,23 @@ def test_set_reads_exponent_floats_as_numbers():
     got = parse_sets(["a.x=1e-3", "a.y=-2.5E+4", "a.z=1.0e-3", "a.s=e5", "a.t='1e-3x'"])
     assert got == {"a.x": 1e-3, "a.y": -2.5e4, "a.z": 1e-3, "a.s": "e5", "a.t": "1e-3x"}
     assert isinstance(got["a.x"], float)
+
+
+def test_measured_sampled_and_continuous_readings(full_ref, plant):
+    """Without the sensor model the measured error is the true state's at the samples; with
+    quantisation the two differ by at most half a count; the continuous reading covers the
+    samples and the motion between them."""
+    cfg = load_experiment(iterations=1)
+    rec = engine.run(engine.build_setup(cfg, reference=full_ref, plant=plant)).iterations[0]
+    np.testing.assert_array_equal(rec.e, rec.e_true)
+    np.testing.assert_array_equal(rec.e_cont[::8], rec.e_true)
+    assert rec.x_dense.shape == (full_ref.n_samples - 1, 7, 8)
+    it = rec.errors
+    assert it.e_true_max_deg == it.e_max_deg and it.dense_points == 8
+    assert all(c > s for c, s in zip(it.e_cont_max_deg, it.e_true_max_deg))
+    q_cfg = load_experiment(iterations=1, overrides={"sensor.quantization_enabled": True})
+    q_rec = engine.run(engine.build_setup(q_cfg, reference=full_ref,
+                                          plant=plant)).iterations[0]
+    count = 2 * np.pi / q_cfg.scenario.sensor.counts_per_rev
+    gap = np.abs(q_rec.e - q_rec.e_true)
+    assert 0.3 * count < gap.max() <= 0.5 * count + 1e-15

@@ -153,8 +153,12 @@ def test_ros_errors_equal_batch(experiment, batch):
     assert doc["engine"] == "ros" and doc["samples"] == N
     assert len(doc["iterations"]) == ITER
     for it, b in zip(doc["iterations"], batch):
-        for key in ("e_max_deg", "e_rms_deg", "e_ave_deg"):
+        for key in ("e_max_deg", "e_rms_deg", "e_ave_deg", "e_true_max_deg", "e_cont_max_deg",
+                    "e_cont_rms_deg"):
             assert np.max(np.abs(np.array(it[key]) - getattr(b, key))) < 1e-9, key
+        assert it["dense_points"] == b.dense_points == 8
+        # the true motion between samples strays further than at them
+        assert min(np.array(it["e_cont_max_deg"]) / it["e_true_max_deg"]) >= 1.0
 
 
 def test_bags_read_back_by_rosbags(experiment):

@@ -190,3 +190,30 @@ def test_path_near_a_singularity_is_refused_at_the_first_bad_sample(kin: Kinemat
 def test_default_path_is_well_conditioned(ref: JointReference) -> None:
     assert ref.report.worst_cond < 5.0
     assert ref.report.min_serial_margin > 0.5
+
+
+def test_dense_reference_is_the_path_between_samples(ref: JointReference,
+                                                     kin: Kinematics) -> None:
+    """The continuous error's reference: at the samples the joint reference itself, between
+    them the path (its central differences give dq_d; the samples' chord does not)."""
+    from scara_traj.path import dense_reference, dense_times
+
+    m = 8
+    q = dense_reference(PathConfig(), kin, m)
+    t = dense_times(PathConfig(), m)
+    assert q.shape == t.shape + (4,) == ((ref.n_samples - 1) * m + 1, 4)
+    assert not q.flags.writeable
+    np.testing.assert_allclose(t[::m], ref.t, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(q[::m], ref.q, rtol=0, atol=1e-12)
+    def cd_error(q: np.ndarray, m: int) -> float:  # central differences at samples 1..N-2
+        h = PathConfig().dt / m
+        return float(np.max(np.abs((q[m + 1::m] - q[m - 1:-m:m]) / (2 * h) - ref.dq[1:-1])))
+
+    coarse, fine = cd_error(q, m), cd_error(dense_reference(PathConfig(), kin, 2 * m), 2 * m)
+    assert coarse < 1e-4  # rad/s, of 7.5 peak (measured 9.1e-5: h^2/6 times the jerk)
+    assert 3.5 < coarse / fine < 4.5  # second order: the path itself, not a broken line
+    chord = 0.5 * (q[:-1:m] + q[m::m])  # midpoint of the samples' chord
+    bow = np.max(np.abs(q[m // 2::m] - chord))
+    assert bow > 1e-7  # rad: the path bends between samples; an interpolation would not
+    with pytest.raises(PathError, match=r"points per interval must be an integer >= 1"):
+        dense_times(PathConfig(), 0)

@@ -41,6 +41,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from scara_common.arrays import unpack
 from scara_common.cdr import cdr_header, cdr_time, joint_state_arrays
 from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop,
                                  check_interrupted, node_loop, publisher_names, run_node)
@@ -50,9 +51,12 @@ from scara_control.bag import prepare as prepare_types
 from scara_control.bag_markers import MARKERS_TOPIC, bag_markers
 from scara_control.config import CoordinatorConfig, load_experiment
 from scara_control.engine import format_table, scenario_dict
-from scara_control.metrics import iteration_errors, tracking_errors, write_errors, write_summary
+from scara_control.metrics import (dense_positions, error_rows, iteration_errors,
+                                   tracking_errors, write_errors, write_summary)
 from scara_control.recording import ForeignMessageError, RunRecord
+from scara_sim.kinematics import Kinematics
 from scara_sim.marker_msgs import marker_array_cdr, path_poses, path_spec, run_markers
+from scara_traj.path import dense_reference
 from scara_traj.ros_convert import reference_from_msg
 
 # topic -> (type, type name, the node that alone may publish it)
@@ -133,6 +137,8 @@ class Coordinator:
         self.t_up = time.monotonic()
         self.session = cfg.session or secrets.token_hex(4)
         self.reference: Any = None
+        self.dense_points = 1  # from the experiment's scenario once the cell is up
+        self.dense_q_d: np.ndarray | None = None
         self._reports: tuple[dict[str, Any], dict[str, Any]] = ({}, {})
         self._path_markers: tuple[bytes, np.ndarray, bytes] | None = None
 
@@ -236,6 +242,9 @@ class Coordinator:
         self.check_graph()
         self.reference = reference_from_msg(
             deserialize_message(self.latched["/planned_path"], JointTrajectory))
+        exp = self.experiment
+        self.dense_points = exp.scenario.dense_points
+        self.dense_q_d = dense_reference(exp.path, Kinematics(exp.robot), self.dense_points)
         if self.record:  # the bags' type definitions: at start-up, not in the first pause
             prepare_types([t for _, t in LATCHED.values()] + [t for _, t, _ in STREAMS.values()]
                           + [ERRORS_TOPIC[1], MARKERS_TOPIC[1]])
@@ -297,18 +306,31 @@ class Coordinator:
             self.run = None
         self._check_stopped(k)  # the reports of the finished run, kept for its timing
         self._trigger("ctrl_learn")
+        truth = self._reports[0].pop("truth", None)
         self.timing.append({"plant": self._reports[0],
                             "controller": json.loads(self._trigger("ctrl_timing"))})
         states = [joint_state_arrays(b) for _, b in run.messages["/joint_states"]]
         q = np.array([m[0] for m in states])
         dq = np.array([m[1] for m in states])
         e, de = tracking_errors(self.reference.q, self.reference.dq, q, dq)
-        errs = iteration_errors(k, e, de)
+        e_true, e_cont = self._true_errors(k, truth)
+        errs = iteration_errors(k, e, de, e_true, e_cont, self.dense_points)
         msg = Float64MultiArray(data=[float(k), *errs.e_max_deg, *errs.e_rms_deg])
         self.pub_err.publish(msg)
         if self.record:
             self._write_bag(k, run, serialize_message(msg), q)
-        return errs, e, de
+        return errs, (e, de, e_true, e_cont)
+
+    def _true_errors(self, k: int, truth: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The true motion's errors at the samples and on the dense grid, from the plant's
+        report of the finished run (metrics.py)."""
+        try:
+            x, x_dense = unpack(truth["x"]), unpack(truth["x_dense"])
+            e_cont = self.dense_q_d - dense_positions(x, x_dense)
+        except (TypeError, KeyError, ValueError) as exc:
+            raise CellError(f"iteration {k}: the plant's report has no usable true states "
+                            f"({exc})") from exc
+        return self.reference.q - x[:, :4], e_cont
 
     def _check_stopped(self, k: int) -> None:
         plant = json.loads(self._trigger("plant_report"))
@@ -377,7 +399,8 @@ class Coordinator:
                       extra)
         if self.first is not None:
             chosen = [self.first] if self.first is self.last else [self.first, self.last]
-            write_errors(self.out, self.reference.t, chosen)
+            write_errors(self.out, self.reference.t, [error_rows(*c, self.dense_points)
+                                                      for c in chosen])
 
     def run_all(self) -> int:
         self.out.mkdir(parents=True, exist_ok=True)
@@ -391,14 +414,16 @@ class Coordinator:
         for k in range(1, self.iterations + 1):
             self.k = k
             t0 = time.monotonic()
-            errs, e, de = self.run_iteration(k)
+            errs, arrays = self.run_iteration(k)
             self.errors.append(errs)
-            self.first = self.first or (k, e, de)
-            self.last = (k, e, de)
+            self.first = self.first or (k, *arrays)
+            self.last = (k, *arrays)
             self.write_results("complete" if k == self.iterations else "running")
             print(f"iteration {k:2d}/{self.iterations}  E_max [deg] "
                   + " ".join(f"{v:9.3e}" for v in errs.e_max_deg) + "  E_rms [deg] "
                   + " ".join(f"{v:9.3e}" for v in errs.e_rms_deg)
+                  + "  continuous E_max [deg] "
+                  + " ".join(f"{v:9.3e}" for v in errs.e_cont_max_deg or ())
                   + f"  wall {time.monotonic() - t0:.3f} s" + self._timing_note(), flush=True)
         wall = time.monotonic() - self.t_up
         sim = self.iterations * (self.reference.n_samples - 1) * self.reference.dt

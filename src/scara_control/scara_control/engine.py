@@ -4,8 +4,9 @@ controller code the ROS nodes use (PlantSimulator + Controller protocol).
     python -m scara_control.engine --controller NAME --iterations N --out DIR
 
 Each iteration starts at q_d(0), dq_d(0) (Assumption 1); the controller's memory carries
-over. Errors come from the measured samples 0..N-1. Writes DIR/summary.json, errors.csv
-(first and last iteration) and memory.npz.
+over. Errors come from the measured samples 0..N-1 and, beside them, from the true motion at
+the samples and between them against the B-spline path (metrics.py: measured, sampled,
+continuous). Writes DIR/summary.json, errors.csv (first and last iteration) and memory.npz.
 """
 
 from __future__ import annotations
@@ -22,8 +23,9 @@ from numpy.typing import NDArray
 
 from scara_control.config import CONTROLLER_NAMES, ExperimentConfig, load_experiment
 from scara_control.controllers import Controller, make_controller, nominal_model
-from scara_control.metrics import (IterationErrors, iteration_errors, tracking_errors,
-                                   write_errors, write_summary)
+from scara_control.metrics import (IterationErrors, dense_positions, error_rows,
+                                   iteration_errors, tracking_errors, write_errors,
+                                   write_summary)
 from scara_control.overrides import parse_sets
 from scara_control.stability import StabilityReport, check_controller, enforce
 from scara_common.config import to_dict
@@ -31,7 +33,7 @@ from scara_sim.disturbance import Disturbance, Sensor
 from scara_sim.kinematics import Kinematics
 from scara_sim.plant import Plant, make_plant
 from scara_sim.simulator import PlantSimulator
-from scara_traj.path import make_reference
+from scara_traj.path import dense_reference, make_reference
 
 Array = NDArray[np.float64]
 ENGINE_NAME = "batch"
@@ -52,6 +54,9 @@ class IterationRecord:
     x: Array | None = None  # true plant state [q, dq] per sample (N, 8)
     tau_applied: Array | None = None  # torque that acted over each step (N-1, 4): clipped
                                       # command + disturbance
+    x_dense: Array | None = None  # true state at t_n + j dt / m, j = 1..m-1 (N-1, m-1, 8)
+    e_true: Array | None = None  # q_d - true q at the samples (N, 4)
+    e_cont: Array | None = None  # q_d - true q on the dense grid ((N-1) m + 1, 4)
 
 
 @dataclass
@@ -77,11 +82,14 @@ class Setup:
     controller: Controller
     simulator: PlantSimulator
     plant: Plant
+    dense_q_d: Array | None = None  # the path at the dense grid (path.dense_reference)
 
 
-def build_setup(config: ExperimentConfig, reference: Any = None, plant: Plant | None = None
-                ) -> Setup:
-    """Reference, plant (Pinocchio truth + friction), disturbance, sensor and controller."""
+def build_setup(config: ExperimentConfig, reference: Any = None, plant: Plant | None = None,
+                dense_q_d: Array | None = None) -> Setup:
+    """Reference, plant (Pinocchio truth + friction), disturbance, sensor and controller;
+    the path on the dense grid (`dense_q_d`, computed unless given) for the continuous
+    error."""
     robot = config.robot
     if reference is None:
         reference = make_reference(config.path, Kinematics(robot))
@@ -92,10 +100,15 @@ def build_setup(config: ExperimentConfig, reference: Any = None, plant: Plant | 
             if scen.disturbance.any_enabled else None)
     sensor = (Sensor(scen.sensor, scen.seed, reference.n_samples)
               if scen.sensor.any_enabled else None)
-    sim = PlantSimulator(plant, dist, sensor, reference.dt)
+    # a reference built by hand (no path config) has no path between its samples
+    path = getattr(reference, "config", None)
+    m = scen.dense_points
+    if dense_q_d is None and path is not None:
+        dense_q_d = dense_reference(path, Kinematics(robot), m)
+    sim = PlantSimulator(plant, dist, sensor, reference.dt, m if dense_q_d is not None else 1)
     nominal = nominal_model(config.controller.name, config.nominal, config.nominal_extras)
     ctrl = make_controller(config.controller, reference, nominal, config.fuzzy)
-    return Setup(config, reference, ctrl, sim, plant)
+    return Setup(config, reference, ctrl, sim, plant, dense_q_d)
 
 
 def check_stability(setup: Setup) -> StabilityReport:
@@ -108,9 +121,11 @@ def check_stability(setup: Setup) -> StabilityReport:
     return rep
 
 
-def run_iteration(ctrl: Controller, sim: PlantSimulator, reference: Any, iteration: int
-                  ) -> IterationRecord:
-    """One pass of the path: the loop every engine (batch or ROS) must reproduce."""
+def run_iteration(ctrl: Controller, sim: PlantSimulator, reference: Any, iteration: int,
+                  dense_q_d: Array | None = None) -> IterationRecord:
+    """One pass of the path: the loop every engine (batch or ROS) must reproduce. With the
+    path on the simulator's dense grid (`dense_q_d`), the record has the sampled and
+    continuous errors of the true motion too."""
     n_s = reference.n_samples
     q_meas, dq_meas = np.empty((n_s, 4)), np.empty((n_s, 4))
     taus, applied, x_true = np.empty((n_s - 1, 4)), np.empty((n_s - 1, 4)), np.empty((n_s, 8))
@@ -138,7 +153,19 @@ def run_iteration(ctrl: Controller, sim: PlantSimulator, reference: Any, iterati
     ctrl.observe(n_s - 1, q, dq)
     ctrl.end_iteration()
     e, de = tracking_errors(reference.q, reference.dq, q_meas, dq_meas)
-    return IterationRecord(iteration_errors(iteration, e, de), e, de, taus, x_true, applied)
+    if dense_q_d is None:
+        return IterationRecord(iteration_errors(iteration, e, de), e, de, taus, x_true, applied)
+    e_true, e_cont, x_dense = true_errors(sim, reference.q, dense_q_d)
+    errs = iteration_errors(iteration, e, de, e_true, e_cont, sim.dense_points)
+    return IterationRecord(errs, e, de, taus, x_true, applied, x_dense, e_true, e_cont)
+
+
+def true_errors(sim: PlantSimulator, q_d: Array, dense_q_d: Array
+                ) -> tuple[Array, Array, Array]:
+    """(e_true at the samples, e_cont on the dense grid, the dense states) of the iteration
+    the simulator just ran (batch engine and plant node alike)."""
+    x, x_dense = sim.truth()
+    return np.asarray(q_d) - x[:, :4], dense_q_d - dense_positions(x, x_dense), x_dense
 
 
 def run(setup: Setup, iterations: int | None = None,
@@ -149,7 +176,8 @@ def run(setup: Setup, iterations: int | None = None,
     result.stability = check_stability(setup)
     t0 = time.perf_counter()
     for k in range(1, n_it + 1):
-        rec = run_iteration(setup.controller, setup.simulator, setup.reference, k)
+        rec = run_iteration(setup.controller, setup.simulator, setup.reference, k,
+                            setup.dense_q_d)
         result.iterations.append(rec)
         if progress is not None:
             progress(rec.errors)
@@ -179,7 +207,9 @@ def write_run(out_dir: str | Path, setup: Setup, result: RunResult) -> Path:
                          scenario_dict(setup.config), result.errors, extra)
     if recs:
         chosen = [recs[0]] if len(recs) == 1 else [recs[0], recs[-1]]
-        write_errors(out, result.t, [(r.errors.iteration, r.e, r.de) for r in chosen])
+        write_errors(out, result.t, [error_rows(r.errors.iteration, r.e, r.de, r.e_true,
+                                                r.e_cont, r.errors.dense_points)
+                                     for r in chosen])
     setup.controller.memory.save(out / "memory.npz")
     return path
 
@@ -187,16 +217,27 @@ def write_run(out_dir: str | Path, setup: Setup, result: RunResult) -> Path:
 def format_row(it: IterationErrors) -> str:
     def columns(values: Sequence[float]) -> str:
         return " ".join(f"{v:9.3e}" for v in values)
-    return (f"{it.iteration:3d}  e_max " + columns(it.e_max_deg)
-            + "  e_rms " + columns(it.e_rms_deg))
+    row = (f"{it.iteration:3d}  e_max " + columns(it.e_max_deg)
+           + "  e_rms " + columns(it.e_rms_deg))
+    if it.e_cont_max_deg is not None:
+        row += "  continuous e_max " + columns(it.e_cont_max_deg)
+    return row
 
 
 def format_table(errors: Sequence[IterationErrors]) -> str:
-    head = "  k  " + "".join(f"{'e_rms_' + str(j) + ' [deg]':>15}" for j in range(1, 5)) + \
-        "".join(f"{'e_max_' + str(j) + ' [deg]':>15}" for j in range(1, 5))
-    rows = [f"{it.iteration:3d}  " + "".join(f"{v:15.4e}" for v in it.e_rms_deg)
-            + "".join(f"{v:15.4e}" for v in it.e_max_deg) for it in errors]
-    return "\n".join([head] + rows)
+    """E_rms and E_max per joint at the samples (measured) and, where recorded, the
+    continuous E_max of the true motion, one row per iteration [deg]."""
+    cont = bool(errors) and all(it.e_cont_max_deg is not None for it in errors)
+    names = [f"e_rms_{j}" for j in range(1, 5)] + [f"e_max_{j}" for j in range(1, 5)] + (
+        [f"cont_max_{j}" for j in range(1, 5)] if cont else [])
+    head = "  k  " + "".join(f"{n + ' [deg]':>16}" for n in names)
+    rows = [f"{it.iteration:3d}  " + "".join(
+        f"{v:18.4e}" for v in (*it.e_rms_deg, *it.e_max_deg,
+                               *(it.e_cont_max_deg or () if cont else ()))) for it in errors]
+    note = ("e_rms, e_max: measured samples; cont_max: worst |e| of the true motion between "
+            f"samples ({errors[0].dense_points} points per interval)" if cont else
+            "e_rms, e_max: measured samples")
+    return "\n".join([head] + rows + [note])
 
 
 def main(argv: Sequence[str] | None = None) -> int:

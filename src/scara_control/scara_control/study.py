@@ -125,8 +125,8 @@ def figures(runs_dir: Path, fig_dir: Path) -> list[Path]:
     its = fa["iterations"]
     first, last = its[0].iteration, its[-1].iteration
 
-    t, e_first, _ = fa_err[first]
-    t, e_last, de_last = fa_err[last]
+    t, e_first = fa_err[first].t, fa_err[first].e
+    e_last, de_last = fa_err[last].e, fa_err[last].de
     out.append(_joint_grid(
         [(f"iteration {first}", "-", t, e_first), (f"iteration {last}", "--", t, e_last)],
         "e [deg]", "Figure 9: joint errors, first and last iteration (fuzzy adaptive ILC)",
@@ -144,7 +144,7 @@ def figures(runs_dir: Path, fig_dir: Path) -> list[Path]:
     out.append(_save(fig, fig_dir / "fig10_erms_iterations.png"))
 
     dist_err = read_errors(runs_dir / "fuzzy_adaptive_dist")
-    t_d, e_d, _ = dist_err[max(dist_err)]
+    t_d, e_d = dist_err[max(dist_err)].t, dist_err[max(dist_err)].e
     out.append(_joint_grid(
         [("without disturbance", "-", t, e_last), ("with both disturbances", "--", t_d, e_d)],
         "e [deg]", f"Figure 11: errors in the last iteration ({last}) with/without disturbance",

@@ -84,6 +84,9 @@ class ScenarioConfig:
     disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
     seed: int = param(12345, "seed of every random stream (phase, noise)", "", 0)
+    dense_points: int = param(
+        8, "points per sample interval at which the true motion is compared with the path "
+        "(the continuous error; 1: the samples only)", "", 1, 64)
 
 
 def _rng(seed: int, iteration: int, stream: int) -> np.random.Generator:

@@ -12,7 +12,9 @@ stamp of the sample it answers. Anything else on /joint_torque_cmd during a run 
 publisher, a duplicate, a command for a sample that was not asked for, non-finite torques)
 stops the run with a reason in ~/run_report. Between runs the plant publishes its held state
 at `idle_rate` (frame_id '', stamped with the current sim time; never recorded).
-Services: ~/reset (back to the start state), ~/start (run), ~/run_report (JSON).
+Services: ~/reset (back to the start state), ~/start (run), ~/run_report (JSON; after a
+finished run its "truth": the true states at the samples and at `dense_points` points per
+interval between them, packed float64, for the coordinator's sampled and continuous errors).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from scara_common.arrays import pack
 from scara_common.cdr import cdr_header, clock_cdr, joint_state_arrays, joint_state_cdr
 from scara_common.config import ParameterError
 from scara_common.path_msg import ConvertError, parse_planned_path
@@ -106,7 +109,7 @@ class PlantNode:
                 if scen.disturbance.any_enabled else None)
         sensor = Sensor(scen.sensor, scen.seed, ref.n_samples) if scen.sensor.any_enabled \
             else None
-        self.sim = PlantSimulator(self.plant, dist, sensor, ref.dt)
+        self.sim = PlantSimulator(self.plant, dist, sensor, ref.dt, scen.dense_points)
         self.dt_ns = int(round(ref.dt * 1e9))
         self._reset()
         self.armed = False
@@ -173,6 +176,8 @@ class PlantNode:
         if sim.n == self.reference.n_samples - 1:
             self.running = False
             self.report["wall_s"] = time.perf_counter() - self.t_start
+            x, x_dense = sim.truth()
+            self.report["truth"] = {"x": pack(x), "x_dense": pack(x_dense)}
 
     def _publish_idle(self) -> None:
         """The held state between runs: true q, dq, no torque, the current sim time."""

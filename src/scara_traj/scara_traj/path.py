@@ -331,6 +331,30 @@ def make_reference(config: PathConfig, kinematics: Kinematics) -> JointReference
                           dt=config.dt, pose_dddot=jerk, report=report, config=config)
 
 
+def dense_times(config: PathConfig, points: int) -> Array:
+    """t_n + j dt / points for every interval n and j = 0..points-1, then t_N-1  [s]."""
+    if not (isinstance(points, int) and points >= 1):
+        raise PathError(f"points per interval must be an integer >= 1, got {points!r}")
+    count = (config.n_samples - 1) * points + 1
+    return np.arange(count) * (config.dt / points)
+
+
+def dense_reference(config: PathConfig, kinematics: Kinematics, points: int) -> Array:
+    """q_d at `dense_times`: the B-spline path and the inverse kinematics themselves (not
+    an interpolation of the samples), shape ((N - 1) points + 1, 4)  [rad]."""
+    t = dense_times(config, points)
+    pose = PickPath(config).evaluate(np.arange(t.size) / (t.size - 1))[0]
+    q = np.empty((t.size, 4))
+    for i, p in enumerate(pose):
+        try:
+            q[i] = kinematics.inverse(p)
+        except KinematicsError as exc:
+            raise PathError(f"path leaves the workspace between samples at t = {t[i]:.5f} s, "
+                            f"pose {_fmt(p)}: {exc}") from exc
+    q.flags.writeable = False
+    return q
+
+
 def _peak_norm(v: Array) -> float:
     return float(np.max(np.linalg.norm(v[:, :3], axis=1)))
 

@@ -22,25 +22,30 @@ from scara_control.config import ExperimentConfig
 from scara_control.metrics import IterationErrors
 from scara_control.sweep.spec import Point, resolved_params
 from scara_sim.kinematics import Kinematics
-from scara_traj.path import make_reference
+from scara_traj.path import dense_reference, make_reference
 
 OK, FAILED, ERROR = "ok", "failed", "error"
 BLAS_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 REFERENCE_CACHE = 32  # references kept per process
-_REFERENCES: dict[str, Any] = {}  # path + robot parameters -> JointReference (read-only)
+# path + robot parameters (+ dense points) -> (JointReference, dense q_d), read-only
+_REFERENCES: dict[str, tuple[Any, Any]] = {}
 
 
-def reference_of(config: ExperimentConfig) -> Any:
-    """The point's joint reference, built once per process for each path and robot: it is
-    a pure function of them (read-only arrays), and a mismatch sweep shares one path."""
-    key = json.dumps([to_dict(config.path), to_dict(config.robot)], sort_keys=True)
-    ref = _REFERENCES.get(key)
-    if ref is None:
-        ref = make_reference(config.path, Kinematics(config.robot))
+def references_of(config: ExperimentConfig) -> tuple[Any, Any]:
+    """The point's joint reference and its path on the dense grid, built once per process
+    for each path, robot and dense grid: pure functions of them (read-only arrays), and a
+    mismatch sweep shares one path."""
+    m = config.scenario.dense_points
+    key = json.dumps([to_dict(config.path), to_dict(config.robot), m], sort_keys=True)
+    refs = _REFERENCES.get(key)
+    if refs is None:
+        kin = Kinematics(config.robot)
+        refs = (make_reference(config.path, kin), dense_reference(config.path, kin, m))
         if len(_REFERENCES) >= REFERENCE_CACHE:
             _REFERENCES.pop(next(iter(_REFERENCES)))
-        _REFERENCES[key] = ref
-    return ref
+        _REFERENCES[key] = refs
+    return refs
+
 
 
 @dataclass
@@ -69,7 +74,8 @@ def run_point(point: Point) -> PointResult:
     status, reason, extra = OK, "", {}
     dt, samples = point.config.path.dt, 0
     try:
-        setup = engine.build_setup(point.config, reference_of(point.config))
+        ref, dense_q_d = references_of(point.config)
+        setup = engine.build_setup(point.config, ref, dense_q_d=dense_q_d)
         dt, samples = setup.reference.dt, setup.reference.n_samples
         result = engine.run(setup, progress=done.append)
         extra["stability"] = result.stability.as_dict() if result.stability else None

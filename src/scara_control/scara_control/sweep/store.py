@@ -27,7 +27,8 @@ from scara_control.sweep.spec import Point, Spec
 TABLE_FILE = "results.parquet"
 POINTS_DIR = "points"
 KIND = "sweep"
-METRICS = ("e_max_deg", "e_ave_deg", "e_rms_deg", "ev_max_deg_s")  # IterationErrors fields
+METRICS = ("e_max_deg", "e_ave_deg", "e_rms_deg", "ev_max_deg_s", "e_true_max_deg",
+           "e_true_rms_deg", "e_cont_max_deg", "e_cont_rms_deg")  # IterationErrors fields
 
 
 class SweepFolderError(ValueError):
@@ -69,7 +70,7 @@ def rows(res: PointResult, sch: pa.Schema) -> pa.Table:
     for it in res.iterations or [None]:
         row = {**head, **tail, "iteration": it.iteration if it else 0}
         for m in METRICS:
-            vals = getattr(it, m) if it else (math.nan,) * 4
+            vals = (getattr(it, m) if it else None) or (math.nan,) * 4
             row[m] = max(vals)
             row.update({f"{m}_{j}": v for j, v in enumerate(vals, 1)})
         out.append(row)
