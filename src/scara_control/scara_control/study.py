@@ -158,11 +158,14 @@ def figures(runs_dir: Path, fig_dir: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(8, 4.5))  # Figure 13
     keys = ["d_ilc_no_ff", "pd_ilc_no_ff", "d_ilc", "pd_ilc", "fuzzy_adaptive", "noilc"]
     labels = ["D, no ff", "PD, no ff", "D-type", "PD-type", "fuzzy adaptive", "noilc"]
-    init = [max(read_summary(runs_dir / k)["iterations"][0].e_max_deg) for k in keys]
-    fin = [max(read_summary(runs_dir / k)["iterations"][-1].e_max_deg) for k in keys]
+    last = [read_summary(runs_dir / k)["iterations"] for k in keys]
+    init = [max(its[0].e_max_deg) for its in last]
+    fin = [max(its[-1].e_max_deg) for its in last]
+    fin_cont = [max(its[-1].e_cont_max_deg) for its in last]
     x = np.arange(len(keys))
-    ax.bar(x - 0.2, init, 0.4, label="initial (iteration 1)")
-    ax.bar(x + 0.2, fin, 0.4, label="final")
+    ax.bar(x - 0.27, init, 0.27, label="initial (iteration 1), at the samples")
+    ax.bar(x, fin, 0.27, label="final, at the samples")
+    ax.bar(x + 0.27, fin_cont, 0.27, label="final, continuous (between samples too)")
     ax.set_yscale("log")
     ax.set_xticks(x, labels)
     ax.set_ylabel("max |e| over joints [deg]")
@@ -170,7 +173,7 @@ def figures(runs_dir: Path, fig_dir: Path) -> list[Path]:
     ax.grid(True, axis="y", which="both", alpha=0.3)
     for i, key in enumerate(("d_ilc", "pd_ilc", "fuzzy_adaptive_ilc")):
         xi = (0, 1, 4)[i]
-        ax.plot([xi - 0.2, xi + 0.2], PAPER_FIG13[key], "k_", ms=18, mew=2,
+        ax.plot([xi - 0.27, xi], PAPER_FIG13[key], "k_", ms=14, mew=2,
                 label="paper (D, PD: its ref. [34])" if i == 0 else None)
     ax.legend(fontsize=8)
     ax.set_title("Figure 13: initial and final maximum errors (ours: bars)")
@@ -251,6 +254,7 @@ def page_fields(runs_dir: Path, fig_rel: str, seconds: dict[str, float] | None,
     fin = {k: max(s[k]["iterations"][-1].e_max_deg) for k in ("d_ilc", "pd_ilc",
                                                               "fuzzy_adaptive")}
     init = {k: max(s[k]["iterations"][0].e_max_deg) for k in fin}
+    cont = {k: max(s[k]["iterations"][-1].e_cont_max_deg) for k in fin}
     dist_max = max(s["fuzzy_adaptive_dist"]["iterations"][-1].e_max_deg)
     stab = s["fuzzy_adaptive"].get("stability") or {}
     fa_last, dist_last = fa[-1], s["fuzzy_adaptive_dist"]["iterations"][-1]
@@ -259,18 +263,19 @@ def page_fields(runs_dir: Path, fig_rel: str, seconds: dict[str, float] | None,
                        ("fuzzy_adaptive_ilc", "fuzzy adaptive")):
         run = "fuzzy_adaptive" if key == "fuzzy_adaptive_ilc" else key
         comparison.append(_row([label, PAPER_FIG13[key][0], _f(init[run]),
-                                _f(PAPER_FIG13[key][1]), _f(fin[run])]))
+                                _f(PAPER_FIG13[key][1]), _f(fin[run]), _f(cont[run])]))
     for key, label in (("ocl_pd_ilc", "open-closed-loop PD-ILC (Eq. 6-7)"),
                        ("feedforward_pd", "feedforward PD (Figure 8)")):
         it = s[key]["iterations"]
         comparison.append(_row([label, "-", _f(max(it[0].e_max_deg)), "-",
-                                _f(max(it[-1].e_max_deg))]))
+                                _f(max(it[-1].e_max_deg)), _f(max(it[-1].e_cont_max_deg))]))
     ablation = [_row([ex.title, _f(max(s[ex.key]["iterations"][0].e_rms_deg)),
                       _f(max(s[ex.key]["iterations"][-1].e_rms_deg)),
                       _f(max(s[ex.key]["iterations"][-1].e_max_deg))]) for ex in EXPERIMENTS]
     table4 = [_row([j + 1, _f(PAPER_TABLE4["e_max"][j]), _f(fa_last.e_max_deg[j]),
-                    _f(PAPER_TABLE4["e_ave"][j]), _f(fa_last.e_ave_deg[j]),
-                    _f(PAPER_TABLE4["e_rms"][j]), _f(fa_last.e_rms_deg[j])])
+                    _f(fa_last.e_cont_max_deg[j]), _f(PAPER_TABLE4["e_ave"][j]),
+                    _f(fa_last.e_ave_deg[j]), _f(PAPER_TABLE4["e_rms"][j]),
+                    _f(fa_last.e_rms_deg[j]), _f(fa_last.e_cont_rms_deg[j])])
               for j in range(4)]
     lg, ilc = facts["gains"], controller.ilc
     used = {"d_ilc": f"Gd = {ilc.d_gamma_d[0]:g} ({ilc.d_gamma_d[0] / controller.kd0[0]:.4f}"
@@ -295,10 +300,11 @@ def page_fields(runs_dir: Path, fig_rel: str, seconds: dict[str, float] | None,
         it = s[key]["iterations"]
         paper = PAPER_FIG13[key.removesuffix("_no_ff")]
         comparison.append(_row([label, f"{paper[0]} ({PAPER_REF34})", _f(max(it[0].e_max_deg)),
-                                f"{_f(paper[1])} ({PAPER_REF34})", _f(max(it[-1].e_max_deg))]))
+                                f"{_f(paper[1])} ({PAPER_REF34})", _f(max(it[-1].e_max_deg)),
+                                _f(max(it[-1].e_cont_max_deg))]))
     it = s["noilc"]["iterations"]
     comparison.append(_row(["noilc (beyond the paper)", "-", _f(max(it[0].e_max_deg)), "-",
-                            _f(max(it[-1].e_max_deg))]))
+                            _f(max(it[-1].e_max_deg)), _f(max(it[-1].e_cont_max_deg))]))
     cond_text, cond_ok = facts.get("paper_conditions", ("not measured", False))
     return {
         "diagnosis": facts.get("diagnosis", ""),
@@ -352,6 +358,7 @@ def page_fields(runs_dir: Path, fig_rel: str, seconds: dict[str, float] | None,
         "d_scale": f"{lg.d_scale:.4f}", "q_cutoff": f"{ilc.q_cutoff:.1f}",
         "viscous": str(facts["viscous"]), "coulomb": str(facts["coulomb"]),
         "ff_erms": _errors(s["feedforward_pd"]["iterations"][0].e_rms_deg),
+        "dense_points": str(fa_last.dense_points),
     }
 
 
