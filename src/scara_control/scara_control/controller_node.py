@@ -134,9 +134,12 @@ class ControllerNode:
         if not self.complete:
             return self._fail(res, f"iteration incomplete ({self.n} of {self.samples} "
                               "samples): nothing learnt")
+        events = getattr(self.ctrl, "events", [])  # a learning supervisor's actions
+        seen = len(events)
         self.ctrl.end_iteration()
         self.complete = False
         self.timing = timing_stats(self.arrivals, self.computes, self.dt)
+        self.timing["learning_events"] = list(events[seen:])
         self.node.get_logger().info(
             f"iteration learnt; control law {self.timing['compute_us']['p50']:.0f} us per "
             f"sample (p50), period p99 {self.timing['period_us']['p99']:.0f} us")

@@ -391,7 +391,9 @@ class Coordinator:
             "iterations_planned": self.iterations, "mode": self.mode,
             "wall_seconds": wall, "sim_seconds": sim,
             "sim_to_wall": sim / wall if wall > 0 and done else None,
-            "seconds_per_iteration": wall / done if done else None, "timing": self.timing}
+            "seconds_per_iteration": wall / done if done else None, "timing": self.timing,
+            "learning_events": [e for t in self.timing
+                                for e in t["controller"].get("learning_events", [])]}
         if status in ("interrupted", "failed"):
             extra[status] = reason
         write_summary(self.out, self.experiment.controller.name, "ros", self.reference.dt,

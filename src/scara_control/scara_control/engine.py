@@ -202,7 +202,9 @@ def write_run(out_dir: str | Path, setup: Setup, result: RunResult) -> Path:
     out = Path(out_dir)
     recs = result.iterations
     extra = {"stability": result.stability.as_dict() if result.stability else None,
-             "seconds_per_iteration": result.seconds_per_iteration}
+             "seconds_per_iteration": result.seconds_per_iteration,
+             # what a learning supervisor did (noilc: rollback, raise_w, stop_learning)
+             "learning_events": list(getattr(setup.controller, "events", []))}
     path = write_summary(out, result.controller, ENGINE_NAME, result.dt, len(result.t),
                          scenario_dict(setup.config), result.errors, extra)
     if recs:

@@ -80,6 +80,7 @@ def run_point(point: Point) -> PointResult:
         result = engine.run(setup, progress=done.append)
         extra["stability"] = result.stability.as_dict() if result.stability else None
         extra["seconds_per_iteration"] = result.seconds_per_iteration
+        extra["learning_events"] = list(getattr(setup.controller, "events", []))
     except (ValueError, ArithmeticError) as exc:  # every refusal of the engine is a ValueError
         status, reason = FAILED, f"{type(exc).__name__}: {exc}"
     except Exception as exc:  # noqa: BLE001 - recorded, the sweep goes on
