@@ -20,10 +20,18 @@ plant:
                              # reference (numpy) | auto (compiled if built, else fast)
     engine: pinocchio        # physics engine: 'pinocchio' (default) or 'mujoco' (generated MJCF)
     mujoco:                  # used with engine: mujoco (src/scara_sim/README.md, "MuJoCo")
-      integrator: RK4        # 'RK4' (friction per stage, as Plant), 'mj_RK4', 'implicitfast' or
-                             # 'Euler' (mj_step, friction held); timestep = dt / integrator.substeps
+      integrator: RK4        # mj_step with MuJoCo's 'RK4' | 'implicitfast' | 'Euler', friction
+                             # as MuJoCo joint damping (viscous) + frictionloss (coulomb);
+                             # 'project_rk4_on_mj_forward': the project's RK4 on mj_forward and
+                             # its tanh friction per stage (not MuJoCo stepping);
+                             # timestep = dt / integrator.substeps
       timeconst: 0.002       # solref time constant of the loop and screw equalities [s]
       dampratio: 1.0         # solref damping ratio
-      impedance: 0.9999      # solimp d0 = dwidth (0.9999: as hard as MuJoCo allows)
+      impedance: 0.9999      # solimp dmin (0.9999: as hard as MuJoCo allows; MuJoCo's 0.9)
+      impedance_max: 0.9999  # solimp dmax (MuJoCo's default 0.95)
+      friction_timeconst: 0.002  # solreffriction time constant of the frictionloss rows [s]
+      friction_impedance: 0.9999 # solimpfriction dmin = dmax (MuJoCo's default 0.9 / 0.95)
+      solver_iterations: 50  # Newton solver iterations
+      solver_tolerance: 1.0e-12  # Newton solver tolerance
       screw: armature        # 'armature' (end-effector inertia on the upper slide, exact) or
                              # 'equality' (end-effector hinge + soft joint equality)

@@ -12,12 +12,19 @@ end-effector is massless and only turns about z), 16 DoF, 12 constraint rows; 'e
 adds the end-effector hinge and the joint equality z_upper = -(h/2pi) phi (polycoef),
 17 DoF, 13 rows, whose softness shows under step-to-step torque jumps (README).
 
-`MujocoPlant(config, robot)` has Plant's interface (`step`, `applied_torque`, `reset`,
-`config`, `model`): torques enter as generalized forces on the theta dofs, held over each
-sub-step (dt / integrator.substeps). With `mujoco.integrator: RK4` (default) this module runs
-classical RK4 on mj_forward, friction (plant.friction_torque) evaluated at every stage as in
-Plant; `mj_RK4` (MuJoCo's own RK4), `implicitfast`, `Euler` call mj_step, friction held over
-each sub-step.
+`MujocoPlant(config, robot)` has Plant's interface (`step`, `step_dense`, `applied_torque`,
+`reset`, `config`, `model`): the motor torques enter as qfrc_applied on the theta dofs, held
+over each sub-step h = dt / integrator.substeps (mjOption.timestep = h). `mujoco.integrator`:
+- 'RK4' (default), 'implicitfast', 'Euler': MuJoCo stepping, `mj_step` with mjINT_RK4,
+  mjINT_IMPLICITFAST or mjINT_EULER, and MuJoCo's own friction: friction.viscous as joint
+  `damping`, friction.coulomb as joint `frictionloss` (dry friction, one constraint row per
+  theta hinge, solreffriction / solimpfriction from mujoco.friction_*) on the four actuated
+  hinges; friction.smoothing_velocity is not used.
+- 'project_rk4_on_mj_forward': NOT MuJoCo stepping. The project's classical RK4
+  (plant.rk4_second_order) on qacc from `mj_forward`, the project's tanh friction
+  (plant.friction_torque) at every stage: the same ODE as Plant, MuJoCo's dynamics only.
+Solver (all variants): Newton, mujoco.solver_iterations, mujoco.solver_tolerance, dense
+Jacobian; contacts disabled (so the cone is moot); MuJoCo's refsafe floor (timeconst >= 2 h).
 """
 
 from __future__ import annotations
@@ -29,8 +36,8 @@ from scara_sim.dynamics import ClosedChainDynamics, ModelConfig
 from scara_sim.kinematics import UPPER, Kinematics
 from scara_sim.model_api import Array, StateError, check_vector
 from scara_sim.params import RobotParams
-from scara_sim.plant import (MujocoConfig, PlantConfig, friction_torque, rk4_second_order,
-                             saturate)
+from scara_sim.plant import (PROJECT_RK4, FrictionConfig, MujocoConfig, PlantConfig,
+                             friction_torque, rk4_second_order, saturate)
 from scara_sim.stepper import ConstraintStepper
 
 # MuJoCo refuses moving bodies with zero mass or inertia; Pinocchio's zero entries (a rod's
@@ -43,12 +50,17 @@ def _v(x: Array | list[float]) -> str:
 
 
 def mjcf(robot: RobotParams, model: ModelConfig | None = None,
-         mujoco_config: MujocoConfig | None = None, timestep: float = 1e-3) -> str:
-    """MJCF text of the robot (layout in the module docstring; names as in dynamics.py)."""
+         mujoco_config: MujocoConfig | None = None, timestep: float = 1e-3,
+         friction: FrictionConfig | None = None) -> str:
+    """MJCF text of the robot (layout in the module docstring; names as in dynamics.py).
+    With MuJoCo stepping, `friction` (default none) becomes the theta hinges' damping and
+    frictionloss; with 'project_rk4_on_mj_forward' the hinges carry none (MujocoPlant adds
+    the tanh friction itself)."""
     if not isinstance(robot, RobotParams):
         raise TypeError(f"robot must be a RobotParams, got {type(robot).__name__}")
     model = ModelConfig() if model is None else model
     cfg = MujocoConfig() if mujoco_config is None else mujoco_config
+    fr = FrictionConfig() if friction is None else friction
     p, kin, eps = robot, Kinematics(robot), INERTIA_FLOOR
     # inertias from RobotParams, on purpose not read from dynamics.py's Pinocchio model: the
     # tests compare two independent builds of the same robot (S^T M S, trajectories)
@@ -56,12 +68,19 @@ def mjcf(robot: RobotParams, model: ModelConfig | None = None,
     bar_m = 2.0 * p.m_l
     bar_i = bar_m * p.l ** 2 / 12.0 if model.bar_inertia == "uniform" else bar_m * (p.l / 2) ** 2
     sol = (f'solref="{cfg.timeconst!r} {cfg.dampratio!r}" '
-           f'solimp="{cfg.impedance!r} {cfg.impedance!r} 0.001 0.5 2"')
+           f'solimp="{cfg.impedance!r} {cfg.impedance_max!r} 0.001 0.5 2"')
+    fi = cfg.friction_impedance
+    dry = (f' damping="{fr.viscous!r}" frictionloss="{fr.coulomb!r}" '
+           f'solreffriction="{cfg.friction_timeconst!r} 1.0" '
+           f'solimpfriction="{fi!r} {fi!r} 0.001 0.5 2"'
+           if cfg.integrator != PROJECT_RK4 else "")
+    integ = "RK4" if cfg.integrator == PROJECT_RK4 else cfg.integrator  # (unused by it)
     out = ['<mujoco model="parallel_scara">',
            '  <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>',
            '  <default><geom contype="0" conaffinity="0" rgba="0.6 0.6 0.7 1"/></default>',
-           f'  <option timestep="{timestep!r}" integrator="{cfg.integrator.removeprefix("mj_")}" '
-           f'gravity="0 0 {-p.g!r}" solver="Newton" iterations="50" tolerance="1e-12">',
+           f'  <option timestep="{timestep!r}" integrator="{integ}" '
+           f'gravity="0 0 {-p.g!r}" solver="Newton" jacobian="dense" '
+           f'iterations="{cfg.solver_iterations}" tolerance="{cfg.solver_tolerance!r}">',
            '    <flag contact="disable"/>',
            '  </option>',
            '  <worldbody>']
@@ -69,7 +88,7 @@ def mjcf(robot: RobotParams, model: ModelConfig | None = None,
         n = i + 1
         out += [f'    <body name="link_{n}" pos="{_v(kin.A_pts[i])}" '
                 f'xyaxes="{_v(kin.u[i])} {_v(kin.w[i])}">',
-                f'      <joint name="theta_{n}" type="hinge" axis="0 1 0"/>',
+                f'      <joint name="theta_{n}" type="hinge" axis="0 1 0"{dry}/>',
                 f'      <inertial pos="{p.b / 2!r} 0 0" mass="{p.m_b!r}" '
                 f'diaginertia="{eps!r} {rod_i!r} {rod_i!r}"/>',
                 f'      <geom type="capsule" fromto="0 0 0 {p.b!r} 0 0" size="0.012"/>',
@@ -147,7 +166,8 @@ class MujocoPlant:
         # its per-step guard (assembly mode, singularity) is the plant's (stepper.check)
         self._guard = ConstraintStepper(robot, self.config.model)
         self.model: ClosedChainDynamics = self._guard.primary
-        self.xml = mjcf(robot, self.config.model, self.config.mujoco)
+        self.xml = mjcf(robot, self.config.model, self.config.mujoco,
+                        friction=self.config.friction)
         self.mj_model = mujoco.MjModel.from_xml_string(self.xml)
         self.mj_data = mujoco.MjData(self.mj_model)
         self.hinge = self.config.mujoco.screw == "equality"
@@ -202,6 +222,39 @@ class MujocoPlant:
 
     def step(self, x: Array, tau: Array, dt: float) -> Array:
         """x(t + dt) from x(t) under constant tau, in integrator.substeps steps."""
+        return self._advance(x, tau, dt, None)
+
+    def step_dense(self, x: Array, tau: Array, dt: float, m: int) -> tuple[Array, Array]:
+        """(x(t + dt), X): `step`'s x_next (the plant left as `step` leaves it) and X, the
+        (m - 1, 8) states [theta, dtheta] at t + j dt/m, j = 1..m-1. Where j dt/m is a
+        sub-step boundary (m divides integrator.substeps) X holds that sub-step's state;
+        otherwise a cubic Hermite on theta between the bracketing sub-step states (with
+        their dtheta as slopes), dtheta from its derivative."""
+        if type(m) is not int or m < 1:  # noqa: E721 (bool is no count)
+            raise StateError(f"m must be an int >= 1, got {m!r}")
+        subs: list[Array] = []
+        x_next = self._advance(x, tau, dt, subs)
+        n = len(subs) - 1
+        out = np.empty((m - 1, 8))
+        for j in range(1, m):
+            s = j * n / m  # position in sub-steps
+            k = min(int(s), n - 1)
+            if j * n % m == 0:
+                out[j - 1] = subs[j * n // m]
+                continue
+            a, b, h = subs[k], subs[k + 1], dt / n
+            u = s - k
+            h00, h10, h01, h11 = (2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u,
+                                  -2 * u**3 + 3 * u**2, u**3 - u**2)
+            d00, d10, d01, d11 = (6 * u**2 - 6 * u, 3 * u**2 - 4 * u + 1, -6 * u**2 + 6 * u,
+                                  3 * u**2 - 2 * u)
+            out[j - 1, :4] = h00 * a[:4] + h10 * h * a[4:] + h01 * b[:4] + h11 * h * b[4:]
+            out[j - 1, 4:] = (d00 * a[:4] + d01 * b[:4]) / h + d10 * a[4:] + d11 * b[4:]
+        return x_next, out
+
+    def _advance(self, x: Array, tau: Array, dt: float, subs: list[Array] | None) -> Array:
+        """`step`; with `subs` a list, the [theta, dtheta] at every sub-step boundary
+        (0..n) is appended to it."""
         x = np.asarray(x, dtype=float)
         if x.shape != (8,) or not np.isfinite(x).all():
             raise StateError(f"x must be a finite array of shape (8,), got {x!r}")
@@ -214,18 +267,24 @@ class MujocoPlant:
         n = self.config.integrator.substeps
         h = dt / n
         m.opt.timestep = h  # MuJoCo's solref floor (2 timesteps) follows it
-        fric = self.config.friction
-        if self.config.mujoco.integrator == "RK4":
+
+        def record() -> None:
+            if subs is not None:
+                subs.append(np.concatenate([d.qpos[it], d.qvel[it]]))
+        record()
+        if self.config.mujoco.integrator == PROJECT_RK4:
             # classical RK4 on MuJoCo's (qpos, qvel): every joint is a hinge or a slide, so
-            # qpos integrates like a vector. mj_step's RK4 would hold qfrc_applied over the
-            # step; with friction evaluated per stage this integrates the same ODE as Plant
-            q, v = rk4_second_order(lambda vv, qq: self._acc(qq, vv, tau),
-                                    d.qpos.copy(), d.qvel.copy(), h, n)
-            d.qpos[:], d.qvel[:] = q, v
-        else:  # MuJoCo's own step; friction held over it
+            # qpos integrates like a vector; tanh friction at every stage, as Plant
+            q, v = d.qpos.copy(), d.qvel.copy()
+            for _ in range(n):  # one sub-step per call: the same operations as n at once
+                q, v = rk4_second_order(lambda vv, qq: self._acc(qq, vv, tau), q, v, h, 1)
+                d.qpos[:], d.qvel[:] = q, v
+                record()
+        else:  # MuJoCo stepping: its integrator, its damping and frictionloss
+            d.qfrc_applied[it] = tau
             for _ in range(n):
-                d.qfrc_applied[it] = tau - friction_torque(d.qvel[it], fric)
                 mujoco.mj_step(m, d)
+                record()
         qp = self._q_pin
         qp[self._src] = d.qpos[self._dst]  # (the guard reads theta and the elbow angles)
         self._guard.check(self._guard.from_primary(qp))
@@ -279,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", help="file to write (default: print)")
     args = ap.parse_args(argv)
     cfg = load_plant_config()
-    text = mjcf(load_robot_params(), cfg.model, cfg.mujoco)
+    text = mjcf(load_robot_params(), cfg.model, cfg.mujoco, friction=cfg.friction)
     if args.out:
         with open(args.out, "w", encoding="utf-8") as f:
             f.write(text)

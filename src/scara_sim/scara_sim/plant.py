@@ -84,25 +84,40 @@ class IntegratorConfig:
         check_fields(self, "integrator.")
 
 
-# RK4: classical RK4 on mj_forward, friction per stage (as Plant); the others call mj_step
-# (mj_RK4 is MuJoCo's own RK4), friction held over each sub-step
-MJ_INTEGRATORS = ("RK4", "mj_RK4", "implicitfast", "Euler")
+# 'RK4', 'implicitfast', 'Euler': mj_step with MuJoCo's integrator (mjINT_RK4, ...) and
+# MuJoCo's own friction (joint damping, frictionloss); the project's RK4 on mj_forward with
+# the project's tanh friction per stage only under its own name (mujoco_plant docstring)
+PROJECT_RK4 = "project_rk4_on_mj_forward"
+MJ_INTEGRATORS = ("RK4", "implicitfast", "Euler", PROJECT_RK4)
 
 
 @dataclass(frozen=True)
 class MujocoConfig:
     """Settings of the MuJoCo engine (`plant.mujoco.*`; used with `engine: mujoco`)."""
 
-    integrator: str = param("RK4", "'RK4': this module's RK4 on mj_forward, friction per "
-                            "stage; 'mj_RK4', 'implicitfast', 'Euler': mj_step, friction "
-                            "held over each sub-step", "", choices=MJ_INTEGRATORS)
+    integrator: str = param(
+        "RK4", "'RK4', 'implicitfast', 'Euler': mj_step with that MuJoCo integrator, "
+        "friction as MuJoCo joint damping + frictionloss; 'project_rk4_on_mj_forward': "
+        "the project's RK4 on mj_forward's qacc with its tanh friction per stage (not "
+        "MuJoCo stepping)", "", choices=MJ_INTEGRATORS)
     timeconst: float = param(
         0.002, "solref time constant of the loop-closure and screw equalities (MuJoCo "
         "raises it to 2 timesteps)", "s", 1e-6, 1.0)
     dampratio: float = param(1.0, "solref damping ratio of the equalities", "", 0.0, 10.0)
     impedance: float = param(
-        0.9999, "solimp d0 = dwidth of the equalities (1: hard constraint)", "", 0.0001,
-        0.9999)
+        0.9999, "solimp dmin of the equalities (1: hard constraint)", "", 0.0001, 0.9999)
+    impedance_max: float = param(
+        0.9999, "solimp dmax of the equalities (MuJoCo's default 0.95)", "", 0.0001, 0.9999)
+    friction_timeconst: float = param(
+        0.002, "solreffriction time constant of the frictionloss rows (dry friction; "
+        "MuJoCo raises it to 2 timesteps)", "s", 1e-6, 1.0)
+    friction_impedance: float = param(
+        0.9999, "solimpfriction dmin = dmax of the frictionloss rows (1: ideal stick)", "",
+        0.0001, 0.9999)
+    solver_iterations: int = param(50, "Newton solver iterations (mjOption.iterations)",
+                                   "", 1, 1000)
+    solver_tolerance: float = param(1e-12, "Newton solver tolerance (mjOption.tolerance)",
+                                    "", 0.0, 1e-2)
     screw: str = param(
         "armature", "'armature': end-effector inertia as armature I/(h/2pi)^2 on the upper "
         "platform's slide (exact, 16 DoF); 'equality': end-effector hinge tied to the slide "
