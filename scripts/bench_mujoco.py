@@ -30,8 +30,8 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 POSE = np.array([0.02, -0.03, -0.55, 0.3])
 DTH = np.array([0.5, -0.3, 0.2, 0.4])
 SETTINGS = {"mujoco_rk4": {}, "mujoco_rk4_screw_equality": {"screw": "equality"},
-            "mujoco_mj_rk4": {"integrator": "mj_RK4"},
-            "mujoco_implicitfast": {"integrator": "implicitfast"}}
+            "mujoco_implicitfast": {"integrator": "implicitfast"},
+            "mujoco_project_rk4_on_mj_forward": {"integrator": "project_rk4_on_mj_forward"}}
 
 
 def main() -> int:

@@ -1,12 +1,14 @@
 #!/usr/bin/env python3
-"""MuJoCo engine vs the Pinocchio plant: the numbers of src/scara_sim/README.md ("MuJoCo").
+"""MuJoCo engine vs the Pinocchio plant: the cross-check of src/scara_sim/README.md ("MuJoCo").
 
-1. Open loop: the pick path's feedforward torques (inverse dynamics + friction, one
-   iteration, 250 steps of 1 ms), alone and plus seeded 2 N m rms steps (as the test),
-   replayed on both engines; max joint deviation [deg] for several MuJoCo settings
-   (step times: scripts/bench_mujoco.py).
-2. Closed loop: 15 iterations of a few learning laws on each engine (batch engine,
-   `engine` override); final max |e| [deg] on each.
+1. Open loop: the applied torques of one closed-loop iteration (iteration 1 of the default
+   experiment, fuzzy_adaptive_ilc on the Pinocchio plant, batch engine; 250 steps of 1 ms,
+   44 deg of motion) replayed on MuJoCo under each setting and on the Pinocchio plant (its
+   oracle: 4 RK4 sub-steps friction off, 16 with friction; 1 for the row marked so); max
+   joint deviation [deg] over the iteration, with the cause each row isolates.
+2. Closed loop: 15 iterations of fuzzy_adaptive_ilc and noilc through the batch engine on
+   each honest MuJoCo setting (`engine=mujoco`, `mujoco.*` overrides) and on Pinocchio;
+   E_max (max over joints) of each iteration, first / best / final, or where it stopped.
 
     .venv/bin/python scripts/mujoco_compare.py [--iterations 15] [--quick]
 
@@ -22,86 +24,64 @@ import time
 from pathlib import Path
 from typing import Any
 
+import mujoco
 import numpy as np
 
-from scara_sim.kinematics import Kinematics
-from scara_sim.mujoco_plant import feedforward_torques, replay
-from scara_sim.params import load_robot_params
-from scara_sim.plant import PlantConfig, load_plant_config, make_plant
-from scara_traj.path import load_path_config, make_reference
+from scara_sim.mujoco_plant import replay
+from scara_sim.plant import PROJECT_RK4, FrictionConfig, PlantConfig, friction_torque, make_plant
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-LAWS = ("pd_ilc", "fuzzy_adaptive_ilc", "noilc")
-
-# (label, MujocoConfig changes, substeps)
-VARIANTS: list[tuple[str, dict[str, Any], int]] = [
-    ("RK4 (default): solref 2 ms, solimp 0.9999, screw as armature", {}, 1),
-    ("RK4, screw as soft joint equality (17 DoF)", {"screw": "equality"}, 1),
-    ("RK4, solimp 0.99", {"impedance": 0.99}, 1),
-    ("RK4, solref 10 ms", {"timeconst": 0.01}, 1),
-    ("RK4, MuJoCo's defaults solref 20 ms, solimp 0.9", {"timeconst": 0.02, "impedance": 0.9}, 1),
-    ("mj_RK4 (mj_step, friction held)", {"integrator": "mj_RK4"}, 1),
-    ("implicitfast (friction held)", {"integrator": "implicitfast"}, 1),
-    ("Euler (friction held)", {"integrator": "Euler"}, 1),
-    ("RK4, 4 sub-steps (Pinocchio also 4)", {}, 4),
+LAWS = ("fuzzy_adaptive_ilc", "noilc")
+SOFT = {"timeconst": 0.02, "impedance": 0.9, "impedance_max": 0.95}  # MuJoCo's defaults
+OFF, ON = "off", "on"
+# (label, friction off/on, MuJoCo substeps, MujocoConfig changes, cause), Pinocchio oracle
+# at 4 (off) or 16 (on) sub-steps unless the label says otherwise
+VARIANTS: list[tuple[str, str, int, dict[str, Any], str]] = [
+    ("RK4 (default: solref 2 ms, solimp 0.9999)", OFF, 1, {},
+     "equality softness (next row)"),
+    ("RK4, solref 0.5 ms (4 sub-steps)", OFF, 4, {"timeconst": 5e-4}, "stiffer: 15x less"),
+    ("RK4, solref 4 ms", OFF, 1, {"timeconst": 4e-3}, "softer: 3x more"),
+    ("RK4, solimp 0.999", OFF, 1, {"impedance": 0.999, "impedance_max": 0.999},
+     "softer: 9x more"),
+    ("RK4, viscous only (joint damping)", "viscous", 1, {}, "damping = viscous term"),
+    ("RK4, friction on (damping + frictionloss)", ON, 1, {},
+     "dry friction vs tanh (v_s 0.01)"),
+    ("RK4, friction on, 8 sub-steps, solref(friction) 0.25 ms; Pinocchio v_s 3e-4, 128 "
+     "sub-steps", "sharp", 8, {"friction_timeconst": 2.5e-4, "timeconst": 2.5e-4},
+     "both nearer ideal Coulomb"),
+    ("RK4, frictionloss at MuJoCo's default softness (20 ms, 0.9)", ON, 1,
+     {"friction_timeconst": 0.02, "friction_impedance": 0.9}, "soft stick"),
+    ("mj_step RK4, tanh friction held over each step (issue's 'friction held')", "held", 1,
+     {}, "friction not re-evaluated per stage"),
+    ("RK4, MuJoCo's default solref 20 ms / solimp 0.9, 0.95", OFF, 1, SOFT,
+     "soft loop closures"),
+    ("RK4, MuJoCo's default solref/solimp, friction on", ON, 1, SOFT, "soft loops + dry"),
+    ("RK4, screw as soft joint equality (17 DoF)", OFF, 1, {"screw": "equality"},
+     "soft screw"),
+    ("implicitfast", OFF, 1, {"integrator": "implicitfast"}, "1st-order integrator"),
+    ("implicitfast, 4 sub-steps", OFF, 4, {"integrator": "implicitfast"}, "4x less"),
+    ("implicitfast, friction on", ON, 1, {"integrator": "implicitfast"}, "integrator + dry"),
+    ("Euler", OFF, 1, {"integrator": "Euler"}, "1st-order integrator"),
+    ("project_rk4_on_mj_forward, friction on (Pinocchio at 1 sub-step)", "same", 1,
+     {"integrator": PROJECT_RK4}, "same ODE, same RK4: not a cross-check"),
 ]
+# honest settings of the closed-loop runs: name -> overrides
+SETTINGS: dict[str, dict[str, Any]] = {
+    "pinocchio": {"engine": "pinocchio"},
+    "mujoco RK4 (default)": {"engine": "mujoco"},
+    "mujoco RK4, default solref/solimp": {"engine": "mujoco", **{
+        f"mujoco.{k}": v for k, v in SOFT.items()}},
+    "mujoco RK4, screw equality": {"engine": "mujoco", "mujoco.screw": "equality"},
+    "mujoco implicitfast": {"engine": "mujoco", "mujoco.integrator": "implicitfast"},
+    "mujoco Euler": {"engine": "mujoco", "mujoco.integrator": "Euler"},
+}
 
 
-def _with(cfg: PlantConfig, engine: str, substeps: int, **mj: Any) -> PlantConfig:
+def _with(cfg: PlantConfig, engine: str, substeps: int, friction: FrictionConfig,
+          **mj: Any) -> PlantConfig:
     return dataclasses.replace(
-        cfg, engine=engine, mujoco=dataclasses.replace(cfg.mujoco, **mj),
+        cfg, engine=engine, friction=friction, mujoco=dataclasses.replace(cfg.mujoco, **mj),
         integrator=dataclasses.replace(cfg.integrator, substeps=substeps))
-
-
-def open_loop() -> dict[str, Any]:
-    robot, cfg = load_robot_params(), load_plant_config()
-    ref = make_reference(load_path_config(), Kinematics(robot))
-    x0 = np.concatenate([ref.q[0], ref.dq[0]])
-    pins: dict[tuple[int, bool], np.ndarray] = {}
-
-    def pinocchio(sub: int, steps: bool = True) -> np.ndarray:
-        if (sub, steps) not in pins:
-            pins[sub, steps] = replay(make_plant(_with(cfg, "pinocchio", sub), robot), x0,
-                                      tau if steps else smooth, ref.dt)
-        return pins[sub, steps]
-
-    smooth = feedforward_torques(make_plant(cfg, robot).model, cfg, ref.q, ref.dq, ref.ddq)
-    # as tests/test_mujoco.py: plus seeded 2 N m rms steps, a feedback loop's jumps
-    tau = smooth + np.random.default_rng(7).normal(0.0, 2.0, smooth.shape)
-    rows = []
-    for label, mj, sub in VARIANTS:
-        plant = make_plant(_with(cfg, "mujoco", sub, **mj), robot)
-        xm = replay(plant, x0, tau, ref.dt)
-        plant.reset()
-        xs = replay(plant, x0, smooth, ref.dt)
-        rows.append({"variant": label, "substeps": sub, "mujoco": to_plain(mj),
-                     "max_dev_deg": _dev(xm, pinocchio(sub)),
-                     "smooth_max_dev_deg": _dev(xs, pinocchio(sub, False))})
-    x8, x1 = pinocchio(8), pinocchio(1)
-    return {"motion_deg": float(np.degrees(np.ptp(x1[:, :4], axis=0)).max()),
-            "pinocchio_1_vs_8_substeps_deg": _dev(x1, x8),
-            "pinocchio_1_vs_8_substeps_smooth_deg": _dev(pinocchio(1, False),
-                                                         pinocchio(8, False)),
-            "rows": rows}
-
-
-def friction_substeps() -> list[dict[str, Any]]:
-    """The Pinocchio plant's own 1 ms RK4 against 8 sub-steps under the feedforward torques,
-    per friction model: what the engines share (same ODE, same RK4), so no cross-check."""
-    from scara_sim.plant import FrictionConfig
-
-    robot, cfg0 = load_robot_params(), load_plant_config()
-    ref = make_reference(load_path_config(), Kinematics(robot))
-    x0 = np.concatenate([ref.q[0], ref.dq[0]])
-    rows = []
-    for fr in (cfg0.friction, dataclasses.replace(cfg0.friction, coulomb=0.0),
-               dataclasses.replace(cfg0.friction, smoothing_velocity=0.1), FrictionConfig()):
-        cfg = dataclasses.replace(cfg0, friction=fr)
-        tau = feedforward_torques(make_plant(cfg, robot).model, cfg, ref.q, ref.dq, ref.ddq)
-        xs = [replay(make_plant(_with(cfg, "pinocchio", n), robot), x0, tau, ref.dt)
-              for n in (1, 8)]
-        rows.append({"friction": dataclasses.asdict(fr), "dev_deg": _dev(*xs)})
-    return rows
 
 
 def _dev(a: np.ndarray, b: np.ndarray) -> float:
@@ -109,46 +89,77 @@ def _dev(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.degrees(np.abs(a[:, :4] - b[:, :4]).max()))
 
 
-def to_plain(d: dict[str, Any]) -> dict[str, Any]:
-    return {k: (float(v) if isinstance(v, float) else v) for k, v in d.items()}
+def held_tanh(plant: Any, x0: np.ndarray, tau: np.ndarray, fric: FrictionConfig
+              ) -> np.ndarray:
+    """mj_step (RK4) with the tanh friction of the step's start held over it."""
+    plant.set_state(x0)
+    m, d, it = plant.mj_model, plant.mj_data, plant._i_theta
+    xs = [x0]
+    for t in tau:
+        d.qfrc_applied[it] = t - friction_torque(d.qvel[it], fric)
+        mujoco.mj_step(m, d)
+        xs.append(np.concatenate([d.qpos[it], d.qvel[it]]))
+    return np.array(xs)
+
+
+def open_loop() -> dict[str, Any]:
+    from scara_control.config import load_experiment
+    from scara_control.engine import build_setup, run_iteration
+
+    exp = load_experiment(None, 1, {})
+    setup = build_setup(exp)
+    rec = run_iteration(setup.controller, setup.simulator, setup.reference, 1)
+    tau, x0, dt, robot, cfg = rec.tau_applied, rec.x[0], setup.reference.dt, exp.robot, exp.plant
+    fr = {OFF: FrictionConfig(), ON: cfg.friction, "held": cfg.friction, "same": cfg.friction,
+          "viscous": dataclasses.replace(cfg.friction, coulomb=0.0), "sharp": cfg.friction}
+    oracle = {OFF: (4, fr[OFF]), ON: (16, fr[ON]), "held": (16, fr[ON]), "same": (1, fr[ON]),
+              "viscous": (4, fr["viscous"]),
+              "sharp": (128, dataclasses.replace(cfg.friction, smoothing_velocity=3e-4))}
+    pins: dict[str, np.ndarray] = {}
+    rows = []
+    for label, kind, sub, mj, cause in VARIANTS:
+        if kind not in pins:
+            n, f = oracle[kind]
+            pins[kind] = replay(make_plant(_with(cfg, "pinocchio", n, f), robot), x0, tau, dt)
+        t0 = time.perf_counter()
+        plant = make_plant(_with(cfg, "mujoco", sub, fr[kind] if kind != "held" else fr[OFF],
+                                 **mj), robot)
+        xm = (held_tanh(plant, x0, tau, fr[ON]) if kind == "held"
+              else replay(plant, x0, tau, dt))
+        rows.append({"variant": label, "friction": kind, "substeps": sub,
+                     "mujoco": {k: v for k, v in mj.items()}, "cause": cause,
+                     "max_dev_deg": _dev(xm, pins[kind]),
+                     "max_dev_dtheta_deg_s": float(np.degrees(np.abs(
+                         xm[:, 4:] - pins[kind][:, 4:]).max())),
+                     "seconds": time.perf_counter() - t0})
+    p1 = replay(make_plant(_with(cfg, "pinocchio", 1, fr[ON]), robot), x0, tau, dt)
+    return {"motion_deg": float(np.degrees(np.ptp(rec.x[:, :4], axis=0)).max()),
+            "pinocchio_1_vs_16_substeps_friction_on_deg": _dev(p1, pins[ON]),
+            "rows": rows}
 
 
 def closed_loop(iterations: int, laws: tuple[str, ...] = LAWS) -> list[dict[str, Any]]:
     from scara_control.config import load_experiment
-    from scara_control.engine import build_setup, run
+    from scara_control.engine import DivergenceError, build_setup, run_iteration
 
     rows = []
     for law in laws:
-        row: dict[str, Any] = {"law": law}
-        for engine in ("pinocchio", "mujoco"):
-            cfg = load_experiment(None, iterations, {"controller.name": law, "engine": engine})
+        for name, ov in SETTINGS.items():
+            setup = build_setup(load_experiment(None, iterations, {"controller.name": law, **ov}))
+            e_max: list[float] = []
+            stopped = None
             t0 = time.perf_counter()
-            res = run(build_setup(cfg))
-            errs = [r.errors for r in res.iterations]
-            row[engine] = {"first_e_max_deg": float(max(errs[0].e_max_deg)),
-                           "final_e_max_deg": float(max(errs[-1].e_max_deg)),
-                           "final_e_rms_deg": float(max(errs[-1].e_rms_deg)),
-                           "ms_per_iteration": res.seconds_per_iteration * 1e3,
-                           "wall_s": time.perf_counter() - t0}
-        rows.append(row)
+            try:
+                for k in range(1, iterations + 1):
+                    rec = run_iteration(setup.controller, setup.simulator, setup.reference, k)
+                    e_max.append(float(max(rec.errors.e_max_deg)))
+            except DivergenceError as exc:
+                stopped = str(exc)
+            rows.append({"law": law, "setting": name, "overrides": ov, "e_max_deg": e_max,
+                         "stopped": stopped, "wall_s": time.perf_counter() - t0})
+            print(f"  {law} / {name}: {', '.join(f'{v:.2e}' for v in e_max)}"
+                  f"{'; ' + stopped if stopped else ''}", flush=True)
     return rows
-
-
-def equality_screw_run(iterations: int, law: str = "noilc") -> dict[str, Any]:
-    """The same law on MuJoCo with the screw as a soft joint equality (mujoco.screw)."""
-    from scara_control.config import load_experiment
-    from scara_control.engine import DivergenceError, build_setup, run_iteration
-
-    cfg = load_experiment(None, iterations, {"controller.name": law, "engine": "mujoco",
-                                             "mujoco.screw": "equality"})
-    setup, e_max = build_setup(cfg), []
-    try:
-        for k in range(1, iterations + 1):
-            rec = run_iteration(setup.controller, setup.simulator, setup.reference, k)
-            e_max.append(float(max(rec.errors.e_max_deg)))
-    except DivergenceError as exc:
-        return {"law": law, "e_max_deg": e_max, "diverged": str(exc)}
-    return {"law": law, "e_max_deg": e_max, "diverged": None}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -158,38 +169,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="open loop only")
     args = ap.parse_args(argv)
     ol = open_loop()
-    print(f"open loop: pick-path feedforward torques (+ steps), {ol['motion_deg']:.1f} deg of "
-          f"motion; Pinocchio plant 1 vs 8 sub-steps: {ol['pinocchio_1_vs_8_substeps_deg']:.2e}"
-          f" deg (feedforward only {ol['pinocchio_1_vs_8_substeps_smooth_deg']:.2e})\n")
-    print("| MuJoCo setting | max dev [deg], feedforward + steps | feedforward only |")
-    print("|---|---|---|")
+    out: dict[str, Any] = {"mujoco": mujoco.__version__, "open_loop": ol}
+    print(f"open loop: iteration 1's applied torques (fuzzy_adaptive_ilc, closed loop on "
+          f"Pinocchio), {ol['motion_deg']:.1f} deg of motion; Pinocchio 1 vs 16 sub-steps "
+          f"(friction on): {ol['pinocchio_1_vs_16_substeps_friction_on_deg']:.2e} deg\n")
+    print("| MuJoCo setting | friction | max dev [deg] | dtheta [deg/s] | cause |")
+    print("|---|---|---|---|---|")
     for r in ol["rows"]:
-        print(f"| {r['variant']} | {r['max_dev_deg']:.2e} | {r['smooth_max_dev_deg']:.2e} |")
-    out: dict[str, Any] = {"open_loop": ol, "friction_substeps": friction_substeps()}
-    print("\nPinocchio plant, 1 ms RK4 vs 8 sub-steps, feedforward torques\n")
-    print("| viscous [N m s/rad] | coulomb [N m] | v_s [rad/s] | deviation [deg] |")
-    print("|---|---|---|---|")
-    for r in out["friction_substeps"]:
-        f = r["friction"]
-        print(f"| {f['viscous']} | {f['coulomb']} | {f['smoothing_velocity']} | "
-              f"{r['dev_deg']:.2e} |")
+        print(f"| {r['variant']} | {r['friction']} | {r['max_dev_deg']:.2e} | "
+              f"{r['max_dev_dtheta_deg_s']:.1e} | {r['cause']} |")
     if not args.quick:
-        cl = closed_loop(args.iterations)
-        out["closed_loop"] = cl
-        out["equality_screw"] = eq = equality_screw_run(args.iterations)
+        print(f"\nclosed loop, {args.iterations} iterations, E_max [deg] per iteration")
+        out["closed_loop"] = cl = closed_loop(args.iterations)
         out["iterations"] = args.iterations
-        print(f"\nclosed loop, {args.iterations} iterations, max over joints of e_max [deg]\n")
-        print("| law | iteration 1: Pinocchio / MuJoCo | final: Pinocchio | final: MuJoCo | "
-              "ms per iteration: Pinocchio / MuJoCo |")
-        print("|---|---|---|---|---|")
+        print("\n| law | plant | first E_max | best | final E_max | stopped |")
+        print("|---|---|---|---|---|---|")
         for r in cl:
-            p, m = r["pinocchio"], r["mujoco"]
-            print(f"| {r['law']} | {p['first_e_max_deg']:.3e} / {m['first_e_max_deg']:.3e} | "
-                  f"{p['final_e_max_deg']:.3e} | {m['final_e_max_deg']:.3e} | "
-                  f"{p['ms_per_iteration']:.0f} / {m['ms_per_iteration']:.0f} |")
-        print(f"\n{eq['law']} on MuJoCo with mujoco.screw = equality: e_max [deg] per "
-              f"iteration {', '.join(f'{v:.2e}' for v in eq['e_max_deg'])}; "
-              f"{eq['diverged'] or 'no divergence'}")
+            e = r["e_max_deg"]
+            print(f"| {r['law']} | {r['setting']} | {e[0]:.3e} | {min(e):.3e} | {e[-1]:.3e} "
+                  f"(it. {len(e)}) | {r['stopped'] or '-'} |")
     path = REPO_ROOT / "bench" / "mujoco_compare.json"
     path.parent.mkdir(exist_ok=True)
     path.write_text(json.dumps(out, indent=2) + "\n")

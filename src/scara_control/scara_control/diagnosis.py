@@ -445,9 +445,15 @@ sub-step times against the path itself (`scara_control.intersample`):
 
 ### 5. The same laws on a second physics engine
 
-The default scenario with the plant integrated by MuJoCo instead (`--set engine=mujoco`:
-an MJCF generated from robot.yaml, loops closed by stiff equality constraints, RK4 with the
-friction per stage; src/scara_sim/README.md, "MuJoCo"), 15 iterations:
+The default scenario with the plant stepped by MuJoCo instead (`--set engine=mujoco`: an
+MJCF generated from robot.yaml, loops closed by stiff soft equalities (solref 2 ms, solimp
+0.9999), `mj_step` with MuJoCo's RK4, the friction as MuJoCo's joint damping and dry
+`frictionloss`; src/scara_sim/README.md, "MuJoCo"), 15 iterations. Measured by
+scripts/mujoco_compare.py, over one iteration's applied torques replayed open loop, the
+engines differ by 7.0e-6 deg with friction off (the equalities' softness: 4.6e-7 at
+solref 0.5 ms) and by 6.9e-2 deg with friction on (MuJoCo's dry friction sticks, the
+plant's tanh Coulomb term with v_s = 0.01 rad/s creeps); MuJoCo's default solref/solimp
+give 0.18 deg, implicitfast 0.24 (first order).
 
 | law | Pinocchio plant | MuJoCo plant |
 | --- | --- | --- |
