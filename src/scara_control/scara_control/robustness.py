@@ -72,7 +72,10 @@ def mujoco_cases() -> list[Case]:
 
 
 MUJOCO_SETTINGS: tuple[tuple[str, str, dict[str, Any]], ...] = (
-    ("rk4", "RK4", {"mujoco.integrator": "RK4"}),
+    ("rk4", "RK4 (stiff equalities, the default)", {"mujoco.integrator": "RK4"}),
+    ("rk4_soft", "RK4, MuJoCo's default solref 20 ms / solimp 0.9, 0.95",
+     {"mujoco.integrator": "RK4", "mujoco.timeconst": 0.02, "mujoco.impedance": 0.9,
+      "mujoco.impedance_max": 0.95}),
     ("implicitfast", "implicitfast", {"mujoco.integrator": "implicitfast"}),
     ("screw_equality", "RK4, screw as a soft equality",
      {"mujoco.integrator": "RK4", "mujoco.screw": "equality"}),
