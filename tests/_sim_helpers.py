@@ -28,4 +28,4 @@ def short_reference(n: int):  # noqa: ANN201 (a JointReference-like namespace)
     from scara_sim.params import load_robot_params
     full = pick_reference(Kinematics(load_robot_params()))
     return SimpleNamespace(t=full.t[:n], q=full.q[:n], dq=full.dq[:n], ddq=full.ddq[:n],
-                           dt=full.dt, n_samples=n)
+                           dt=full.dt, n_samples=n, config=full.config)

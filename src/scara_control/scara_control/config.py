@@ -91,6 +91,19 @@ class NoilcConfig:
                                  0.0)
     w_rel: float = param(1.0e-4, "input weight w = w_rel * ||W^1/2 G||_2^2 (the rule for w)",
                          "", 1e-12, 1e6)
+    subsamples: int = param(
+        8, "m: the cost weights the nominal model's positions at t_n + j dt / m, j = 1..m "
+        "(1 = the sampled-only law)", "", 1, 32)
+    sample_weight: float = param(
+        4.0, "weight of the sample rows (j = m) relative to the between-sample rows", "",
+        1e-6, 1e6)
+    supervisor: bool = param(True, "watch the run: roll back, raise w, stop learning")
+    rise_factor: float = param(
+        1.1, "supervisor: an iteration whose error score exceeds rise_factor x the best so "
+        "far rolls the memory back to the best iteration's", "", 1.0, 100.0)
+    w_raise: float = param(10.0, "supervisor: factor on w_rel at each rollback", "", 1.0,
+                           1e6)
+    max_raises: int = param(3, "supervisor: raises of w before learning stops", "", 0, 20)
 
 
 @dataclass(frozen=True)

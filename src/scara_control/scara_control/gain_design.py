@@ -30,32 +30,69 @@ def lifted_response(model: Any, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLik
     """
     from scipy.linalg import expm
 
-    qs, vs, acc = (np.asarray(a, dtype=float) for a in (q_d, dq_d, ddq_d))
+    qs, vs, acc, k = _lifted_inputs(q_d, dq_d, ddq_d, kp, kd)
     s = qs.shape[0] - 1
-    if s < 1 or qs.shape != vs.shape or qs.shape != acc.shape or qs.shape[1] != 4:
-        raise ValueError(f"reference arrays must share shape (N, 4), N >= 2, got {qs.shape}")
-    k = np.hstack([gain_matrix(kp, 4), gain_matrix(kd, 4)])
     g = np.zeros((8 * s, 4 * s))
     row = np.zeros((8, 4 * s))  # dx(n) as a function of u (dx(0) = 0, Assumption 1)
-    eye = np.eye(4)
     for n in range(s):
-        q, v, a = qs[n], vs[n], acc[n]
-        hq = np.column_stack([(model.inverse(q + step * eye[i], v, a)
-                               - model.inverse(q - step * eye[i], v, a)) / (2 * step)
-                              for i in range(4)])
-        hv = np.column_stack([(model.inverse(q, v + step * eye[i], a)
-                               - model.inverse(q, v - step * eye[i], a)) / (2 * step)
-                              for i in range(4)])
-        minv = np.linalg.inv(model.mass_matrix(q))
-        big = np.zeros((12, 12))
-        big[:4, 4:8] = eye
-        big[4:8, :4], big[4:8, 4:8], big[4:8, 8:] = -minv @ hq, -minv @ hv, minv
-        ed = expm(big * dt)
+        ed = expm(_linearised(model, qs[n], vs[n], acc[n], step) * dt)
         a_d, b_d = ed[:8, :8], ed[:8, 8:]
         row = (a_d - b_d @ k) @ row
         row[:, 4 * n:4 * n + 4] += b_d
         g[8 * n:8 * n + 8] = row
     return g
+
+
+def lifted_dense_positions(model: Any, q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike,
+                           kp: ArrayLike, kd: ArrayLike, dt: float, points: int,
+                           step: float = 1e-7) -> Array:
+    """`lifted_response`'s position rows at `points` times inside each interval, t_n + j dt
+    / points, j = 1..points (j = points: the sample n + 1), the same linearisation held over
+    the interval. Rows (n, j, joint): shape (4 points S, 4 S)."""
+    from scipy.linalg import expm
+
+    qs, vs, acc, k = _lifted_inputs(q_d, dq_d, ddq_d, kp, kd)
+    s = qs.shape[0] - 1
+    p4 = 4 * points
+    g = np.zeros((p4 * s, 4 * s))
+    row = np.zeros((8, 4 * s))
+    for n in range(s):
+        e1 = expm(_linearised(model, qs[n], vs[n], acc[n], step) * (dt / points))
+        ej = np.eye(12)
+        start = row
+        for j in range(points):
+            ej = e1 @ ej  # expm(big j h)
+            a_j, b_j = ej[:8, :8], ej[:8, 8:]
+            out = (a_j - b_j @ k) @ start
+            out[:, 4 * n:4 * n + 4] += b_j
+            g[p4 * n + 4 * j:p4 * n + 4 * j + 4] = out[:4]
+        row = out
+    return g
+
+
+def _lifted_inputs(q_d: ArrayLike, dq_d: ArrayLike, ddq_d: ArrayLike, kp: ArrayLike,
+                   kd: ArrayLike) -> tuple[Array, Array, Array, Array]:
+    qs, vs, acc = (np.asarray(a, dtype=float) for a in (q_d, dq_d, ddq_d))
+    if qs.shape[0] < 2 or qs.shape != vs.shape or qs.shape != acc.shape or qs.shape[1] != 4:
+        raise ValueError(f"reference arrays must share shape (N, 4), N >= 2, got {qs.shape}")
+    return qs, vs, acc, np.hstack([gain_matrix(kp, 4), gain_matrix(kd, 4)])
+
+
+def _linearised(model: Any, q: Array, v: Array, a: Array, step: float) -> Array:
+    """The 12 x 12 generator [[0, I, 0], [-M^-1 H_q, -M^-1 H_v, M^-1], 0] of Eq. 1
+    linearised at (q, v, a) by central differences of model.inverse (ZOH input rows)."""
+    eye = np.eye(4)
+    hq = np.column_stack([(model.inverse(q + step * eye[i], v, a)
+                           - model.inverse(q - step * eye[i], v, a)) / (2 * step)
+                          for i in range(4)])
+    hv = np.column_stack([(model.inverse(q, v + step * eye[i], a)
+                           - model.inverse(q, v - step * eye[i], a)) / (2 * step)
+                          for i in range(4)])
+    minv = np.linalg.inv(model.mass_matrix(q))
+    big = np.zeros((12, 12))
+    big[:4, 4:8] = eye
+    big[4:8, :4], big[4:8, 4:8], big[4:8, 8:] = -minv @ hq, -minv @ hv, minv
+    return big
 
 
 @dataclass(frozen=True)

@@ -41,6 +41,7 @@ class NormOptimalGain:
     sigma_max: float  # ||W^1/2 G||_2
     sigma_min: float
     build_seconds: float
+    offset: Array | None = None  # continuous design: du = L e + offset (ContinuousDesign)
 
     @property
     def margin(self) -> float:
@@ -84,6 +85,78 @@ def norm_optimal_gain(g_pos: Array, weights: Array, w_rel: float) -> NormOptimal
     return NormOptimalGain(learning, w, contraction, float(np.mean(sv2 > w)),
                            float(np.sqrt(sv2[-1])), float(np.sqrt(sv2[0])),
                            time.perf_counter() - t0)
+
+
+def dense_weights(joint: Array, sample_weight: float, points: int, intervals: int) -> Array:
+    """Diagonal of W over dense rows (n, j, joint): joint weights times 1 between the
+    samples (j < points) and sample_weight at the sample (j = points)."""
+    per = np.ones(points)
+    per[-1] = sample_weight
+    return np.tile(np.outer(per, np.asarray(joint, dtype=float)).ravel(), intervals)
+
+
+class SampledDesign:
+    """Today's sampled-only law (subsamples = 1): norm_optimal_gain, exactly."""
+
+    def __init__(self, g_pos: Array, weights: Array) -> None:
+        self.g_pos, self.weights = g_pos, np.asarray(weights, dtype=float)
+        self.wdiag = np.tile(self.weights, g_pos.shape[0] // 4)
+
+    def gain(self, w_rel: float) -> NormOptimalGain:
+        return norm_optimal_gain(self.g_pos, self.weights, w_rel)
+
+    def score(self, e: Array) -> float:
+        """Weighted rms of the sampled position errors e (4 S,)."""
+        return float(np.sqrt(np.sum(self.wdiag * e * e) / np.sum(self.wdiag)))
+
+
+class ContinuousDesign:
+    """Norm-optimal ILC on dense rows: minimise ||e_k+1||_W^2 + w ||du||^2 over the
+    positions at `points` times per interval, learning from the sampled errors e_s only.
+
+    The dense error is estimated from the samples through the nominal model,
+    e_hat = z + G G_s^-1 e_s: the sample rows are e_s itself, the others the model's image
+    of e_s plus z, the model's between-sample error when its sampled error is zero (its
+    sample rows are 0). Then du = (G^T W G + w I)^-1 G^T W e_hat = L e_s + c with
+    L = (Gamma + w I)^-1 Gamma G_s^-1, c = (Gamma + w I)^-1 G^T W z, Gamma = G^T W G: only
+    4 S square products after Gamma. Without z the fixed point would be e_s = 0 whatever
+    W (L is invertible); z moves it to the model's best continuous error.
+    """
+
+    def __init__(self, g_dense: Array, z: Array, wdiag: Array, points: int) -> None:
+        t0 = time.perf_counter()
+        n = g_dense.shape[1]
+        g_s = g_dense.reshape(n // 4, points, 4, n)[:, -1].reshape(n, n)
+        gtw = g_dense.T * wdiag
+        self.gram = gtw @ g_dense
+        self.sv2 = np.clip(np.linalg.eigvalsh(self.gram), 0.0, None)
+        self.gram_sinv = np.linalg.solve(g_s.T, self.gram.T).T  # Gamma G_s^-1
+        self.b = gtw @ z
+        self.quad = np.linalg.solve(g_s.T, self.gram_sinv)  # G_s^-T Gamma G_s^-1
+        self.lin = np.linalg.solve(g_s.T, self.b)
+        self.z0 = float(z @ (wdiag * z))
+        self.total = float(np.sum(wdiag))
+        self.g_s = g_s
+        self.seconds = time.perf_counter() - t0
+
+    def gain(self, w_rel: float) -> NormOptimalGain:
+        from scipy.linalg import cho_factor, cho_solve
+
+        t0 = time.perf_counter()
+        n = self.gram.shape[0]
+        w = float(w_rel * self.sv2[-1])
+        fac = cho_factor(self.gram + w * np.eye(n))
+        learning = cho_solve(fac, self.gram_sinv)
+        offset = cho_solve(fac, self.b)
+        contraction = _norm2(np.eye(n) - self.g_s @ learning)  # sampled map (may be > 1)
+        return NormOptimalGain(learning, w, contraction, float(np.mean(self.sv2 > w)),
+                               float(np.sqrt(self.sv2[-1])), float(np.sqrt(self.sv2[0])),
+                               time.perf_counter() - t0 + self.seconds, offset)
+
+    def score(self, e: Array) -> float:
+        """Weighted rms of the estimated dense error e_hat(e_s)."""
+        v = self.z0 + 2.0 * float(self.lin @ e) + float(e @ (self.quad @ e))
+        return float(np.sqrt(max(v, 0.0) / self.total))
 
 
 def _norm2(a: Array) -> float:
