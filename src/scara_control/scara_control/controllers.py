@@ -275,8 +275,8 @@ class NormOptimalIlc(DTypeIlc):
         if score <= nc.rise_factor * best[1]:
             return True
         kb, sb, ub, eb = best
-        reason = (f"error score {score:.3g} rad > {nc.rise_factor:g} x the best "
-                  f"{sb:.3g} rad (iteration {kb})")
+        reason = (f"error score {np.degrees(score):.3g} deg > {nc.rise_factor:g} x the best "
+                  f"{np.degrees(sb):.3g} deg (iteration {kb})")
         u[:] = ub
         self.events.append({"iteration": k, "action": "rollback", "reason": reason,
                             "w": self.gain.w, "to_iteration": kb})
