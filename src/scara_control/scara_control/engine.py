@@ -174,7 +174,8 @@ def write_run(out_dir: str | Path, setup: Setup, result: RunResult) -> Path:
     out = Path(out_dir)
     recs = result.iterations
     extra = {"stability": result.stability.as_dict() if result.stability else None,
-             "seconds_per_iteration": result.seconds_per_iteration}
+             "seconds_per_iteration": result.seconds_per_iteration,
+             "controller_events": list(getattr(setup.controller, "events", []))}
     path = write_summary(out, result.controller, ENGINE_NAME, result.dt, len(result.t),
                          scenario_dict(setup.config), result.errors, extra)
     if recs:
@@ -228,6 +229,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"stability: {st.outcome.value}, spectral radius {st.radius_nominal:.3f} "
               f"(worst gain corner {st.radius_worst:.3f})")
     print(format_table(result.errors))
+    for ev in getattr(setup.controller, "events", []):  # noilc's supervisor
+        print(f"iteration {ev['iteration']}: {ev['action']} ({ev['reason']})")
     print(f"{result.seconds_per_iteration * 1e3:.1f} ms per iteration; wrote {path}")
     return 0
 
