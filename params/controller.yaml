@@ -41,10 +41,10 @@ controller:
         weights: [1.0, 1.0, 1.0, 1.0]  # W: joint position-error weights
         w_rel: 1.0e-4          # rule: w = (0.01 ||W^1/2 G||_2)^2: modes down to 1 % of the
                                # strongest learn at least half their error per iteration
-        subsamples: 8          # m: cost on the nominal model's positions at t_n + j dt/m
-                               # (j = 1..m; 1 = sampled-only law): the continuous error
-        sample_weight: 4.0     # sample rows' weight vs between-sample rows: keeps the
-                               # sampled error below 2e-6 deg, continuous within 1.3x floor
+        subsamples: 1          # m: cost on the nominal model's positions at t_n + j dt/m
+                               # (j = 1..m; 1 = sampled-only law). 1: measured closer to
+                               # the hold floor than m = 8 (README, 'The error between')
+        sample_weight: 4.0     # m > 1: sample rows' weight vs between-sample rows
         supervisor: true       # watch the run: rollback, raise w, stop learning (events)
         rise_factor: 1.1       # an error score above 1.1 x the best so far rolls back
         w_raise: 10.0          # w_rel x 10 at each rollback

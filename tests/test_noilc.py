@@ -202,7 +202,8 @@ def test_continuous_law_needs_the_path_config():
     exp, model, ref = _nominal_and_reference(8)
     bare = SimpleNamespace(**{k: getattr(ref, k) for k in ("t", "q", "dq", "ddq", "dt",
                                                             "n_samples")})
-    cfg = dataclasses.replace(exp.controller, name="noilc")
+    cfg = dataclasses.replace(exp.controller, name="noilc", noilc=dataclasses.replace(
+        exp.controller.noilc, subsamples=8))
     with pytest.raises(ValueError, match=r"^noilc\.subsamples > 1 needs the reference's "
                        r"PathConfig \(reference\.config\)$"):
         make_controller(cfg, bare, model)

@@ -92,7 +92,7 @@ class NoilcConfig:
     w_rel: float = param(1.0e-4, "input weight w = w_rel * ||W^1/2 G||_2^2 (the rule for w)",
                          "", 1e-12, 1e6)
     subsamples: int = param(
-        8, "m: the cost weights the nominal model's positions at t_n + j dt / m, j = 1..m "
+        1, "m: the cost weights the nominal model's positions at t_n + j dt / m, j = 1..m "
         "(1 = the sampled-only law)", "", 1, 32)
     sample_weight: float = param(
         4.0, "weight of the sample rows (j = m) relative to the between-sample rows", "",
