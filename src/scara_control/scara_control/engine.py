@@ -271,6 +271,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"stability: {st.outcome.value}, spectral radius {st.radius_nominal:.3f} "
               f"(worst gain corner {st.radius_worst:.3f})")
     print(format_table(result.errors))
+    for ev in getattr(setup.controller, "events", []):  # noilc's supervisor
+        print(f"iteration {ev['iteration']}: {ev['action']} ({ev['reason']})")
     print(f"{result.seconds_per_iteration * 1e3:.1f} ms per iteration; wrote {path}")
     return 0
 
