@@ -100,15 +100,27 @@ def build_setup(config: ExperimentConfig, reference: Any = None, plant: Plant | 
             if scen.disturbance.any_enabled else None)
     sensor = (Sensor(scen.sensor, scen.seed, reference.n_samples)
               if scen.sensor.any_enabled else None)
-    # a reference built by hand (no path config) has no path between its samples
-    path = getattr(reference, "config", None)
     m = scen.dense_points
-    if dense_q_d is None and path is not None:
-        dense_q_d = dense_reference(path, Kinematics(robot), m)
+    if dense_q_d is None:
+        dense_q_d = _dense_path(reference, robot, m)
     sim = PlantSimulator(plant, dist, sensor, reference.dt, m if dense_q_d is not None else 1)
     nominal = nominal_model(config.controller.name, config.nominal, config.nominal_extras)
     ctrl = make_controller(config.controller, reference, nominal, config.fuzzy)
     return Setup(config, reference, ctrl, sim, plant, dense_q_d)
+
+
+def _dense_path(reference: Any, robot: Any, m: int) -> Array | None:
+    """The path on the dense grid of `reference`'s samples, or None for a reference that is
+    not (a prefix of) its path config's grid, e.g. one built by hand."""
+    path = getattr(reference, "config", None)
+    if path is None:
+        return None
+    n = reference.n_samples
+    dense = dense_reference(path, Kinematics(robot), m)[:(n - 1) * m + 1]
+    if dense.shape[0] != (n - 1) * m + 1 or not np.allclose(dense[::m], reference.q,
+                                                             rtol=0.0, atol=1e-9):
+        return None
+    return dense
 
 
 def check_stability(setup: Setup) -> StabilityReport:
