@@ -1,6 +1,6 @@
 """The continuous error a 1 ms zero-order hold cannot avoid, and dense re-integration.
 
-`dense_path` evaluates the B-spline path at `points` times inside each hold interval
+`dense_path` takes the B-spline path at `points` times inside each hold interval
 (t_n + j dt / points, j = 1..points; j = points is the sample n + 1), `dense_run` runs a
 closed loop on a plant recording the joint positions at those times, and `hold_floor`
 finds the best held torques with a PERFECT model: Gauss-Newton on the plant itself,
@@ -26,21 +26,15 @@ from numpy.typing import NDArray
 Array = NDArray[np.float64]
 
 
-def dense_times(intervals: int, dt: float, points: int) -> Array:
-    """(intervals, points) times t_n + j dt / points, j = 1..points."""
-    if points < 1:
-        raise ValueError(f"points must be at least 1, got {points}")
-    return np.arange(intervals)[:, None] * dt + np.arange(1, points + 1) * (dt / points)
-
-
 def dense_path(path_config: Any, kinematics: Any, intervals: int, points: int) -> Array:
-    """q_d (intervals, points, 4) at the dense times: the B-spline path and the inverse
-    kinematics themselves, not an interpolation of the samples."""
-    from scara_traj.path import PickPath
+    """q_d (intervals, points, 4) at t_n + j dt / points, j = 1..points, of the first
+    `intervals` intervals: scara_traj.path.dense_reference (the B-spline path itself)."""
+    from scara_traj.path import dense_reference
 
-    times = dense_times(intervals, path_config.dt, points)
-    pose = PickPath(path_config).evaluate(times.ravel() / path_config.duration)[0]
-    return np.array([kinematics.inverse(p) for p in pose]).reshape(intervals, points, 4)
+    q = dense_reference(path_config, kinematics, points)[1:intervals * points + 1]
+    if q.shape[0] != intervals * points:
+        raise ValueError(f"the path has fewer than {intervals} intervals")
+    return q.reshape(intervals, points, 4)
 
 
 def point_plant(plant: Any, points: int, per_ms: int | None = None) -> Any:
