@@ -359,7 +359,8 @@ class Coordinator:
             self.kin, self.marker_config, run.run_id, run.start_ns, run.dt_ns, q, planned,
             cdr=True)]
         items.sort(key=lambda x: (x[0], x[1]))
-        with BagWriter(self.out / "bags" / f"iteration_{k:02d}") as bag:
+        with BagWriter(self.out / "bags" / f"iteration_{k:02d}",
+                       {"iteration": str(k), "run_id": run.run_id}) as bag:  # replay.py checks
             for topic, (_, typ) in LATCHED.items():
                 bag.add_topic(topic, typ, _qos_info(LATCHED_QOS))
             for topic, (_, typ, _) in STREAMS.items():
