@@ -276,3 +276,84 @@ def test_params_files_parse_once_and_callers_get_copies(tmp_path):
     assert load_ros_params(f, "n") == {"a": [1.0, 2.0]}
     f.write_text("n:\n  ros__parameters:\n    a: [5.0]\n")  # a changed file is read again
     assert load_ros_params(f, "n") == {"a": [5.0]}
+
+
+def _spec_file(tmp_path, count, duration=0.25):
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(json.dumps({"laws": ["pd_ilc"], "iterations": 1,
+                                "set": {"path.duration": duration},
+                                "draws": {"count": count, "seed": 5, "parameters": MASSES}}))
+    return spec
+
+
+def test_disk_full_is_one_line_exit_3_and_a_failed_summary(tmp_path, capsys, monkeypatch):
+    """ENOSPC from pyarrow's write of the table (issue 19: a 25-line traceback, exit 1 and
+    'running' before); then a resume after room is made finishes the sweep."""
+    import errno
+
+    from scara_control.sweep import runner, store
+    from scara_control.sweep.__main__ import main
+
+    real, writes = store.pq.write_table, []
+
+    def full_at_third(*a, **k):  # 1: the empty table, 2: point 1, 3: point 2
+        writes.append(1)
+        if len(writes) == 3:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(*a, **k)
+
+    monkeypatch.setattr(store.pq, "write_table", full_at_third)
+    monkeypatch.setattr(runner, "FLUSH_SECONDS", 0.0)  # the table after every point
+    spec, out = _spec_file(tmp_path, 3), tmp_path / "sw"
+    assert main([str(spec), "--out", str(out), "--workers", "0", "--no-progress"]) == 3
+    table = out / "results.parquet"
+    assert capsys.readouterr().err == (f"error: disk full: cannot write {table}: No space "
+                                       f"left on device; 1 of 3 points kept in {table}; "
+                                       "summary.json says failed\n")
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["status"] == "failed" and doc["calls"][-1]["status"] == "failed"
+    assert doc["failed"] == f"cannot write {table}: No space left on device"
+    assert sum(doc["counts"].values()) == 1 == pq.read_table(table).num_rows
+    finished = sum(s in (OK, FAILED) for s in pq.read_table(table)["status"].to_pylist())
+    assert sorted(p.name for p in out.iterdir()) == ["points", "results.parquet",
+                                                     "summary.json"]  # no reserve, no tmp
+    monkeypatch.setattr(store.pq, "write_table", real)
+    assert main([str(spec), "--out", str(out), "--workers", "0", "--no-progress"]) == 0
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["status"] == "complete" and "failed" not in doc
+    assert sum(doc["counts"].values()) == 3 and [c["points_run"] for c in doc["calls"]] == \
+        [1, 3 - finished]  # the point whose write failed was not stored: it runs again
+    assert sorted(p.name for p in out.iterdir()) == ["points", "results.parquet",
+                                                     "summary.json"]
+
+
+def test_disk_full_on_a_real_small_filesystem(tmp_path):
+    """A 256 KiB tmpfs (root only): the kernel's own ENOSPC, whichever file it hits."""
+    import os
+
+    if os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root")
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(disk)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("mount -t tmpfs is not permitted here")
+    try:
+        out = disk / "sw"
+        r = subprocess.run([sys.executable, "-m", "scara_control.sweep",
+                            str(_spec_file(tmp_path, 60, 0.05)), "--out", str(out),
+                            "--workers", "0", "--no-progress"],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 3 and r.stdout == "", r.stderr
+        (line,) = r.stderr.splitlines()
+        assert line.startswith(f"error: disk full: cannot write {out}/")
+        assert line.endswith(f" of 60 points kept in {out / 'results.parquet'}; summary.json "
+                             "says failed")
+        doc = json.loads((out / "summary.json").read_text())
+        kept = pq.read_table(out / "results.parquet").num_rows
+        assert doc["status"] == "failed" and doc["failed"].endswith("No space left on device")
+        assert kept == sum(doc["counts"].values()) < 60  # 0 when full before a flush
+        assert f" {kept} of 60 points kept" in line
+        assert not [p for p in out.iterdir() if p.name.startswith(".")]
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], check=True)

@@ -11,9 +11,9 @@ from scara_control.sweep.point import ERROR, FAILED, OK, PointResult, run_point
 from scara_control.sweep.runner import Outcome, default_workers, run_sweep
 from scara_control.sweep.spec import (Point, Spec, SweepSpecError, expand, load_spec,
                                       parse_spec, point_key, resolved_params)
-from scara_control.sweep.store import TABLE_FILE, Store, SweepFolderError
+from scara_control.sweep.store import TABLE_FILE, Store, SweepFolderError, SweepWriteError
 
 __all__ = ["ERROR", "FAILED", "OK", "Outcome", "Point", "PointResult", "Spec", "Store",
-           "SweepFolderError", "SweepSpecError", "TABLE_FILE", "default_workers", "expand",
-           "load_spec", "parse_spec", "point_key", "resolved_params", "run_point",
+           "SweepFolderError", "SweepSpecError", "SweepWriteError", "TABLE_FILE",
+           "default_workers", "expand", "load_spec", "parse_spec", "point_key", "resolved_params", "run_point",
            "run_sweep"]

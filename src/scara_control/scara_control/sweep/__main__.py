@@ -6,7 +6,8 @@
                                           # docs/sweeps.md (one section per folder)
 
 Re-running a spec into its folder skips the finished points. Exit status: 0 done (failed
-points included, they are results), 2 refused spec or folder, 130 interrupted.
+points included, they are results), 2 refused spec or folder, 3 the folder could not be
+written (disk full; summary.json says failed), 130 interrupted.
 """
 
 from __future__ import annotations
@@ -20,6 +21,9 @@ from typing import Sequence
 from scara_control.sweep.report import write_report, write_study_doc
 from scara_control.sweep.runner import run_sweep
 from scara_control.sweep.spec import load_spec
+from scara_control.sweep.store import SweepWriteError
+
+WRITE_FAILED = 3  # exit status: a file of the sweep folder could not be written
 
 
 def _run(argv: Sequence[str]) -> int:
@@ -44,6 +48,9 @@ def _run(argv: Sequence[str]) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except SweepWriteError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return WRITE_FAILED
     except KeyboardInterrupt:
         print(f"interrupted; finished points are kept in {args.out} (re-run to resume)",
               file=sys.stderr)

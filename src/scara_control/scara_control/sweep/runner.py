@@ -8,6 +8,10 @@ workers use N cores. `scheduler="tcp://HOST:8786"` uses an existing cluster inst
 workers with the same variables set to 1). `workers=0` runs the points in this process
 without Dask (debugging, tests).
 
+A write that fails (a full disk) stops the sweep: the table keeps the points of its last
+consistent write, summary.json is rewritten as 'failed' with the reason (room for it is
+held in the folder's RESERVE_FILE while the sweep runs), and a SweepWriteError says so.
+
 The fuzzy surface (~1.4 s to build) is cached per process and on disk
 (scara_control.fuzzy.surface, $SCARA_CACHE_DIR): a worker loads it once, from disk, and
 keeps it for all its points.
@@ -15,6 +19,7 @@ keeps it for all its points.
 
 from __future__ import annotations
 
+import errno
 import logging
 import os
 import time
@@ -25,10 +30,13 @@ from typing import Any, Iterator, Sequence
 from scara_control.engine import scenario_dict
 from scara_control.sweep.point import ERROR, OK, PointResult, run_point
 from scara_control.sweep.spec import Point, Spec, expand, resolved_params
-from scara_control.sweep.store import Store, previous_calls, write_sweep_summary
+from scara_control.sweep.store import (Store, SweepWriteError, previous_calls,
+                                       write_sweep_summary)
 
 BLAS_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 FLUSH_SECONDS = 1.0  # results.parquet and summary.json rewritten at most this often
+RESERVE_MIN = 64 * 1024  # bytes held for the final summary.json: at least this, and
+RESERVE_FACTOR = 2  # this many times the first summary.json's size
 
 
 @dataclass
@@ -58,11 +66,16 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
               scheduler: str | None = None, progress: bool = True) -> Outcome:
     """Run every point of `spec` not yet finished in `out`; returns the Outcome.
     A KeyboardInterrupt stops the sweep: the table keeps the points done, summary.json
-    says 'interrupted', and the interrupt propagates."""
+    says 'interrupted', and the interrupt propagates. A failed write (disk full) stops it
+    too: summary.json says 'failed' with the reason, and a SweepWriteError (one line: the
+    file, the points kept, the summary's state) propagates."""
     t0 = time.perf_counter()
     pts = expand(spec)
     folder = Path(out)
-    store = Store(folder, spec, pts)
+    try:
+        store = Store(folder, spec, pts)
+    except SweepWriteError as exc:
+        raise _write_error(exc, folder, "nothing was run", None) from exc
     done = store.finished()
     todo = [p for p in pts if p.key not in done]
     n_workers = default_workers() if workers is None else workers
@@ -78,7 +91,7 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
     started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     load_before = _loadavg()
 
-    def summary() -> None:
+    def summary(counts: dict[str, int] | None = None) -> int:
         call = {"started": started, "status": state["status"],
                 "workers": state.get("workers", n_workers),
                 "scheduler": info["scheduler"], "points_run": state["ran"],
@@ -86,14 +99,17 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
                 "cluster_seconds": state["cluster_seconds"],
                 "point_seconds_sum": state["point_seconds"],
                 "loadavg_1min": [load_before, _loadavg()]}  # other users of the cores
-        write_sweep_summary(folder, {**info, "status": state["status"],
-                                     "counts": store.counts(), "calls": calls + [call]})
+        extra = {state["status"]: state["reason"]} if "reason" in state else {}
+        return write_sweep_summary(folder, {
+            **info, "status": state["status"], **extra,
+            "counts": store.counts() if counts is None else counts,
+            "calls": calls + [call]}).stat().st_size
 
-    summary()
     bar = _Bar(len(todo), progress)
     results = _execute(todo, n_workers, scheduler, state)
     last = time.perf_counter()
     try:
+        store.reserve(max(RESERVE_MIN, RESERVE_FACTOR * summary()))
         for res in results:
             # the table and the sweep's summary at most every FLUSH_SECONDS: rewriting and
             # fsyncing them for every point kept the client busy on a 2-core machine
@@ -106,20 +122,42 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
             if flush:
                 summary()
                 last = now
+        store.write()
+        store.release()
+        state["status"] = "complete"
+        summary()
     except KeyboardInterrupt:
         state["status"] = "interrupted"
+        store.release()
         store.write()
         summary()
         raise
+    except SweepWriteError as exc:
+        state["status"], state["reason"] = "failed", str(exc)
+        store.release()  # room for the summary below
+        kept = store.counts(store.on_disk)
+        try:
+            summary(kept)
+            said = "summary.json says failed"
+        except SweepWriteError as again:
+            said = f"summary.json could not be rewritten either ({again})"
+        raise _write_error(exc, folder, f"{sum(kept.values())} of {len(pts)} points kept in "
+                           f"{folder / 'results.parquet'}", said) from exc
     finally:
         results.close()  # stops the cluster now, not when the traceback is dropped
         bar.close()
-    store.write()
-    state["status"] = "complete"
-    summary()
     return Outcome(len(pts), len(pts) - len(todo), state["ran"], store.counts(),
                    "complete", time.perf_counter() - t0, state["cluster_seconds"],
                    state.get("workers", n_workers))
+
+
+def _write_error(exc: SweepWriteError, folder: Path, kept: str,
+                 said: str | None) -> SweepWriteError:
+    """The one line of a failed write: what failed, what is kept, what the summary says."""
+    what = "disk full" if exc.errno == errno.ENOSPC else "write failed"
+    err = SweepWriteError(f"{what}: {exc}; {kept}" + (f"; {said}" if said else ""))
+    err.errno = exc.errno
+    return err
 
 
 def _base(spec: Spec, pts: Sequence[Point]) -> dict[str, Any]:

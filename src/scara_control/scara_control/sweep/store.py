@@ -4,6 +4,8 @@ summary.json (the engine's summary of each point) and the sweep's own summary.js
 Every finished point is written at once; the table is rewritten whole through a temporary
 file and a rename, so an interrupted sweep (Ctrl-C, a kill) leaves the last consistent
 table. A point's summary.json is written before its rows: a row always has its summary.
+A write that fails (a full disk, a quota, a read-only folder) is a SweepWriteError naming
+the file; `reserve` keeps room on the disk for the sweep's last summary.json ("failed").
 """
 
 from __future__ import annotations
@@ -11,8 +13,9 @@ from __future__ import annotations
 import json
 import math
 import os
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -27,12 +30,34 @@ from scara_control.sweep.spec import Point, Spec
 TABLE_FILE = "results.parquet"
 POINTS_DIR = "points"
 KIND = "sweep"
+RESERVE_FILE = ".space_reserve"  # dropped when a write fails, to finalise summary.json
 METRICS = ("e_max_deg", "e_ave_deg", "e_rms_deg", "ev_max_deg_s", "e_true_max_deg",
            "e_true_rms_deg", "e_cont_max_deg", "e_cont_rms_deg")  # IterationErrors fields
 
 
 class SweepFolderError(ValueError):
     """The output folder holds something other than this sweep's results."""
+
+
+class SweepWriteError(OSError):
+    """A file of the sweep folder could not be written (errno kept: ENOSPC, EDQUOT, ...);
+    an OSError, not a ValueError: the spec and the folder were fine."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
+@contextmanager
+def writing(path: Path) -> Iterator[None]:
+    """Turn an OSError while writing `path` into a one-line SweepWriteError."""
+    try:
+        yield
+    except SweepWriteError:
+        raise
+    except OSError as exc:
+        err = SweepWriteError(f"cannot write {path}: {exc.strerror or exc}")
+        err.errno = exc.errno
+        raise err from exc
 
 
 def schema(spec: Spec, points: Sequence[Point]) -> pa.Schema:
@@ -86,6 +111,7 @@ class Store:
         self.schema = schema(spec, points)
         keys = {p.key for p in points}
         self.blocks: dict[str, pa.Table] = {}
+        self.on_disk: set[str] = set()  # the points of the last table written
         if self.folder.exists() and any(self.folder.iterdir()):
             _check_sweep_folder(self.folder)
         if self.path.is_file():
@@ -100,7 +126,9 @@ class Store:
                         f"{self.path} holds point {key}, which is not a point of this spec "
                         "(another spec, or changed params files); write to another --out")
                 self.blocks[key] = table.filter(pc.equal(table["point"], key))
-        self.folder.mkdir(parents=True, exist_ok=True)
+            self.on_disk = set(self.blocks)
+        with writing(self.folder):
+            self.folder.mkdir(parents=True, exist_ok=True)
         if not self.path.is_file():
             self.write()  # an empty table: there is always a consistent one
 
@@ -117,9 +145,10 @@ class Store:
         flush False the table is rewritten at the next `write`: a crash before it only
         costs re-running those points on resume)."""
         p = res.point
-        write_summary(self.folder / POINTS_DIR / p.key, p.law, ENGINE_NAME, res.dt,
-                      res.samples, scenario_dict(p.config), res.iterations,
-                      summary_fields(res))
+        with writing(self.folder / POINTS_DIR / p.key / SUMMARY_FILE):
+            write_summary(self.folder / POINTS_DIR / p.key, p.law, ENGINE_NAME, res.dt,
+                          res.samples, scenario_dict(p.config), res.iterations,
+                          summary_fields(res))
         self.blocks[p.key] = rows(res, self.schema)
         if flush:
             self.write()
@@ -129,17 +158,32 @@ class Store:
             self.schema.empty_table()
         tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
         try:
-            pq.write_table(table, tmp)
-            with open(tmp, "rb") as fh:
-                os.fsync(fh.fileno())
-            os.replace(tmp, self.path)
+            with writing(self.path):
+                pq.write_table(table, tmp)
+                with open(tmp, "rb") as fh:
+                    os.fsync(fh.fileno())
+                os.replace(tmp, self.path)
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
+        self.on_disk = set(self.blocks)
 
-    def counts(self) -> dict[str, int]:
+    def reserve(self, nbytes: int) -> None:
+        """Hold `nbytes` of the disk in RESERVE_FILE (SweepWriteError when there is no
+        room even for that)."""
+        path = self.folder / RESERVE_FILE
+        with writing(path), open(path, "wb") as fh:
+            fh.write(bytes(nbytes))  # written, not sparse: the blocks are really taken
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    def release(self) -> None:
+        (self.folder / RESERVE_FILE).unlink(missing_ok=True)
+
+    def counts(self, keys: Any = None) -> dict[str, int]:
+        """ok / failed / error over the points in memory (or over `keys`)."""
         out = {OK: 0, FAILED: 0, ERROR: 0}
-        for k in self.blocks:
+        for k in self.blocks if keys is None else keys:
             out[self.status(k)] += 1
         return out
 
@@ -166,5 +210,6 @@ def previous_calls(folder: Path) -> list[dict[str, Any]]:
 
 
 def write_sweep_summary(folder: Path, doc: Mapping[str, Any]) -> Path:
-    return atomic_write_text(folder / SUMMARY_FILE,
-                             json.dumps({"kind": KIND, **doc}, indent=2) + "\n")
+    with writing(folder / SUMMARY_FILE):
+        return atomic_write_text(folder / SUMMARY_FILE,
+                                 json.dumps({"kind": KIND, **doc}, indent=2) + "\n")
