@@ -1,8 +1,9 @@
 # Iteration coordinator (scara_control coordinator_node). SI units.
+# iterations, out_dir, params_dir and mode belong to the launcher (--iterations, --out,
+# --params, --realtime; a node started by hand: -p NAME:=VALUE, defaults 15, runs/ros_<date>_
+# <time>, the installed params, lockstep): refused in this file and in --set.
 coordinator:
   ros__parameters:
-    iterations: 15          # iterations of the pick path (paper: 15)
-    out_dir: ""             # run folder; "" = runs/ros_<date>_<time>
     startup_timeout: 60.0   # wait for plant, trajectory, controller at start [s]
     service_timeout: 10.0   # wait for one service answer [s]
     run_timeout: 10.0       # a run that gets no sample for this long stops the coordinator [s]

@@ -51,9 +51,12 @@ def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 
 @functools.lru_cache(maxsize=64)
 def _parse_yaml(text: str) -> Any:
-    """yaml.safe_load, memoised by the text (a sweep resolves hundreds of points from the
-    same few files; callers get a deep copy)."""
-    return yaml.safe_load(text)
+    """The document with rcl's scalar types (scara_common.ros_yaml: `5e-2` is a double,
+    `8_388_608` a string, as the nodes get them), memoised by the text (a sweep resolves
+    hundreds of points from the same few files; callers get a deep copy)."""
+    from scara_common.ros_yaml import load
+
+    return load(text)
 
 
 def load_ros_params(path: str | Path, node_name: str) -> dict[str, Any]:
@@ -61,10 +64,18 @@ def load_ros_params(path: str | Path, node_name: str) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise ParameterError(f"parameter file not found: {path}")
+    from scara_common.ros_yaml import RosYamlError
+
     try:
-        doc = copy.deepcopy(_parse_yaml(path.read_text()))
+        doc = copy.deepcopy(_parse_yaml(path.read_bytes().decode("utf-8")))
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"parameter file {path} is not UTF-8 text (byte {exc.start})"
+                             ) from None
     except yaml.YAMLError as exc:
-        raise ParameterError(f"{path}: not valid YAML: {exc}") from exc
+        first = str(exc).replace("\n", " ")
+        raise ParameterError(f"parameter file {path} is not valid YAML: {first}") from None
+    except RosYamlError as exc:
+        raise ParameterError(f"parameter file {path}: {exc}") from None
     if not isinstance(doc, Mapping):
         raise ParameterError(f"{path}: expected a mapping of node names")
     out: dict[str, Any] = {}

@@ -4,7 +4,9 @@ Each leaf field becomes a parameter with a ParameterDescriptor (description with
 FloatingPointRange / IntegerRange where the field has bounds), so `ros2 param describe`
 shows it. Configuration is read once at start, so every such parameter is `read_only` and
 `ros2 param set` is refused with that reason; the few parameters a node applies live say when
-in their description. Values come from the node's --params-file / -p overrides, read through
+in their description. The declaring logic (`declare_config`, `declare_value`,
+`check_unknown`) is `scara_common.flat_params.ParameterSource`'s, shared with the launcher's
+ROS-free check of the same declarations. Values come from the node's --params-file / -p overrides, read through
 rclpy's public API (`NodeParameters`); `scara_common.config.build` then validates them exactly
 as the batch engine does.
 """
@@ -14,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import typing
-from typing import Any, TypeVar
+from typing import Any, Mapping
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import (InvalidParameterTypeException,
@@ -22,9 +24,8 @@ from rclpy.exceptions import (InvalidParameterTypeException,
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from scara_common.config import ParameterError, build
-
-T = TypeVar("T")
+from scara_common.config import ParameterError
+from scara_common.flat_params import ParameterSource
 
 _TYPES = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER,
           float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING}
@@ -68,27 +69,11 @@ def descriptor(name: str, typ: Any, meta: typing.Mapping[str, Any], read_only: b
     return d
 
 
-def _leaves(cls: type, prefix: str) -> list[tuple[str, Any, Any, typing.Mapping[str, Any]]]:
-    """(name, annotation, default or MISSING, metadata) of every leaf field of cls."""
-    hints = typing.get_type_hints(cls)
-    out: list[tuple[str, Any, Any, typing.Mapping[str, Any]]] = []
-    for f in dataclasses.fields(cls):
-        typ = hints[f.name]
-        if dataclasses.is_dataclass(typ):
-            out += _leaves(typ, f"{prefix}{f.name}.")
-            continue
-        default: Any = f.default
-        if f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
-            default = f.default_factory()  # type: ignore[misc]
-        out.append((prefix + f.name, typ, default, f.metadata))
-    return out
-
-
 # parameters every rclpy node declares itself (an override of them is rclpy's business)
 BUILTIN = ("use_sim_time", "start_type_description_service")
 
 
-class NodeParameters:
+class NodeParameters(ParameterSource):
     """The values given to a node on its command line (--params-file, -p), public API only.
 
     The node is created with `automatically_declare_parameters_from_overrides=True`; this
@@ -99,6 +84,7 @@ class NodeParameters:
 
     def __init__(self, node: Node) -> None:
         self.node = node
+        self.node_name = node.get_name()
         self.given: dict[str, Parameter] = {}
         self.claimed: set[str] = set()
         for name in node.list_parameters([], 0).names:
@@ -124,61 +110,26 @@ class NodeParameters:
         v = p.value
         return list(v) if not isinstance(v, (str, bool, int, float)) else v
 
-    def _declare(self, name: str, ptype: Parameter.Type, default: Any,
-                 desc: ParameterDescriptor) -> Parameter:
+    def _declare(self, name: str, typ: Any, default: Any, meta: Mapping[str, Any],
+                 read_only: bool) -> Any:
         self.claimed.add(name)
+        ptype = _ros_type(typ)[0]
+        desc = descriptor(name, typ, meta, read_only)
         given = self._override(name, ptype)
         value = given if given is not None else default
         try:
             if value is dataclasses.MISSING:
-                return self.node.declare_parameter(name, ptype, desc)
-            return self.node.declare_parameter(name, value, desc, ignore_override=True)
+                p = self.node.declare_parameter(name, ptype, desc)
+            else:
+                p = self.node.declare_parameter(name, value, desc, ignore_override=True)
         except InvalidParameterTypeException as exc:
             raise ParameterError(f"parameter '{name}' has the wrong type: {exc}") from exc
         except InvalidParameterValueException as exc:
             raise ParameterError(f"parameter '{name}' is out of range: {exc}") from exc
-
-    def declare_config(self, cls: type[T], prefix: str = "") -> T:
-        """Declare every field of `cls` (under `prefix`), read-only, and build `cls` from them.
-
-        Raises ParameterError naming the parameter for a value of the wrong type or out of
-        range, or a missing required value.
-        """
-        flat: dict[str, Any] = {}
-        for name, typ, default, meta in _leaves(cls, prefix):
-            ptype, _ = _ros_type(typ)
-            if isinstance(default, tuple):
-                default = list(default)
-            p = self._declare(name, ptype, default, descriptor(name, typ, meta))
-            if p.type_ != Parameter.Type.NOT_SET:
-                v = p.value
-                flat[name] = list(v) if not isinstance(v, (str, bool, int, float)) else v
-        return build(cls, flat, prefix)
-
-    def declare_value(self, name: str, default: Any, description: str,
-                      low: float | None = None, high: float | None = None,
-                      live: str = "") -> Any:
-        """Declare one standalone parameter (with range) and return its value.
-
-        `live` = '' declares it read-only; otherwise it is settable and `live` says when a new
-        value takes effect (appended to the description, e.g. 'at the next ~/reset').
-        """
-        typ: Any = type(default)
-        if isinstance(default, (list, tuple)):
-            typ = list[str] if default and isinstance(default[0], str) else list[float]
-        meta = {"description": description + (f" (applied {live})" if live else ""),
-                "low": low, "high": high}
-        desc = descriptor(name, typ, meta, read_only=not live)
-        value = self._declare(name, _ros_type(typ)[0], default, desc).value
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            if (low is not None and value < low) or (high is not None and value > high):
-                raise ParameterError(f"parameter '{name}' = {value} is out of range")
-        return value
-
-    def check_unknown(self) -> None:
-        """ParameterError for a given value that nothing declared."""
-        for name in sorted(set(self.given) - self.claimed):
-            raise ParameterError(f"unknown parameter '{name}' for node '{self.node.get_name()}'")
+        if p.type_ == Parameter.Type.NOT_SET:
+            return dataclasses.MISSING
+        v = p.value
+        return list(v) if not isinstance(v, (str, bool, int, float)) else v
 
 
 def make_node(name: str, context: Any, args: list[str] | None = None

@@ -145,10 +145,24 @@ def _mark_failed(out: Path, reason: str) -> None:
     atomic_write_text(path, json.dumps(doc, indent=2, allow_nan=True) + "\n")
 
 
-def _check_first(source: Path, sets: dict[str, Any], iterations: int) -> None:
-    """Every node's configuration from the params plus `sets`, before anything starts."""
+def _remove_run(out: Path, existed: bool) -> None:
+    """Undo prepare_run_dir: the folder it made, or what it put into the user's folder."""
+    if not existed:
+        shutil.rmtree(out, ignore_errors=True)
+        return
+    for e in out.iterdir():
+        shutil.rmtree(e, ignore_errors=True) if e.is_dir() else e.unlink(missing_ok=True)
+
+
+def _check_first(tag: str, source: Path, sets: dict[str, Any], iterations: int,
+                 mode: str = "lockstep", experiment: bool = True) -> None:
+    """Everything a node or the batch engine would refuse in the params plus `sets`
+    (scara_control.preflight), before anything starts."""
     with tempfile.TemporaryDirectory() as tmp:
-        check_params(write_params(Path(tmp), source, sets), iterations)
+        _, warning = check_params(write_params(Path(tmp), source, sets), iterations, mode,
+                                  experiment)
+    if warning:
+        log(tag, f"warning: {warning}")
 
 
 def cmd_run(args: argparse.Namespace, env: dict[str, str]) -> int:
@@ -160,9 +174,11 @@ def cmd_run(args: argparse.Namespace, env: dict[str, str]) -> int:
     domain = domain_id(env)
     sets = _sets(args)
     source = Path(args.params).absolute() if args.params else params_dir()
+    mode = "realtime" if args.realtime else "lockstep"
     claim = DomainClaim(domain).claim("run_experiment", f"launcher pid {os.getpid()}",
-                                      meanwhile=lambda: _check_first(source, sets,
-                                                                     args.iterations))
+                                      meanwhile=lambda: _check_first(
+                                          "run_experiment", source, sets, args.iterations,
+                                          mode))
     try:
         return _run(args, env, domain, sets, source, claim)
     finally:
@@ -172,6 +188,7 @@ def cmd_run(args: argparse.Namespace, env: dict[str, str]) -> int:
 def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[str, Any],
          source: Path, claim: "DomainClaim") -> int:
     tag = "run_experiment"
+    existed = bool(args.out) and Path(args.out).expanduser().absolute().is_dir()
     out = prepare_run_dir(args.out, args.force)
     claim.note(str(out))
     params = write_params(out, source, sets)
@@ -215,6 +232,9 @@ def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[
         info = launcher.stop()
         if info.get("escalated"):
             log(tag, f"nodes needed {', '.join(info['escalated'])} to stop")
+    if rc != 0 and not (out / "summary.json").exists():
+        _remove_run(out, existed)  # a failed start leaves no run folder (the error is shown)
+        return rc
     if rc != 0:
         if not death and rc < 128:
             log(tag, f"coordinator failed ({describe_exit(rc)}); node logs in {out / 'logs'}")
@@ -272,7 +292,8 @@ def cmd_start(args: argparse.Namespace, env: dict[str, str]) -> int:
     source = Path(args.params).absolute() if args.params else params_dir()
     state = state_dir(domain)
     claim = DomainClaim(domain).claim("start_cell", str(state),
-                                      meanwhile=lambda: _check_first(source, sets, 1))
+                                      meanwhile=lambda: _check_first(
+                                          "start_cell", source, sets, 1, experiment=False))
     launcher = Launcher(tag, env, claim)
     try:
         state.mkdir(parents=True, exist_ok=True)

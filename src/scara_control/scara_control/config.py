@@ -248,6 +248,14 @@ def load_experiment(files: ParamFiles | None = None, iterations: int = 15,
     plant_heads = {f.name for f in fields(PlantConfig)}
     extra = {"mode", "idle_rate", "reset_state"}
     _only(plant, scen_heads | plant_heads | {"robot"} | extra, "the plant")
+    # what the plant node takes but the batch engine cannot reproduce: refused, never
+    # ignored (the engine runs lockstep from the path's start)
+    if plant.get("mode", "lockstep") != "lockstep":
+        raise ParameterError(f"parameter 'mode' = {plant['mode']!r}: the batch engine runs "
+                             "lockstep only")
+    if "reset_state" in plant:
+        from scara_control.preflight import check_reset_state
+        check_reset_state(plant["reset_state"])
     scenario = build(ScenarioConfig, {k: v for k, v in plant.items()
                                       if k.split(".")[0] in scen_heads}, "")
     plant_cfg = build(PlantConfig, {k: v for k, v in plant.items()

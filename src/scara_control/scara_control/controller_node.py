@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 from sensor_msgs.msg import JointState
+from rcl_interfaces.msg import SetParametersResult
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -30,6 +31,7 @@ from scara_control.fuzzy import FuzzyConfig
 from scara_control.memory import ILCMemory, check_memory_file
 from scara_common.cdr import cdr_header, joint_state_arrays, joint_state_cdr
 from scara_common.config import ParameterError, field_names
+from scara_common.flat_params import ParameterSource
 from scara_common.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, node_loop, run_node
 from scara_common.ros_params import make_node
 from scara_sim.params import RobotParams
@@ -55,31 +57,41 @@ def timing_stats(arrivals: list[float], computes: list[float], dt: float) -> dic
             "late_periods": int(np.sum(period > 1.5 * dt * 1e6))}
 
 
+def declare(p: ParameterSource) -> tuple[ControllerConfig, FuzzyConfig, RobotParams,
+                                          NominalExtras, str]:
+    """The controller's parameters (a live node's, or the launcher's ROS-free check): law,
+    fuzzy tuning, nominal model (+ extras), memory file (checked writable)."""
+    if p.value("controller.name") is not None:
+        try:
+            check_controller_name(str(p.value("controller.name")))
+        except ParameterError as exc:
+            raise ParameterError(f"parameter 'controller.name': {exc}") from exc
+    missing = [f"nominal.{n}" for n in field_names(RobotParams)
+               if p.value(f"nominal.{n}") is None]
+    if missing:
+        raise ParameterError(f"missing required parameter '{missing[0]}'")
+    config = p.declare_config(ControllerConfig, "controller.")
+    fuzzy = p.declare_config(FuzzyConfig, "fuzzy.")
+    nominal = p.declare_config(RobotParams, "nominal.")
+    extras = p.declare_config(NominalExtras, "nominal.")
+    memory_file = p.declare_value("memory.file", "", "ILC memory file (.npz) loaded at start "
+                                  "if present, saved after ~/learn")
+    check_memory_file(memory_file)
+    p.declare_value("run_id", "", "run whose samples to answer (header.frame_id; the "
+                    "coordinator sets it, between runs only)",
+                    live="at the next ~/reset_iteration")
+    p.check_unknown()
+    return config, fuzzy, nominal, extras, memory_file
+
+
 class ControllerNode:
     def __init__(self, context: Any, args: list[str] | None = None,
                  loop: LeanLoop | None = None) -> None:
         """`args`: the node's own --ros-args; `loop`: a single-process cell's shared loop."""
         node, p = make_node("controller", context, args)
         self.node = node
-        if p.value("controller.name") is not None:
-            try:
-                check_controller_name(str(p.value("controller.name")))
-            except ParameterError as exc:
-                raise ParameterError(f"parameter 'controller.name': {exc}") from exc
-        missing = [f"nominal.{n}" for n in field_names(RobotParams)
-                   if p.value(f"nominal.{n}") is None]
-        if missing:
-            raise ParameterError(f"missing required parameter '{missing[0]}'")
-        self.config = p.declare_config(ControllerConfig, "controller.")
-        self.fuzzy = p.declare_config(FuzzyConfig, "fuzzy.")
-        self.nominal = p.declare_config(RobotParams, "nominal.")
-        self.nominal_extras = p.declare_config(NominalExtras, "nominal.")
-        self.memory_file = p.declare_value("memory.file", "", "ILC memory file (.npz) "
-                                           "loaded at start if present, saved after ~/learn")
-        check_memory_file(self.memory_file)
-        p.declare_value("run_id", "", "run whose samples to answer (header.frame_id; the "
-                        "coordinator sets it)", live="at the next ~/reset_iteration")
-        p.check_unknown()
+        self.config, self.fuzzy, self.nominal, self.nominal_extras, self.memory_file = \
+            declare(p)
         self.ctrl: Any = None
         self.n = 0
         self.armed = False
@@ -88,6 +100,9 @@ class ControllerNode:
         self.run_id = ""
         self.next_ns = -1
         self.diverged = ""
+        self.reference: Any = None
+        self.path_refused: list[str] = []  # later /planned_path messages (never applied)
+        node.add_on_set_parameters_callback(self._on_set)
         self.pub = node.create_publisher(JointState, "joint_torque_cmd", STREAM_QOS)
         node.create_subscription(JointTrajectory, "planned_path", self._on_path, LATCHED_QOS)
         node.create_service(Trigger, "~/reset_iteration", self._on_reset)
@@ -100,9 +115,28 @@ class ControllerNode:
         self.loop = node_loop(node, loop)
         self.loop.add_hot(JointState, "joint_states", self._on_state, node=node, raw=True)
 
+    def _on_set(self, params: list[Any]) -> SetParametersResult:
+        """run_id changes between runs only (the coordinator sets it before
+        ~/reset_iteration and checks the answer); during a run any change is refused."""
+        if self.armed and self.n > 0:
+            return SetParametersResult(successful=False, reason="a run is in progress: "
+                                       "run_id changes between runs only (the coordinator "
+                                       "sets it)")
+        return SetParametersResult(successful=True)
+
     def _on_path(self, msg: JointTrajectory) -> None:
+        from scara_sim.plant_node import path_refusal
         from scara_traj.ros_convert import reference_from_msg
-        ref = reference_from_msg(msg)
+
+        if self.ctrl is not None:  # the first path only: a new one would drop the memory
+            why = path_refusal(self.node, msg, self.reference)
+            self.path_refused.append(why)
+            if self.armed:
+                self._stop(f"refused /planned_path: {why}")
+            else:
+                self.node.get_logger().error(f"planned path refused: {why}")
+            return
+        ref = self.reference = reference_from_msg(msg)
         model = nominal_model(self.config.name, self.nominal, self.nominal_extras)
         self.ctrl = make_controller(self.config, ref, model, self.fuzzy)
         self.samples, self.dt = ref.n_samples, ref.dt
@@ -127,7 +161,8 @@ class ControllerNode:
         self.n, self.armed, self.complete = 0, True, False
         self.diverged, self.timing = "", {}
         self.arrivals, self.computes = [], []
-        res.success, res.message = True, f"armed for {self.samples} samples"
+        res.success, res.message = True, f"armed for {self.samples} samples of run " \
+            f"'{self.run_id}'"
         return res
 
     def _on_learn(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
@@ -150,7 +185,9 @@ class ControllerNode:
         return res
 
     def _on_timing(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        res.success, res.message = True, json.dumps(self.timing)
+        timing = {**self.timing, "path_refused": self.path_refused} if self.path_refused \
+            else self.timing
+        res.success, res.message = True, json.dumps(timing)
         return res
 
     def _on_save(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:

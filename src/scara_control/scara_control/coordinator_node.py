@@ -43,6 +43,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from scara_common.arrays import unpack
 from scara_common.cdr import cdr_header, cdr_time, joint_state_arrays
+from scara_common.flat_params import ParameterSource
 from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop,
                                  check_interrupted, node_loop, publisher_names, run_node)
 from scara_common.ros_params import make_node
@@ -53,6 +54,7 @@ from scara_control.config import CoordinatorConfig, load_experiment
 from scara_control.engine import format_table, scenario_dict
 from scara_control.metrics import (dense_positions, error_rows, iteration_errors,
                                    tracking_errors, write_errors, write_summary)
+from scara_control.preflight import stability_report
 from scara_control.recording import ForeignMessageError, RunRecord
 from scara_sim.kinematics import Kinematics
 from scara_sim.marker_msgs import marker_array_cdr, path_poses, path_spec, run_markers
@@ -89,6 +91,13 @@ def _header_of(topic: str, data: bytes) -> tuple[int, str]:
     return cdr_header(data)
 
 
+def declare(p: ParameterSource) -> CoordinatorConfig:
+    """The coordinator's parameters (a live node's, or the launcher's ROS-free check)."""
+    cfg = p.declare_config(CoordinatorConfig)
+    p.check_unknown()
+    return cfg
+
+
 class Coordinator:
     def __init__(self, context: Any, args: list[str] | None = None,
                  loop: LeanLoop | None = None) -> None:
@@ -96,7 +105,7 @@ class Coordinator:
         (then the coordinator's waits serve the whole cell, and it never sleeps)."""
         node, p = make_node("coordinator", context, args)
         self.node = node
-        cfg = p.declare_config(CoordinatorConfig)
+        cfg = declare(p)
         self.iterations = cfg.iterations
         self.out = Path(cfg.out_dir) if cfg.out_dir else Path.cwd() / "runs" / time.strftime(
             f"ros_%Y%m%d_%H%M%S_{os.getpid()}")
@@ -106,9 +115,13 @@ class Coordinator:
         self.run_timeout = cfg.run_timeout
         self.record = cfg.record
         self.mode = cfg.mode
-        p.check_unknown()
         folder = None if str(self.params_dir) in ("", ".") else self.params_dir
         self.experiment = load_experiment(None, self.iterations, params_dir=folder)
+        # the batch engine's stability check (UnstableLoopError: exit 2, as the engine's)
+        setup, self.stability, warning = stability_report(self.experiment)
+        if warning:
+            print(f"[coordinator] warning: {warning}", file=sys.stderr, flush=True)
+        self.expected_q = setup.reference.q  # the path of the run's params
         self.kin, self.marker_config = bag_markers(folder)
         self.shared = loop is not None
         self.loop = node_loop(node, loop, batch_period=BATCH_PERIOD)
@@ -118,9 +131,11 @@ class Coordinator:
                               raw=True, node=node, observer=True)
             for topic, (typ, _, _) in STREAMS.items()]
         self.latched: dict[str, bytes] = {}
+        self.path_refused: list[str] = []  # later messages on the latched path topics
         for topic, (typ, _) in LATCHED.items():
-            node.create_subscription(typ, topic[1:], lambda b, t=topic: self.latched.__setitem__(
+            node.create_subscription(typ, topic[1:], lambda b, t=topic: self._on_latched(
                 t, b), LATCHED_QOS, raw=True)
+        self.live: list[dict[str, Any]] = []  # the live parameters set per iteration
         self.pub_err = node.create_publisher(Float64MultiArray, ERRORS_TOPIC[0][1:], EVENT_QOS)
         srv = {"plant_reset": "plant/reset", "plant_start": "plant/start",
                "traj_reset": "trajectory/reset", "ctrl_reset": "controller/reset_iteration",
@@ -143,6 +158,22 @@ class Coordinator:
         self._path_markers: tuple[bytes, np.ndarray, bytes] | None = None
 
     # -- plumbing -----------------------------------------------------------------------
+    def _on_latched(self, topic: str, data: bytes) -> None:
+        """The first message of each path topic is the cell's path; any later one (a copy
+        or another path, from any publisher) is refused and stops the run."""
+        if topic not in self.latched:
+            self.latched[topic] = data
+            return
+        what = "a copy of the path" if data == self.latched[topic] else "a different path"
+        pubs = ", ".join(publisher_names(self.node, topic[1:])) or "none left"
+        self.path_refused.append(f"a second {topic} ({what}; publishers: {pubs})")
+
+    def _check_path(self, k: int) -> None:
+        if self.path_refused:
+            raise CellError(f"iteration {k}: refused {self.path_refused[0]}: the path is "
+                            f"fixed during an experiment ({len(self.path_refused)} "
+                            "message(s) refused)")
+
     def _on_stream(self, topic: str, data: bytes) -> None:
         if self.run is None:
             return  # between runs: held-state samples, late duplicates
@@ -176,7 +207,9 @@ class Coordinator:
         names = self._node_list()
         problems = [f"{names.count(n)} nodes {self._fq(n)}"
                     for n in (*NODES, *OPTIONAL, "coordinator") if names.count(n) > 1]
-        for topic, (_, _, owner) in STREAMS.items():
+        owners = {**{t: o for t, (_, _, o) in STREAMS.items()},
+                  **{t: "trajectory" for t in LATCHED}}
+        for topic, owner in owners.items():
             pubs = publisher_names(self.node, topic[1:])
             if any(p != self._fq(owner) and UNKNOWN not in p for p in pubs) or len(pubs) > 1:
                 problems.append(f"{topic} published by {', '.join(pubs)}")
@@ -242,6 +275,14 @@ class Coordinator:
         self.check_graph()
         self.reference = reference_from_msg(
             deserialize_message(self.latched["/planned_path"], JointTrajectory))
+        q = self.reference.q
+        if q.shape != self.expected_q.shape or not np.array_equal(q, self.expected_q):
+            diff = (f"max |q difference| {np.max(np.abs(q - self.expected_q)):.3g} rad"
+                    if q.shape == self.expected_q.shape else f"{len(q)} samples, not "
+                    f"{len(self.expected_q)}")
+            raise CellError(f"the /planned_path received is not the path of the run's "
+                            f"params ({diff}; publishers: "
+                            f"{', '.join(publisher_names(self.node, 'planned_path'))})")
         exp = self.experiment
         self.dense_points = exp.scenario.dense_points
         self.dense_q_d = dense_reference(exp.path, Kinematics(exp.robot), self.dense_points)
@@ -264,19 +305,29 @@ class Coordinator:
     # -- one iteration ------------------------------------------------------------------
     def run_iteration(self, k: int) -> Any:
         n_s = self.reference.n_samples
+        self._check_path(k)
         self.check_graph()
         run_id = f"{self.session}-{k}"
         self._set("plant", iteration=k, run_id=run_id)
         self._set("controller", run_id=run_id)
-        self._trigger("ctrl_reset")
+        armed = self._trigger("ctrl_reset")
         self._trigger("traj_reset")
         reset = json.loads(self._trigger("plant_reset"))
+        # the values the nodes took are the coordinator's: nothing set them meanwhile
+        got = {"plant": {"iteration": reset.get("iteration"), "run_id": reset.get("run_id")},
+               "controller": {"run_id": run_id if f"run '{run_id}'" in armed else armed}}
+        want = {"plant": {"iteration": k, "run_id": run_id}, "controller": {"run_id": run_id}}
+        if got != want:
+            raise CellError(f"iteration {k}: the nodes took {got}, not the coordinator's "
+                            f"{want}: a live parameter was changed from outside "
+                            "(ros2 param set?)")
+        self.live.append({"iteration": k, **want})
         run = RunRecord(run_id, int(reset["start_ns"]), int(reset["dt_ns"]), n_s)
         self.run = run
-        self._trigger("plant_start")
         last, checked = time.monotonic(), 0.0
         seen = 0
         try:
+            self._trigger("plant_start")  # its wait already takes the run's first messages
             while not run.complete():
                 # batched wake-ups during the run, every message near its end (no idle tail);
                 # a shared loop batches by itself (LeanLoop observers) and must not sleep
@@ -285,6 +336,7 @@ class Coordinator:
                     self.loop.batch_period = (BATCH_PERIOD if left * self.reference.dt >
                                               2 * BATCH_PERIOD else 0.0)
                 self.loop.spin_once(timeout_ns=50_000_000)
+                self._check_path(k)
                 now = time.monotonic()
                 total = sum(len(m) for m in run.messages.values())
                 if total > seen:
@@ -305,6 +357,7 @@ class Coordinator:
         finally:
             self.run = None
         self._check_stopped(k)  # the reports of the finished run, kept for its timing
+        self._check_path(k)
         self._trigger("ctrl_learn")
         truth = self._reports[0].pop("truth", None)
         self.timing.append({"plant": self._reports[0],
@@ -334,9 +387,14 @@ class Coordinator:
 
     def _check_stopped(self, k: int) -> None:
         plant = json.loads(self._trigger("plant_report"))
+        ctrl = json.loads(self._trigger("ctrl_timing"))
+        for who, rep in (("plant", plant), ("controller", ctrl)):
+            if rep.get("path_refused"):
+                raise CellError(f"iteration {k}: the {who} refused "
+                                f"{rep['path_refused'][0]}: the path is fixed during an "
+                                "experiment")
         if plant.get("aborted"):
             raise CellError(f"iteration {k}: the plant aborted the run: {plant['aborted']}")
-        ctrl = json.loads(self._trigger("ctrl_timing"))
         if ctrl.get("diverged"):
             raise CellError(f"iteration {k}: the controller stopped the run: "
                             f"{ctrl['diverged']}")
@@ -391,7 +449,9 @@ class Coordinator:
             "iterations_planned": self.iterations, "mode": self.mode,
             "wall_seconds": wall, "sim_seconds": sim,
             "sim_to_wall": sim / wall if wall > 0 and done else None,
-            "seconds_per_iteration": wall / done if done else None, "timing": self.timing}
+            "seconds_per_iteration": wall / done if done else None, "timing": self.timing,
+            "stability": self.stability.as_dict(),  # the batch engine's report
+            "session": self.session, "live_parameters": self.live}
         if status in ("interrupted", "failed"):
             extra[status] = reason
         write_summary(self.out, self.experiment.controller.name, "ros", self.reference.dt,
@@ -464,6 +524,8 @@ def _spin(coord: Coordinator) -> int:
         return coord.run_all()
     except CellError as exc:
         return coord.finish_failed(str(exc))
+    except ForeignMessageError as exc:  # taken by a wait outside the run loop
+        return coord.finish_failed(f"iteration {coord.k}: refused {exc}")
     except OSError as exc:
         if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
             return coord.finish_failed(f"disk full while writing iteration {coord.k}: "

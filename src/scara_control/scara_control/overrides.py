@@ -10,14 +10,14 @@ reads the same files in the same order with the same overrides (`node_params`), 
 from __future__ import annotations
 
 import dataclasses
-import re
 import shutil
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import yaml
 
-from scara_common.config import ParameterError, load_ros_params
+from scara_common import ros_yaml
+from scara_common.config import ParameterError, flatten, load_ros_params
 
 # the params files each node reads, in order (ROS 2 --params-file layering)
 NODE_FILES: dict[str, tuple[str, ...]] = {
@@ -52,27 +52,73 @@ def node_heads() -> dict[str, set[str]]:
     }
 
 
-_EXP_FLOAT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
+# values the launcher (or the coordinator) owns: never in --set or a params file
+LAUNCHER_OWNED = {
+    "mode": "--realtime (lockstep without it)",
+    "iterations": "--iterations N",
+    "out_dir": "--out DIR",
+    "params_dir": "--params DIR",
+    "iteration": "none: the coordinator sets it before each run",
+    "run_id": "none: the coordinator sets it before each run",
+}
+
+
+def check_owner(name: str, where: str) -> None:
+    """ParameterError for a launcher-owned name given in `where` (--set, a file)."""
+    how = LAUNCHER_OWNED.get(name)
+    if how is None:
+        return
+    if how.startswith("none"):
+        raise ParameterError(f"parameter '{name}' is set by the coordinator before each "
+                             f"run, not by {where}")
+    raise ParameterError(f"parameter '{name}' is set by the launcher, not by {where}: use "
+                         f"{how}")
 
 
 def parse_sets(items: Sequence[str]) -> dict[str, Any]:
-    """{'NAME': value} of `NAME=YAML` items; ParameterError for a malformed one."""
+    """{'NAME': value} of `NAME=YAML` items, each value read as rcl reads a params file
+    (`5e-2` a double, `8_388_608` a string); ParameterError for a malformed item or a
+    value the launcher owns."""
     out: dict[str, Any] = {}
     for item in items:
         name, sep, text = item.partition("=")
         name = name.strip()
         if not sep or not name:
             raise ParameterError(f"--set expects NAME=VALUE, got {item!r}")
+        check_owner(name, "--set")
         try:
-            value = yaml.safe_load(text)
-            if isinstance(value, str) and _EXP_FLOAT.match(value.strip()):
-                value = float(value)  # YAML 1.1 reads '1e-3' as a string; 1.2 as a float
-            out[name] = value
-        except yaml.YAMLError as exc:
-            first = str(exc).splitlines()[0]
+            value = ros_yaml.load(text)
+        except (yaml.YAMLError, ros_yaml.RosYamlError) as exc:
+            first = str(exc).splitlines()[0] if str(exc) else "no value"
             raise ParameterError(f"--set {name}: {text!r} is not a YAML value ({first})"
-                                 ) from exc
+                                 ) from None
+        if value is None:
+            raise ParameterError(f"--set {name}: no value")
+        if isinstance(value, dict):
+            out.update(flatten(value, name + "."))
+        else:
+            out[name] = value
     return out
+
+
+def check_files(src: Path) -> None:
+    """The params files of `src` as the launcher copies them: each top-level section a
+    node of the cell (its name, or '/**' for all), no value the launcher owns."""
+    known = {*NODE_FILES, *(f"/{n}" for n in NODE_FILES), "/**"}
+    for name in FILES:
+        f = src / f"{name}.yaml"
+        if not f.is_file():
+            continue  # write_run_params names a missing file
+        load_ros_params(f, "")  # ParameterError naming the file for bad text or YAML
+        doc = ros_yaml.load(f.read_text()) or {}
+        for section, body in doc.items():
+            if section not in known:
+                raise ParameterError(f"parameter file {f}: section '{section}' is no node "
+                                     "of the cell (plant, trajectory, controller, "
+                                     "coordinator, viewer; /** for all)")
+            params = body.get("ros__parameters") if isinstance(body, dict) else None
+            for key in flatten(params) if isinstance(params, dict) else ():
+                check_owner(key, f"a params file ({f.name})")
 
 
 def route(overrides: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
@@ -80,6 +126,7 @@ def route(overrides: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     heads = node_heads()
     out: dict[str, dict[str, Any]] = {n: {} for n in NODE_FILES}
     for name, value in overrides.items():
+        check_owner(name, "--set")
         head = name.split(".")[0]
         nodes = [n for n, h in heads.items() if head in h]
         if not nodes:
@@ -107,6 +154,7 @@ def write_run_params(src: Path, dst: Path, overrides: Mapping[str, Any]) -> Path
     """Copy the params files of `src` unchanged into `dst` and write `dst/overrides.yaml`:
     the overrides `src` already has (a run's params/ given as --params) with `overrides`
     over them, so a run reproduced from another run's params is that run."""
+    check_files(src)
     routed = route({**read_overrides(src), **overrides})
     dst.mkdir(parents=True, exist_ok=True)
     for name in FILES:
@@ -117,7 +165,7 @@ def write_run_params(src: Path, dst: Path, overrides: Mapping[str, Any]) -> Path
     doc = {node: {"ros__parameters": _nest(values)} for node, values in routed.items()
            if values}
     text = "# --set overrides of this run (the last --params-file of each node)\n"
-    text += yaml.safe_dump(doc, sort_keys=False) if doc else "{}\n"
+    text += ros_yaml.dump(doc) if doc else "{}\n"
     (dst / OVERRIDES_FILE).write_text(text)
     return dst / OVERRIDES_FILE
 
@@ -125,7 +173,7 @@ def write_run_params(src: Path, dst: Path, overrides: Mapping[str, Any]) -> Path
 def read_overrides(params_dir: Path) -> dict[str, Any]:
     """The flat `--set` values recorded in `params_dir/overrides.yaml` ({} without one)."""
     f = params_dir / OVERRIDES_FILE
-    if not f.is_file() or not yaml.safe_load(f.read_text()):
+    if not f.is_file() or not ros_yaml.load(f.read_text()):
         return {}
     flat: dict[str, Any] = {}
     for node in NODE_FILES:
@@ -155,7 +203,7 @@ def node_params(params_dir: Path, node: str, overrides: Mapping[str, Any] | None
     routed to it (what rclpy makes of the same --params-file arguments)."""
     flat: dict[str, Any] = {}
     for f in param_files(params_dir, node):
-        if f.name == OVERRIDES_FILE and not yaml.safe_load(f.read_text()):
+        if f.name == OVERRIDES_FILE and not ros_yaml.load(f.read_text()):
             continue
         flat.update(load_ros_params(f, node))
     flat.update(route(overrides or {})[node])

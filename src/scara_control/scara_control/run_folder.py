@@ -57,20 +57,13 @@ def write_params(out: Path, source: Path, sets: dict[str, Any]) -> Path:
     return write_run_params(source, out / "params", sets).parent
 
 
-def check_params(params: Path, iterations: int) -> None:
-    """Build every node's configuration from the run's params as the nodes will (the batch
-    engine's loader): a bad value fails in about a second, before any node starts."""
-    from scara_common.config import build
-    from scara_control.config import CoordinatorConfig, load_experiment
-    from scara_control.memory import check_memory_file
-    from scara_control.overrides import node_params
-    from scara_control.bag_markers import bag_markers
+def check_params(params: Path, iterations: int, mode: str = "lockstep",
+                 experiment: bool = True) -> tuple[Any, str]:
+    """Everything a node or the batch engine would refuse in the run's params, before any
+    node starts (scara_control.preflight); (StabilityReport, warning)."""
+    from scara_control.preflight import check_params as check
 
-    load_experiment(iterations=iterations, params_dir=params)
-    check_memory_file(str(node_params(params, "controller").get("memory.file", "")))
-    build(CoordinatorConfig, {**node_params(params, "coordinator"), "iterations": iterations},
-          "", strict=True)
-    bag_markers(params)
+    return check(params, iterations, mode, experiment)
 
 
 def state_dir(domain: int) -> Path:

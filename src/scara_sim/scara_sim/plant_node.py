@@ -26,12 +26,14 @@ from typing import Any
 import numpy as np
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from rcl_interfaces.msg import SetParametersResult
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from scara_common.arrays import pack
 from scara_common.cdr import cdr_header, clock_cdr, joint_state_arrays, joint_state_cdr
 from scara_common.config import ParameterError
+from scara_common.flat_params import ParameterSource
 from scara_common.path_msg import ConvertError, parse_planned_path
 from scara_common.ros_io import (LATCHED_QOS, STREAM_QOS, LeanLoop, node_loop,
                                  publisher_names, run_node)
@@ -45,34 +47,62 @@ JOINTS = ["joint1", "joint2", "joint3", "joint4"]
 CMD_TOPIC = "joint_torque_cmd"
 
 
+MODES = ("lockstep", "realtime")
+
+
+def path_refusal(node: Any, msg: JointTrajectory, reference: Any) -> str:
+    """Why a /planned_path after the first is refused: a copy or another path, and the
+    topic's publishers (the path of a cell is fixed while its nodes live)."""
+    pubs = ", ".join(publisher_names(node, "planned_path")) or "none left"
+    try:
+        q = np.array([p.positions for p in msg.points], dtype=float)
+        same = q.shape == reference.q.shape and bool(np.all(q == reference.q))
+    except (TypeError, ValueError):
+        same = False
+    what = "a copy of the path" if same else "a different path"
+    return f"a second /planned_path ({what}; publishers: {pubs})"
+
+
+def declare(p: ParameterSource) -> tuple[RobotParams, PlantConfig, ScenarioConfig, str, float,
+                                          np.ndarray]:
+    """The plant's parameters (a live node's, or the launcher's ROS-free check of them):
+    robot, plant config, scenario, mode, idle rate, reset state (8 values)."""
+    robot = p.declare_config(RobotParams, "robot.")
+    config = p.declare_config(PlantConfig, "")
+    scenario = p.declare_config(ScenarioConfig, "")
+    p.declare_value("iteration", 1, "index of the next run (seeds disturbance and noise "
+                    "streams; the coordinator sets it, between runs only)", 1, 1_000_000,
+                    live="at the next ~/reset")
+    p.declare_value("run_id", "", "tag of the next run, carried in header.frame_id of its "
+                    "samples and commands (the coordinator sets it, between runs only)",
+                    live="at the next ~/reset")
+    reset = p.declare_value("reset_state", [float("nan")] * 8, "state [theta(4), "
+                            "dtheta(4)] ~/reset puts the plant in; NaN entries mean the "
+                            "path's start state [rad, rad/s] (read at start only)")
+    if len(reset) != 8:
+        raise ParameterError(f"parameter 'reset_state' needs 8 entries [theta(4), "
+                             f"dtheta(4)], got {len(reset)}")
+    mode = p.declare_value("mode", "lockstep", "lockstep: step when the command of the "
+                           "current sample arrived; realtime: free-running at 1/dt of wall "
+                           "time, holding the last command when late")
+    if mode not in MODES:
+        raise ParameterError(f"parameter 'mode' = {mode!r} is not one of: "
+                             + ", ".join(MODES))
+    idle_rate = p.declare_value("idle_rate", 10.0, "rate of the held-state /joint_states "
+                                "between runs (wall clock)", 0.1, 1000.0)
+    p.check_unknown()
+    return robot, config, scenario, mode, idle_rate, np.array(reset, dtype=float)
+
+
 class PlantNode:
     def __init__(self, context: Any, args: list[str] | None = None,
                  loop: LeanLoop | None = None) -> None:
         """`args`: the node's own --ros-args; `loop`: a single-process cell's shared loop."""
         node, p = make_node("plant", context, args)
         self.node = node
-        self.robot = p.declare_config(RobotParams, "robot.")
-        self.config = p.declare_config(PlantConfig, "")
-        self.scenario = p.declare_config(ScenarioConfig, "")
-        p.declare_value("iteration", 1, "index of the next run (seeds disturbance and noise "
-                        "streams; the coordinator sets it)", 1, 1_000_000,
-                        live="at the next ~/reset")
-        p.declare_value("run_id", "", "tag of the next run, carried in header.frame_id of "
-                        "its samples and commands (the coordinator sets it)",
-                        live="at the next ~/reset")
-        p.declare_value("reset_state", [float("nan")] * 8, "state [theta(4), dtheta(4)] "
-                        "~/reset puts the plant in; NaN entries mean the path's start state "
-                        "[rad, rad/s]", live="at the next ~/reset")
-        self.mode = p.declare_value("mode", "lockstep", "lockstep: step when the command of "
-                                    "the current sample arrived; realtime: free-running at "
-                                    "1/dt of wall time, holding the last command when late")
-        if self.mode not in ("lockstep", "realtime"):
-            raise ParameterError(f"parameter 'mode' = {self.mode!r} is not one of: "
-                                 "lockstep, realtime")
-        self.idle_period = 1.0 / p.declare_value(
-            "idle_rate", 10.0, "rate of the held-state /joint_states between runs (wall "
-            "clock)", 0.1, 1000.0)
-        p.check_unknown()
+        self.robot, self.config, self.scenario, self.mode, idle_rate, self.reset_state = \
+            declare(p)
+        self.idle_period = 1.0 / idle_rate
         self.plant = make_plant(self.config, self.robot)
         self.sim: PlantSimulator | None = None
         self.reference: Any = None
@@ -90,6 +120,8 @@ class PlantNode:
         node.create_service(Trigger, "~/run_report", self._on_report)
         self.cmds: dict[int, np.ndarray] = {}
         self.report: dict[str, Any] = {}
+        self.path_refused: list[str] = []  # later /planned_path messages (never applied)
+        node.add_on_set_parameters_callback(self._on_set)
         self.rt_pending = False
         self.last_idle = 0.0
         self.loop = node_loop(node, loop)
@@ -97,7 +129,24 @@ class PlantNode:
         self.loop.after_spin.append(self._idle_tick)
 
     # -- path and reset ---------------------------------------------------------------
+    def _on_set(self, params: list[Any]) -> SetParametersResult:
+        """The live parameters change between runs only (the coordinator sets them before
+        ~/reset and checks its answer); during a run any change is refused."""
+        if self.running:
+            names = ", ".join(p.name for p in params)
+            return SetParametersResult(successful=False, reason=f"a run is in progress: "
+                                       f"{names} change between runs only (the coordinator "
+                                       "sets them)")
+        return SetParametersResult(successful=True)
+
     def _on_path(self, msg: JointTrajectory) -> None:
+        if self.reference is not None:  # the path is fixed for the life of the node
+            why = path_refusal(self.node, msg, self.reference)
+            self.path_refused.append(why)
+            self.node.get_logger().error(f"planned path refused: {why}")
+            if self.running:
+                self._abort(f"refused /planned_path: {why}")
+            return
         try:
             self.reference = ref = parse_planned_path(msg)
         except ConvertError as exc:
@@ -118,8 +167,7 @@ class PlantNode:
     def _reset(self) -> None:
         ref, sim = self.reference, self.sim
         x0 = np.concatenate([ref.q[0], ref.dq[0]])
-        given = np.array(self.node.get_parameter("reset_state").value, dtype=float)
-        x0 = np.where(np.isnan(given), x0, given) if given.shape == (8,) else x0
+        x0 = np.where(np.isnan(self.reset_state), x0, self.reset_state)
         sim.reset(x0, int(self.node.get_parameter("iteration").value))
         self.run_id = str(self.node.get_parameter("run_id").value)
         self.running, self.armed = False, True
@@ -157,7 +205,9 @@ class PlantNode:
         return res
 
     def _on_report(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        res.success, res.message = True, json.dumps(self.report)
+        report = {**self.report, "path_refused": self.path_refused} if self.path_refused \
+            else self.report
+        res.success, res.message = True, json.dumps(report)
         return res
 
     # -- samples ----------------------------------------------------------------------

@@ -27,6 +27,7 @@ from visualization_msgs.msg import MarkerArray
 from scara_common.cdr import cdr_header
 from scara_common.ros_io import LATCHED_QOS, LeanLoop, node_loop, run_node
 from scara_common.ros_io import stamp_ns as time_ns
+from scara_common.flat_params import ParameterSource
 from scara_common.ros_params import make_node
 from scara_sim.kinematics import Kinematics
 from scara_sim.marker_msgs import RunMarkers, path_markers, path_poses, robot_markers
@@ -40,15 +41,21 @@ MARKER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                         durability=DurabilityPolicy.VOLATILE)
 
 
+def declare(p: ParameterSource) -> tuple[RobotParams, MarkerConfig]:
+    """The viewer's parameters (a live node's, or the launcher's ROS-free check)."""
+    robot = p.declare_config(RobotParams, "robot.")
+    config = p.declare_config(MarkerConfig, "markers.")
+    p.check_unknown()
+    return robot, config
+
+
 class ViewerNode:
     def __init__(self, context: Any, args: list[str] | None = None,
                  loop: LeanLoop | None = None) -> None:
         """`args`: the node's own --ros-args; `loop`: a single-process cell's shared loop."""
         node, p = make_node("viewer", context, args)
         self.node = node
-        robot = p.declare_config(RobotParams, "robot.")
-        self.config = p.declare_config(MarkerConfig, "markers.")
-        p.check_unknown()
+        robot, self.config = declare(p)
         self.kin = Kinematics(robot)
         self.pub = node.create_publisher(MarkerArray, "robot_markers", MARKER_QOS)
         self.pub_path = node.create_publisher(MarkerArray, "robot_markers", LATCHED_QOS)

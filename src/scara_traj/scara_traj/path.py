@@ -41,6 +41,7 @@ TOP_SPANS = 6  # the top segment is cut into 6 pieces: 7 control points on it
 ARC_SUBDIV = 32  # sub-intervals per knot span of the arc-length table
 NEWTON_ITER = 6  # Newton steps for u(sigma)
 GRID_TOL = 1e-9  # |T/dt - round(T/dt)| allowed, in samples
+MAX_SAMPLES = 1_000_000  # samples of one path (10 s at 10 us): beyond, arrays of many GB
 # s(tau) = 35 tau^4 - 84 tau^5 + 70 tau^6 - 20 tau^7: s(0)=0, s(1)=1, s', s'', s''' = 0 at ends
 TIME_LAW = Polynomial([0.0, 0.0, 0.0, 0.0, 35.0, -84.0, 70.0, -20.0])
 
@@ -93,6 +94,10 @@ class PathConfig:
             raise ParameterError(
                 f"parameter 'path.duration' = {self.duration!r} is not a whole number of "
                 f"samples of path.dt = {self.dt!r}")
+        if steps > MAX_SAMPLES:
+            raise ParameterError(
+                f"parameter 'path.dt' = {self.dt!r} gives {steps:.3g} samples over "
+                f"path.duration = {self.duration!r} s (at most {MAX_SAMPLES})")
 
     @property
     def n_samples(self) -> int:

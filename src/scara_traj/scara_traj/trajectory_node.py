@@ -18,11 +18,20 @@ from trajectory_msgs.msg import JointTrajectory
 from scara_sim.kinematics import Kinematics
 from scara_sim.params import RobotParams
 from scara_common.cdr import cdr_time, trajectory_point_cdr, with_stamp
+from scara_common.flat_params import ParameterSource
 from scara_common.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, node_loop, run_node
 from scara_common.ros_params import make_node
 from scara_traj.path import PathConfig, make_reference
 from scara_traj.ros_convert import (FRAME, JOINT_NAMES, cartesian_path, dt_ns,
                                     planned_path)
+
+
+def declare(p: ParameterSource) -> tuple[RobotParams, PathConfig]:
+    """The trajectory's parameters (a live node's, or the launcher's ROS-free check)."""
+    robot = p.declare_config(RobotParams, "robot.")
+    config = p.declare_config(PathConfig, "path.")
+    p.check_unknown()
+    return robot, config
 
 
 class TrajectoryNode:
@@ -31,9 +40,7 @@ class TrajectoryNode:
         """`args`: the node's own --ros-args; `loop`: a single-process cell's shared loop."""
         node, p = make_node("trajectory", context, args)
         self.node = node
-        robot = p.declare_config(RobotParams, "robot.")
-        config = p.declare_config(PathConfig, "path.")
-        p.check_unknown()
+        robot, config = declare(p)
         self.reference = make_reference(config, Kinematics(robot))
         self.n = 0
         self.pub_plan = node.create_publisher(JointTrajectory, "planned_path", LATCHED_QOS)
