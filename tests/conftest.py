@@ -23,3 +23,17 @@ def repo() -> Path:
 @pytest.fixture(scope="session")
 def params_dir() -> Path:
     return REPO / "params"
+
+
+@pytest.fixture(autouse=True)
+def _free_test_domains():
+    """Frees the ROS domains a test took with ros_helpers.new_domain once it ends (those
+    of module fixtures, taken before it, stay held until their module's processes end)."""
+    import sys
+
+    helpers = sys.modules.get("ros_helpers")
+    before = helpers.held_domains() if helpers else set()
+    yield
+    helpers = sys.modules.get("ros_helpers")
+    if helpers is not None:
+        helpers.release_domains(before)

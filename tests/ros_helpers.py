@@ -2,45 +2,141 @@
 
 from __future__ import annotations
 
-import fcntl
 import functools
 import os
-import random
 import signal
 import subprocess
-import tempfile
 import time
 from pathlib import Path
-from typing import IO, Any, Callable
+from typing import Any, Callable
 
 REPO = Path(__file__).resolve().parents[1]
 INSTALL = REPO / "ros_ws" / "install"
 PARAMS = REPO / "params"
 FAKE_ROS2_BIN = Path(__file__).resolve().parent / "bin"  # tests/bin/ros2: ros2run's double
-DOMAINS = range(40, 100)
-_LOCKS = Path(tempfile.gettempdir()) / "scara-test-domains"
-_held: dict[int, IO[str]] = {}
+_held: dict[int, Any] = {}  # domain -> its DomainLease
 
 
 def new_domain() -> int:
-    """A ROS_DOMAIN_ID no other test (of this or a concurrent suite) holds: each domain is
-    an flock'ed file under /tmp, held until this process ends; a domain is never handed out
-    twice in one process."""
-    _LOCKS.mkdir(exist_ok=True)
-    start = random.randrange(len(DOMAINS))
-    for i in range(len(DOMAINS)):
-        d = DOMAINS[(start + i) % len(DOMAINS)]
-        if d in _held:
+    """A ROS_DOMAIN_ID of SCARA_TEST_DOMAINS (default 40-99; scara_control.domain_leases)
+    that no other test, suite, fault drill or benchmark holds and that has no participant
+    on this machine; freed after the test (conftest's release_domains), or at exit for a
+    module fixture's."""
+    from scara_control.domain_leases import lease_domain
+
+    lease = lease_domain(avoid=tuple(_held))
+    _held[lease.domain] = lease
+    return lease.domain
+
+
+def release_domains(keep: set[int]) -> None:
+    """Free every domain this process leased, except those in `keep`."""
+    for d in [d for d in _held if d not in keep]:
+        _held.pop(d).release()
+
+
+def held_domains() -> set[int]:
+    return set(_held)
+
+
+def domain_pids(domain: int) -> dict[int, str]:
+    """Live processes (zombies aside) whose environment sets ROS_DOMAIN_ID=`domain`: a
+    test's launcher, `ros2 run` wrappers and nodes, whoever their parent is now."""
+    key = f"ROS_DOMAIN_ID={domain}".encode()
+    out = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
             continue
-        fh = open(_LOCKS / f"{d}.lock", "w")
         try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            fh.close()
+            stat = (entry / "stat").read_text()
+            if stat[stat.rfind(")") + 2] == "Z" or key not in (
+                    entry / "environ").read_bytes().split(b"\0"):
+                continue
+            out[int(entry.name)] = (entry / "cmdline").read_bytes().replace(
+                b"\0", b" ").decode(errors="replace").strip()
+        except OSError:
             continue
-        _held[d] = fh
-        return d
-    raise RuntimeError(f"every test domain {DOMAINS.start}..{DOMAINS.stop - 1} is in use")
+    return out
+
+
+def _proc_net_udp() -> dict[int, str]:
+    """socket inode -> 'address:port' of every UDP socket, from /proc/net/udp and udp6."""
+    import ipaddress
+
+    out = {}
+    for table, v6 in (("/proc/net/udp", False), ("/proc/net/udp6", True)):
+        for row in Path(table).read_text().splitlines()[1:]:
+            cols = row.split()
+            addr, port = cols[1].rsplit(":", 1)
+            raw = bytes.fromhex(addr)
+            # the kernel prints each 32-bit word in host (little-endian) order
+            raw = b"".join(raw[i:i + 4][::-1] for i in range(0, len(raw), 4))
+            ip = ipaddress.IPv6Address(raw) if v6 else ipaddress.IPv4Address(raw)
+            out[int(cols[9])] = f"{ip}:{int(port, 16)}"
+    return out
+
+
+def udp_sockets(pids) -> list[tuple[int, str]]:
+    """(pid, 'address:port') of every UDP socket the processes `pids` hold."""
+    table = _proc_net_udp()
+    out = []
+    for pid in pids:
+        try:
+            fds = list(Path(f"/proc/{pid}/fd").iterdir())
+        except OSError:
+            continue
+        for fd in fds:
+            try:
+                link = os.readlink(fd)
+            except OSError:
+                continue
+            if link.startswith("socket:[") and int(link[8:-1]) in table:
+                out.append((pid, table[int(link[8:-1])]))
+    return sorted(out)
+
+
+def shm_files(pids) -> set[str]:
+    """The /dev/shm files the processes `pids` have mapped or open."""
+    out = set()
+    for pid in pids:
+        try:
+            maps = Path(f"/proc/{pid}/maps").read_text()
+            links = [os.readlink(fd) for fd in Path(f"/proc/{pid}/fd").iterdir()]
+        except OSError:
+            continue
+        for ln in [*maps.splitlines(), *links]:
+            i = ln.find("/dev/shm/")
+            if i >= 0:
+                out.add(ln[i + 9:].split()[0])
+    return out
+
+
+class ShmWatch:
+    """The Fast DDS /dev/shm files of one domain's processes, sampled every 50 ms while
+    they run, so that a leak check counts only the test's own files: `leaked()` gives those
+    that still exist once the processes are gone and that no live process uses."""
+
+    def __init__(self, domain: int) -> None:
+        import threading
+
+        self.domain, self.seen, self._stop = domain, set(), threading.Event()
+        self._thread = threading.Thread(target=self._sample, daemon=True)
+        self._thread.start()
+
+    def _sample(self) -> None:
+        while not self._stop.wait(0.05):
+            self.seen |= {f for f in shm_files(domain_pids(self.domain))
+                          if f.startswith(("fastrtps_", "sem.fastrtps_"))}
+
+    def leaked(self, timeout: float = 10.0) -> set[str]:
+        self._stop.set()
+        self._thread.join()
+        wait_for(lambda: not domain_pids(self.domain), timeout, what="the domain's processes")
+        left = {f for f in self.seen if (Path("/dev/shm") / f).exists()}
+        if not left:
+            return set()
+        return left - shm_files(int(p.name) for p in Path("/proc").iterdir()
+                                if p.name.isdigit())
 
 
 @functools.cache

@@ -378,14 +378,14 @@ def test_a_stale_claim_is_taken_over_and_a_live_one_refused(tmp_path, monkeypatc
     stale = DomainClaim(7)
     stale.path.write_text(json.dumps({"kind": "start_cell", "where": "old", "launcher": 0,
                                       "pgids": [dead.pid]}))
-    claim = DomainClaim(7).claim("run_experiment", "here")
+    claim = DomainClaim(7).claim("start_cell", "here")
     assert claim.read()["launcher"] == os.getpid()
     live = subprocess.Popen(["sleep", "30"], start_new_session=True)
     try:
         claim.add(live.pid)
         claim.detach()  # as start_cell.sh leaves it
         with pytest.raises(CellLaunchError, match=r"ROS_DOMAIN_ID=7 is in use by a cell "
-                           r"started here \(run_experiment: here\): wait for it or stop it"):
+                           r"started here \(start_cell: here\): scripts/stop_cell.sh"):
             DomainClaim(7).claim("start_cell", "there")
     finally:
         live.kill()

@@ -54,3 +54,10 @@ def params_dir() -> Path:
         return root / "params"
     raise DataNotFoundError("cannot find the cell's params folder: source ros_ws/install/"
                             "setup.bash, or set SCARA_PARAMS_DIR")
+
+
+# The launcher's lifeline (scara_control.processes.Launcher, scara_common.ros_io
+# .watch_lifeline): SCARA_LIFELINE names the launcher's pid when a node's stdin is the read
+# end of its lifeline pipe; SCARA_NODE_LOG the log the node's output goes to once the
+# launcher, which copied it there, is gone.
+LIFELINE_ENV, NODE_LOG_ENV = "SCARA_LIFELINE", "SCARA_NODE_LOG"

@@ -10,8 +10,11 @@ all the nodes of a single-process cell.
 
 from __future__ import annotations
 
+import os
 import signal
+import stat
 import sys
+import threading
 import time
 from typing import Any, Callable
 
@@ -21,6 +24,8 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+
+from scara_common.paths import LIFELINE_ENV, NODE_LOG_ENV
 
 # Per-step topics: reliable and deep enough that an observer draining its queue every few
 # tens of ms (recorder, trajectory) never makes a writer drop a sample; deeper histories cost
@@ -280,14 +285,59 @@ class Interrupted(Exception):
         self.signum = signum
 
 
+class LauncherGone(Exception):
+    """The launcher that started this node died (its lifeline pipe reached end of file)."""
+
+
 _PENDING: list[int] = []  # the stop signal received, if any
+_GONE: list[str] = []  # why the lifeline ended, if it did
 
 
 def check_interrupted() -> None:
-    """Raise `Interrupted` if a stop signal arrived. The nodes' loops call this between
-    waits of at most 50 ms (LeanLoop.spin_once, the coordinator's service waits)."""
+    """Raise `Interrupted` if a stop signal arrived, `LauncherGone` if the launcher died.
+    The nodes' loops call this between waits of at most 50 ms (LeanLoop.spin_once, the
+    coordinator's service waits)."""
     if _PENDING:
         raise Interrupted(_PENDING[0])
+    if _GONE:
+        raise LauncherGone(_GONE[0])
+
+
+def watch_lifeline() -> bool:
+    """With SCARA_LIFELINE set and stdin a pipe, a thread waits for its end of file: the
+    kernel closes the launcher's write end when the launcher exits, however it dies
+    (kill -9, SIGHUP, a crash), and through any wrapper (`ros2 run` passes its stdin on).
+    Then this process's output is moved to SCARA_NODE_LOG (its old reader is gone) and the
+    next `check_interrupted` raises LauncherGone. Returns whether a watch started."""
+    launcher = os.environ.get(LIFELINE_ENV, "")
+    try:
+        if not launcher or not stat.S_ISFIFO(os.fstat(0).st_mode):
+            return False
+    except OSError:
+        return False
+
+    def wait() -> None:
+        while True:
+            try:
+                if not os.read(0, 512):
+                    break
+            except InterruptedError:
+                continue
+            except OSError:
+                break
+        log = os.environ.get(NODE_LOG_ENV, "")
+        if log:
+            try:
+                fd = os.open(log, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_CLOEXEC, 0o644)
+                os.dup2(fd, 1)
+                os.dup2(fd, 2)
+                os.close(fd)
+            except OSError:
+                pass
+        _GONE.append(f"the launcher (pid {launcher}) is gone")
+
+    threading.Thread(target=wait, name="lifeline", daemon=True).start()
+    return True
 
 
 def install_stop_handlers() -> None:
@@ -319,17 +369,21 @@ def init_context(args: list[str] | None) -> Any:
 def run_node(tag: str, args: list[str] | None, build: Callable[[Any], Any],
              spin: Callable[[Any], int | None],
              start_errors: tuple[type[BaseException], ...] = (TypeError, ValueError),
-             on_interrupt: Callable[[Any, int], int] | None = None) -> int:
+             on_interrupt: Callable[[Any, int], int] | None = None,
+             on_orphaned: Callable[[Any, str], int] | None = None) -> int:
     """The nodes' common main(): build the adapter, spin it, always shut the context down.
 
     A start-up error such as a bad parameter is printed as `[tag] parameter error: ...` and
     exits 2. SIGINT and SIGTERM stop the node cleanly (destroy_node, context shutdown) and
     exit 128 + signal number, or what `on_interrupt(obj, signum)` returns (a coordinator
-    writing its partial results). `build(context)` returns an object with a `.node`;
+    writing its partial results). When the launcher dies (`watch_lifeline`) the node stops
+    the same way and exits 1, or returns what `on_orphaned(obj, reason)` returns.
+    `build(context)` returns an object with a `.node`;
     `spin(obj)` returns the exit code (None for 0). An object with `.nodes` (a
     single-process cell) has all of them destroyed.
     """
     install_stop_handlers()
+    watch_lifeline()
     obj: Any = None
     ctx: Any = None
     try:
@@ -349,6 +403,11 @@ def run_node(tag: str, args: list[str] | None, build: Callable[[Any], Any],
         if on_interrupt is not None and obj is not None:
             return on_interrupt(obj, stop.signum)
         return 128 + stop.signum
+    except LauncherGone as gone:
+        print(f"[{tag}] {gone}: stopping", file=sys.stderr, flush=True)
+        if on_orphaned is not None and obj is not None:
+            return on_orphaned(obj, str(gone))
+        return 1
     except ExternalShutdownException:
         return 0
     finally:

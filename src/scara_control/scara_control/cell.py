@@ -130,7 +130,7 @@ def _report_death(tag: str, p: NodeProcess, during: str) -> int:
     return 2 if rc == 2 else 1
 
 
-def _mark_failed(out: Path, reason: str) -> None:
+def mark_failed(out: Path, reason: str) -> None:
     """summary.json: status failed with `reason` (the coordinator wrote the rest)."""
     from scara_common.files import atomic_write_text
 
@@ -177,7 +177,7 @@ def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[
     params = write_params(out, source, sets)
     (out / "logs").mkdir(exist_ok=True)
     mode = "realtime" if args.realtime else "lockstep"
-    launcher = Launcher(tag, env, claim)
+    launcher = Launcher(tag, env, claim, lifeline=True)
     coord: NodeProcess | None = None
     rc = 0
     death = ""
@@ -197,13 +197,13 @@ def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[
             rc = _report_death(tag, dead, "during the run" if started else "during start-up")
             launcher.stop([coord])
             if started:
-                _mark_failed(out, f"{death} during the run")
+                mark_failed(out, f"{death} during the run")
         else:
             rc = coord.wait()
             if rc not in (0, 1, 2):  # not its own verdict: killed, or a crash
                 death = f"node /{coord.name} {describe_exit(rc)}"
                 rc = _report_death(tag, coord, "during the run")
-                _mark_failed(out, death)
+                mark_failed(out, death)
     except Stop as stop:
         log(tag, f"{stop} received: stopping the coordinator, then the cell")
         if coord is not None:
@@ -213,6 +213,7 @@ def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         info = launcher.stop()
+        launcher.close()
         if info.get("escalated"):
             log(tag, f"nodes needed {', '.join(info['escalated'])} to stop")
     if rc != 0:
@@ -310,17 +311,22 @@ def cmd_start(args: argparse.Namespace, env: dict[str, str]) -> int:
 def cmd_stop(args: argparse.Namespace, env: dict[str, str]) -> int:
     domain = domain_id(env)
     claim = DomainClaim(domain)
-    doc = claim.read()
-    if doc.get("kind") not in (None, "start_cell"):
-        raise CellLaunchError(f"ROS_DOMAIN_ID={domain} runs a {doc['kind']} "
-                              f"({doc.get('where')}), not a started cell: stop that instead")
-    pgids = [g for g in doc.get("pgids", []) if group_alive(int(g))]
-    if not pgids:
+    with claim.locked():
+        doc = claim.read()
+        if doc.get("kind") not in (None, "start_cell"):
+            if claim.launcher_alive(doc):
+                raise CellLaunchError(f"ROS_DOMAIN_ID={domain} runs a {doc['kind']} "
+                                      f"({doc.get('where')}), not a started cell: stop "
+                                      "that instead")
+            print(claim.recover(doc, "stop_cell"), flush=True)  # its launcher died
+            return 0
+        pgids = claim.groups(doc)
+        if not pgids:
+            claim.path.unlink(missing_ok=True)
+            print(f"no cell running for ROS_DOMAIN_ID={domain}", flush=True)
+            return 0
+        info = stop_groups(pgids)
         claim.path.unlink(missing_ok=True)
-        print(f"no cell running for ROS_DOMAIN_ID={domain}", flush=True)
-        return 0
-    info = stop_groups(pgids)
-    claim.path.unlink(missing_ok=True)
     extra = f"; needed {', '.join(info['escalated'])}" if info["escalated"] else ""
     print(f"cell stopped ({len(pgids)} nodes in {info['seconds']:.2f} s{extra})", flush=True)
     return 0
@@ -334,7 +340,7 @@ def cmd_replay(args: argparse.Namespace, env: dict[str, str]) -> int:
     if not args.rate > 0:
         raise CellLaunchError(f"--rate must be positive, got {args.rate}")
     read_bag(bag)  # refuse a truncated or mislabelled bag before starting a node
-    launcher = Launcher("replay", env)
+    launcher = Launcher("replay", env, lifeline=True)
     try:
         p = launcher.start("replay", ["--ros-args", "-p", f"bag:={bag}", "-p",
                                       f"rate:={args.rate}", "-p",
@@ -346,6 +352,7 @@ def cmd_replay(args: argparse.Namespace, env: dict[str, str]) -> int:
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         launcher.stop()
+        launcher.close()
     return rc
 
 

@@ -479,5 +479,12 @@ def _interrupted(coord: Coordinator, signum: int) -> int:
     return 128 + signum
 
 
+def _orphaned(coord: Coordinator, why: str) -> int:
+    """The launcher died: summary.json says so (status failed), exit 1."""
+    where = f" during iteration {coord.k}" if coord.k else " before the first iteration"
+    return coord.finish_failed(f"{why}{where}")
+
+
 def main(args: list[str] | None = None) -> int:
-    return run_node("coordinator", args, Coordinator, _spin, on_interrupt=_interrupted)
+    return run_node("coordinator", args, Coordinator, _spin, on_interrupt=_interrupted,
+                    on_orphaned=_orphaned)

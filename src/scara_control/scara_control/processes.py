@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Sequence
 
-from scara_common.paths import source_root
+from scara_common.paths import LIFELINE_ENV, NODE_LOG_ENV, source_root
 
 if TYPE_CHECKING:
     from scara_control.domains import DomainClaim
@@ -45,21 +45,36 @@ class Stop(Exception):
 
 
 DDS_PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+RANGE_VAR = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 
 
 def node_env(env: dict[str, str]) -> dict[str, str]:
-    """The nodes' environment: `env`, plus the cell's Fast DDS profile (scara_common's
-    fastdds_cell.xml: announcements every 250 ms) when the RMW is Fast DDS and the user
-    names no profile file of their own."""
+    """The nodes' environment: `env`, plus the cell's Fast DDS profile when the RMW is Fast
+    DDS and the user names no profile file of their own. With ROS_AUTOMATIC_DISCOVERY_RANGE
+    unset or LOCALHOST (the scripts' default) that is scara_common/fastdds_cell.xml, every
+    socket on loopback, and the range becomes SYSTEM_DEFAULT so that rmw_fastrtps adds no
+    transport of its own beside the profile's (its LOCALHOST mode adds one open to every
+    interface); with SUBNET (the one option for a cell reachable from other machines), OFF
+    or SYSTEM_DEFAULT, fastdds_cell_network.xml. Both announce participants every 250 ms."""
     import scara_common
 
+    folder = Path(scara_common.__file__).resolve().parent
+    local, network = str(folder / "fastdds_cell.xml"), str(folder / "fastdds_cell_network.xml")
     rmw = env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") or "rmw_fastrtps_cpp"
-    if rmw != "rmw_fastrtps_cpp" or any(env.get(v) for v in DDS_PROFILE_VARS):
+    given = [env[v] for v in DDS_PROFILE_VARS if env.get(v)]
+    if rmw != "rmw_fastrtps_cpp" or any(g not in (local, network) for g in given):
         return dict(env)
-    profile = Path(scara_common.__file__).resolve().parent / "fastdds_cell.xml"
+    if given:  # ours, chosen by an earlier node_env (the launcher's caller): kept
+        loopback = local in given
+    else:
+        loopback = env.get(RANGE_VAR, "") in ("", "LOCALHOST")
+    profile = Path(local if loopback else network)
     if not profile.is_file():
         return dict(env)
-    return {**env, "FASTRTPS_DEFAULT_PROFILES_FILE": str(profile)}
+    out = {**env, "FASTRTPS_DEFAULT_PROFILES_FILE": str(profile)}
+    if loopback:
+        out[RANGE_VAR] = "SYSTEM_DEFAULT"
+    return out
 
 
 def install_dir() -> Path:
@@ -142,6 +157,7 @@ class NodeProcess:
     log_path: Path | None
     env: dict[str, str]
     tee: bool = False  # also copy the output to this process's stdout
+    lifeline: int | None = None  # read end of the launcher's lifeline pipe: the node's stdin
     proc: subprocess.Popen | None = None
     _thread: threading.Thread | None = None
     lines: list[str] = field(default_factory=list)
@@ -149,8 +165,14 @@ class NodeProcess:
     def start(self) -> "NodeProcess":
         out: Any = subprocess.PIPE if self.tee else (
             open(self.log_path, "w") if self.log_path else subprocess.DEVNULL)
-        self.proc = subprocess.Popen(self.cmd, env=self.env, stdin=subprocess.DEVNULL,
-                                     stdout=out, stderr=subprocess.STDOUT,
+        env = self.env
+        if self.lifeline is not None:
+            env = {**env, LIFELINE_ENV: str(os.getpid())}
+            if self.tee and self.log_path:
+                env[NODE_LOG_ENV] = str(self.log_path)
+        self.proc = subprocess.Popen(self.cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL if self.lifeline is None
+                                     else self.lifeline,
                                      start_new_session=True, text=self.tee)
         if self.tee:
             self._thread = threading.Thread(target=self._pump, daemon=True)
@@ -208,22 +230,41 @@ def describe_exit(rc: int) -> str:
 
 
 class Launcher:
-    """Starts nodes, watches them, stops them all (on exit, a signal, or a death)."""
+    """Starts nodes, watches them, stops them all (on exit, a signal, or a death).
 
-    def __init__(self, tag: str, env: dict[str, str], claim: "DomainClaim | None" = None
-                 ) -> None:
+    With `lifeline` (the nodes must not outlive this process) each node's stdin is the read
+    end of a pipe whose write end only this process holds (both ends close-on-exec, so no
+    child inherits the write end); when this process exits, however it dies, the kernel
+    closes the write end and every node sees end of file within milliseconds, through
+    `ros2 run` too, which passes its stdin on (scara_common.ros_io.watch_lifeline). Chosen
+    over PR_SET_PDEATHSIG, which would reach only the `ros2 run` wrapper (the node's parent
+    is the wrapper, which outlives us) and fires on the death of the forking thread, and
+    over a heartbeat, which needs a period and a timeout and costs traffic on every node.
+    """
+
+    def __init__(self, tag: str, env: dict[str, str], claim: "DomainClaim | None" = None,
+                 lifeline: bool = False) -> None:
         self.tag = tag
         self.env = env
         self.claim = claim
         self.procs: list[NodeProcess] = []
+        self._life = os.pipe() if lifeline else None  # (read, write)
 
     def start(self, name: str, args: Sequence[str], log_path: Path | None,
               tee: bool = False) -> NodeProcess:
-        p = NodeProcess(name, node_command(name, args), log_path, self.env, tee).start()
+        p = NodeProcess(name, node_command(name, args), log_path, self.env, tee,
+                        self._life[0] if self._life else None).start()
         self.procs.append(p)
         if self.claim is not None:
             self.claim.add(p.pid)
         return p
+
+    def close(self) -> None:
+        """Close the lifeline (after stop(): every node is gone by then)."""
+        if self._life is not None:
+            for fd in self._life:
+                os.close(fd)
+            self._life = None
 
     def dead(self, names: Sequence[str] = CELL_NODES) -> NodeProcess | None:
         for p in self.procs:
