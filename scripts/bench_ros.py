@@ -187,8 +187,19 @@ def bench_viewer(first: dict, domain: int) -> dict:
 
 
 def main() -> int:
+    from scara_control.domain_leases import lease_domain
+
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    domain = int(os.environ.get("BENCH_ROS_DOMAIN_ID", "97"))
+    # one domain of SCARA_TEST_DOMAINS (default 40-99) for the whole benchmark: held from
+    # other tests, drills and benchmarks, none with participants, freed at the end
+    lease = lease_domain(graph_wait=1.5)
+    try:
+        return _main(lease.domain)
+    finally:
+        lease.release()
+
+
+def _main(domain: int) -> int:
     subprocess.run([str(REPO / "scripts" / "build_ws.sh")], check=True)  # no-op if built
     load_before = os.getloadavg()[0]
     b = batch(ITERATIONS)

@@ -4,7 +4,9 @@ through the user's own scripts, and print what they see, the exit code and what 
 
     scripts/fault_drill.sh [--runs 20] [--json FILE]
 
-Each case runs on a ROS domain of its own (--domain, then up). It needs the workspace
+Each case runs on a ROS domain of its own, leased from SCARA_TEST_DOMAINS (default 40-99;
+scara_control.domain_leases: none another test, drill or benchmark holds, none with a
+participant on this machine or its ROS graph) and freed after the case. It needs the workspace
 built (scripts/setup.sh); the disk-full case needs root (it mounts a 1 MiB tmpfs) and is
 skipped otherwise. With `ros2` on PATH the nodes start through `ros2 run`, as for a user;
 pass --ros2-double to use the test double tests/bin/ros2 instead.
@@ -45,7 +47,8 @@ def leftovers(marker: str) -> list[str]:
 class Drill:
     def __init__(self, args: argparse.Namespace) -> None:
         self.args = args
-        self.domain = args.domain
+        self.domain = -1
+        self.lease: Any = None
         self.work = Path(tempfile.mkdtemp(prefix="scara fault drill "))  # a space on purpose
         self.rows: list[dict[str, Any]] = []
         self.env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
@@ -55,8 +58,18 @@ class Drill:
         self.ros2 = shutil.which("ros2", path=self.env["PATH"]) or ""
 
     def next_domain(self) -> dict[str, str]:
-        self.domain += 1
+        """A fresh leased domain (the previous case's is freed)."""
+        from scara_control.domain_leases import lease_domain
+
+        self.free_domain()
+        self.lease = lease_domain(graph_wait=1.5)
+        self.domain = self.lease.domain
         return dict(self.env, ROS_DOMAIN_ID=str(self.domain))
+
+    def free_domain(self) -> None:
+        if self.lease is not None:
+            self.lease.release()
+            self.lease = None
 
     def out(self, name: str) -> Path:
         return self.work / name
@@ -292,7 +305,6 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=20, help="back-to-back runs")
-    ap.add_argument("--domain", type=int, default=150, help="first ROS domain - 1")
     ap.add_argument("--json", type=Path, help="also write the rows as JSON")
     ap.add_argument("--ros2-double", action="store_true", help="tests/bin/ros2 on PATH")
     ap.add_argument("--only", nargs="*", help="cases to run (default: all)")
@@ -312,6 +324,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("[fault_drill] interrupted: the table so far", file=sys.stderr)
     finally:
+        d.free_domain()
         print(markdown(d.rows))
         if args.json:
             args.json.write_text(json.dumps(d.rows, indent=2) + "\n")

@@ -18,16 +18,10 @@ from pathlib import Path
 
 import pytest
 
-from ros_helpers import PARAMS, REPO, Probe, exe, new_domain, node_args, ros_env
+from ros_helpers import PARAMS, REPO, Probe, ShmWatch, exe, new_domain, node_args, ros_env
 
 pytestmark = pytest.mark.timeout(240)
 SCRIPTS = REPO / "scripts"
-SHM = Path("/dev/shm")
-
-
-def _fastdds_shm() -> set[str]:
-    return {p.name for p in SHM.iterdir() if p.name.startswith("fastrtps_") and
-            "_port" not in p.name and not p.name.startswith("fastrtps_port")}
 
 
 def _procs_with(text: str) -> list[str]:
@@ -52,7 +46,7 @@ def test_back_to_back_runs_through_ros2_run_are_identical_and_leave_nothing(tmp_
     """Two runs on one domain, each `ros2 run`-started node stopped by SIGINT to its group:
     identical errors, exit 0, no process and no Fast DDS shared-memory file left over."""
     domain = new_domain()
-    shm_before = _fastdds_shm()
+    shm = ShmWatch(domain)  # the Fast DDS files of this domain's processes only
     outs = [tmp_path / "with space" / f"run {k}" for k in (1, 2)]
     for out in outs:
         res = _script("run_experiment.sh", "--iterations", "1", "--out", str(out),
@@ -65,7 +59,7 @@ def test_back_to_back_runs_through_ros2_run_are_identical_and_leave_nothing(tmp_
         doc = json.loads((out / "summary.json").read_text())
         assert doc["status"] == "complete" and doc["complete"] is True
     assert _e_max(outs[0]) == _e_max(outs[1])  # bit for bit: no state carried over
-    assert _fastdds_shm() - shm_before == set()
+    assert shm.seen and shm.leaked() == set()
 
 
 def _start_run(out: Path, domain: int, iterations: int, background: bool,
@@ -87,7 +81,7 @@ def test_ctrl_c_mid_run_stops_every_node_and_keeps_finished_iterations(tmp_path,
                                                                        extra):
     domain = new_domain()
     out = tmp_path / "run"
-    shm_before = _fastdds_shm()
+    shm = ShmWatch(domain)
     p = _start_run(out, domain, 20 if not extra else 60, background, extra)
     lines = []
     for line in p.stdout:
@@ -120,7 +114,7 @@ def test_ctrl_c_mid_run_stops_every_node_and_keeps_finished_iterations(tmp_path,
     bags = sorted(b.name for b in (out / "bags").iterdir() if not b.name.startswith("."))
     assert bags == [f"iteration_{k:02d}" for k in range(1, done + 1)]  # complete bags only
     assert not any((out / "bags" / ".partial").glob("*"))
-    assert _fastdds_shm() - shm_before == set()
+    assert shm.seen and shm.leaked() == set()
 
 
 def test_node_with_sigint_ignored_still_stops_cleanly_on_sigint(tmp_path):
@@ -163,7 +157,7 @@ def test_second_cell_and_foreign_publisher_refused(tmp_path):
 
     domain = new_domain()
     state = REPO / "runs" / f"cell_{domain}"
-    shm_before = _fastdds_shm()
+    shm = ShmWatch(domain)
     res = _script("start_cell.sh", domain=domain, timeout=120)
     try:
         assert res.returncode == 0, res.stderr
@@ -206,7 +200,7 @@ def test_second_cell_and_foreign_publisher_refused(tmp_path):
     assert "needed" not in stop.stdout
     assert _procs_with(str(state)) == []
     assert not DomainClaim(domain).path.exists()
-    assert _fastdds_shm() - shm_before == set()
+    assert shm.seen and shm.leaked() == set()
     assert _script("stop_cell.sh", domain=domain, timeout=60).stdout.startswith(
         "no cell running")
     shutil.rmtree(state)  # the cell's logs and params (runs/ is the user's)
@@ -321,11 +315,12 @@ def test_replay_script_through_ros2_run_leaves_nothing(tmp_path):
         for k in range(20):
             w.write("/clock", k * 1_000_000, b"\x00\x01\x00\x00" + k.to_bytes(4, "little")
                     + bytes(4))
-    shm_before = _fastdds_shm()
-    res = _script("replay.sh", str(bag), "--rate", "10", domain=new_domain(), timeout=60)
+    domain = new_domain()
+    shm = ShmWatch(domain)
+    res = _script("replay.sh", str(bag), "--rate", "10", domain=domain, timeout=60)
     assert res.returncode == 0, res.stderr
     assert _procs_with(str(bag)) == []
-    assert _fastdds_shm() - shm_before == set()
+    assert shm.seen and shm.leaked() == set()
 
 
 def test_single_process_cell_refuses_a_bad_start_with_the_nodes_name(tmp_path):

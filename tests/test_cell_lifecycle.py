@@ -20,8 +20,8 @@ from pathlib import Path
 
 import pytest
 
-from ros_helpers import (REPO, ShmWatch, domain_pids, new_domain, ros_env, udp_sockets,
-                         wait_for)
+from ros_helpers import (REPO, ShmWatch, domain_pids, new_domain, ros_env, shm_files,
+                         udp_sockets, wait_for)
 
 pytestmark = pytest.mark.timeout(240)
 SCRIPTS = REPO / "scripts"
@@ -339,3 +339,32 @@ def test_a_domain_with_a_participant_is_never_leased(monkeypatch):
     finally:
         other.kill()
         other.wait()
+
+
+def test_the_leak_check_counts_only_its_own_domains_files(tmp_path):
+    """ShmWatch (the suite's /dev/shm leak check): a node of the watched domain killed by
+    SIGKILL leaves its Fast DDS files and they are reported; a node of other work on
+    another domain, running on, is not counted."""
+    from ros_helpers import exe, node_args
+
+    mine, other = new_domain(), new_domain()
+    watch = ShmWatch(mine)
+    procs = {d: subprocess.Popen([exe("scara_sim", "plant"), *node_args("plant")],
+                                 env=ros_env(d), stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.STDOUT) for d in (mine, other)}
+    try:
+        wait_for(lambda: len(watch.seen) >= 4 and len(shm_files([procs[other].pid])) >= 4,
+                 60, what="both participants")
+        theirs = {f for f in shm_files([procs[other].pid]) if f.startswith("fastrtps_")}
+        assert not theirs & watch.seen
+        procs[mine].kill()
+        procs[mine].wait()
+        leaked = watch.leaked()
+        assert leaked and leaked <= watch.seen, leaked
+        assert not leaked & theirs
+        assert any(not f.startswith(("fastrtps_port", "sem.")) for f in leaked), leaked
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+                p.wait(10)
