@@ -114,7 +114,9 @@ def shm_files(pids) -> set[str]:
 class ShmWatch:
     """The Fast DDS /dev/shm files of one domain's processes, sampled every 50 ms while
     they run, so that a leak check counts only the test's own files: `leaked()` gives those
-    that still exist once the processes are gone and that no live process uses."""
+    that still exist once the processes are gone and that no live process uses. Port files
+    (fastrtps_port<N>...) count only for a port N of the domain's RTPS range: others (the
+    7000 + participant-index ones) are shared by every domain on the machine."""
 
     def __init__(self, domain: int) -> None:
         import threading
@@ -123,10 +125,17 @@ class ShmWatch:
         self._thread = threading.Thread(target=self._sample, daemon=True)
         self._thread.start()
 
+    def _ours(self, name: str) -> bool:
+        import re
+
+        port = re.match(r"(?:sem\.)?fastrtps_port(\d+)", name)
+        lo = 7400 + 250 * self.domain
+        return name.startswith(("fastrtps_", "sem.fastrtps_")) and (
+            port is None or lo <= int(port.group(1)) < lo + 250)
+
     def _sample(self) -> None:
         while not self._stop.wait(0.05):
-            self.seen |= {f for f in shm_files(domain_pids(self.domain))
-                          if f.startswith(("fastrtps_", "sem.fastrtps_"))}
+            self.seen |= {f for f in shm_files(domain_pids(self.domain)) if self._ours(f)}
 
     def leaked(self, timeout: float = 10.0) -> set[str]:
         self._stop.set()
