@@ -1,6 +1,7 @@
 """The study's robustness table: every learning law on plants and paths its model lacks.
 
     python -m scara_control.robustness [--runs runs/study/robust] [--iterations 40]
+        [--only CASE ...] [--laws LAW ...]
 
 Each case changes the default scenario in one way the controller's nominal model does not
 know (or the engine that plays the robot); every learning law runs `iterations` iterations
@@ -103,11 +104,11 @@ def run_case(case: Case, law: str, folder: Path, iterations: int) -> dict[str, A
 
 
 def run_all(runs_dir: Path, iterations: int = ITERATIONS,
-            only: Sequence[str] | None = None) -> None:
+            only: Sequence[str] | None = None, laws: Sequence[str] | None = None) -> None:
     for case in cases():
         if only and case.key not in only:
             continue
-        for law in LAWS:
+        for law in laws or LAWS:
             res = run_case(case, law, runs_dir / case.key / law, iterations)
             print(f"robustness {case.key:22s} {law:20s} "
                   f"{'ok' if res['ok'] else 'FAILED: ' + res['reason'][:80]}"
@@ -150,7 +151,7 @@ def outcome(folder: Path) -> Outcome | str:
                    if events else "")
 
 
-def section(runs_dir: Path) -> str:
+def section(runs_dir: Path, laws: Sequence[str] | None = None) -> str:
     """The markdown table of the robustness runs (a line saying how to make it if absent)."""
     if not runs_dir.is_dir():
         return ("Not run here: `python -m scara_control.robustness --runs "
@@ -159,7 +160,7 @@ def section(runs_dir: Path) -> str:
             f"E_rms last / best | rose > {RISE:g}x | learning supervisor |")
     rows = [head, "| " + " | ".join(["---"] * 9) + " |"]
     for case in cases():
-        for law in LAWS:
+        for law in laws or LAWS:
             o = outcome(runs_dir / case.key / law)
             if isinstance(o, str):
                 rows.append(f"| {case.title} | {law} | - | {o[:90]} | | | | | |")
@@ -176,9 +177,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--runs", type=Path, default=Path("runs/study/robust"))
     ap.add_argument("--iterations", type=int, default=ITERATIONS)
     ap.add_argument("--only", nargs="*", default=None, help="case keys to (re)run")
+    ap.add_argument("--laws", nargs="*", default=None, choices=LAWS,
+                    help="laws to (re)run (all by default)")
     args = ap.parse_args(argv)
-    run_all(args.runs, args.iterations, args.only)
-    print(section(args.runs))
+    run_all(args.runs, args.iterations, args.only, args.laws)
+    print(section(args.runs, args.laws))
     return 0
 
 
