@@ -49,6 +49,11 @@ controller:
         rise_factor: 1.1       # an error score above 1.1 x the best so far rolls back
         w_raise: 10.0          # w_rel x 10 at each rollback
         max_raises: 3          # then learning stops on the best iteration's memory
+        averaging: true        # once the error stops falling: gain 1/(j+1), j iterations
+                               # since: u = mean of the one-shot updates (noise averages out)
+        stall_ratio: 0.99      # starts when a score exceeds 0.99 x the previous one (the
+                               # noise-free default falls >= 2 %/iteration up to it. 15)
+        min_gain: 0.05         # the averaging gain's floor (keeps tracking slow changes)
       stability:
         action: error          # unstable discrete loop: error | warn | ignore
         delay: 0               # extra samples of delay assumed by the check

@@ -263,28 +263,83 @@ def test_supervisor_keeps_a_diverging_run_bounded():
     ref = short_reference(100)
     base = {"controller.name": "noilc", "engine": "mujoco",
             "mujoco.integrator": "implicitfast", "controller.noilc.subsamples": 1,
-            "controller.stability.divergence_limit": 10.0}
+            "controller.stability.divergence_limit": 10.0, "dense_points": 1}
     plant = None
 
     def run(iterations: int, **extra: object):  # noqa: ANN202
         nonlocal plant
         cfg = load_experiment(iterations=iterations, overrides={**base, **extra})
         plant = make_plant(cfg.plant, cfg.robot) if plant is None else plant
-        setup = engine.build_setup(cfg, reference=ref, plant=plant)
+        setup = engine.build_setup(cfg, reference=ref, plant=plant, dense_q_d=ref.q)
         res = engine.run(setup)
         return setup.controller, np.array([e.e_rms_deg for e in res.errors])
 
-    _, off = run(9, **{"controller.noilc.supervisor": False})
+    _, off = run(9, **{"controller.noilc.supervisor": False,
+                       "controller.noilc.averaging": False})
     assert off[-1].max() > 50.0 * off.min(axis=0).max()  # measured 9.8e-3 vs 1.2e-4 deg
     ctrl, on = run(40)
     assert np.all(on[-1] <= 1.1 * on.min(axis=0))
-    assert [e["action"] for e in ctrl.events] == ["rollback", "raise_w"] * 2
-    assert ctrl.learning and ctrl.w_rel == pytest.approx(1e-2)
-    assert ctrl.events[1]["w"] == pytest.approx(10.0 * ctrl.events[0]["w"])
-    ctrl, stop = run(10, **{"controller.noilc.max_raises": 0})
+    # with averaging (its gain decays from the first rise) one raise suffices (w_rel 1e-3);
+    # without it (averaging off) two (measured)
+    sup = [e for e in ctrl.events if e["action"] != "average"]
+    assert [e["action"] for e in sup] == ["rollback", "raise_w"]
+    assert ctrl.learning and ctrl.w_rel == pytest.approx(1e-3)
+    assert sup[1]["w"] == pytest.approx(10.0 * sup[0]["w"])
+    ctrl, stop = run(10, **{"controller.noilc.max_raises": 0, "controller.noilc.averaging": False})
     assert [e["action"] for e in ctrl.events] == ["rollback", "stop_learning"]
     assert re.fullmatch(r"noilc: learning stopped at iteration 5: error score \S+ deg > "
                         r"1\.1 x the best \S+ deg \(iteration 3\) after 0 raises of w; "
                         r"keeping iteration 3's memory", ctrl.events[1]["reason"])
     assert not ctrl.learning
     np.testing.assert_allclose(stop[5:], np.tile(stop[2], (5, 1)), rtol=1e-6)  # replays 3
+
+
+# -- averaging across iterations (sensor noise) ------------------------------------------
+def _noisy_short_run(iterations: int, **extra: object):  # noqa: ANN202
+    """noilc on the path's first 80 samples with 10x the configured position noise (so the
+    noise, not the model mismatch, limits the error after 3 iterations). The supervisor is
+    off: on this short path (320 noisy values) its 1.1 x rise test fires on the score's
+    noise (measured: a rollback at iteration 7 without averaging, 9 with it)."""
+    ref = short_reference(80)
+    cfg = load_experiment(iterations=iterations, overrides={
+        "controller.name": "noilc", "sensor.noise_enabled": True, "sensor.noise_q": 1e-5,
+        "sensor.quantization_enabled": True, "dense_points": 1,
+        "controller.noilc.supervisor": False, **extra})
+    setup = engine.build_setup(cfg, reference=ref, dense_q_d=ref.q)
+    res = engine.run(setup)
+    return setup.controller, np.array([np.sqrt(np.mean(r.e_true ** 2)) for r in
+                                       res.iterations])
+
+
+def test_averaging_removes_the_learned_copy_of_the_noise():
+    """Without averaging the update copies each iteration's measured noise into the next
+    input (true error ~ the noise); with 1 / (j + 1) the copy averages out. Oracle: the
+    same run with averaging off, and the 1 / sqrt(j + 1) law of a mean of j + 1 draws."""
+    off_ctrl, off = _noisy_short_run(12, **{"controller.noilc.averaging": False})
+    on_ctrl, on = _noisy_short_run(12)
+    assert off_ctrl.events == [] and off_ctrl.learning_scale == 1.0
+    (ev,) = on_ctrl.events
+    assert ev["action"] == "average" and ev["iteration"] == 5
+    assert re.fullmatch(r"error score \S+ deg > 0\.99 x the previous \S+ deg: learning "
+                        r"gain 1 / \(j \+ 1\) from here \(floor 0\.05\)", ev["reason"])
+    assert on_ctrl.averaged == 8 and on_ctrl.learning_scale == pytest.approx(1.0 / 9.0)
+    np.testing.assert_array_equal(on[:5], off[:5])  # identical up to the stall
+    # measured: off 9.4e-6 rad rms over the last 4 iterations, on 4.8e-6 (ratio 0.51): a
+    # mean of 5..8 noise copies (<= 1 / sqrt(5) = 0.45 of one) plus the model's residual
+    assert np.mean(on[-4:]) < 0.6 * np.mean(off[-4:])
+
+
+def test_averaging_leaves_a_falling_noise_free_run_unchanged():
+    """No noise: the score falls every iteration, averaging never starts, and the memory
+    is bit-for-bit that of the law without it."""
+    ref = short_reference(80)
+    mem = []
+    for avg in (True, False):
+        cfg = load_experiment(iterations=6, overrides={
+            "controller.name": "noilc", "controller.noilc.averaging": avg,
+            "dense_points": 1})
+        setup = engine.build_setup(cfg, reference=ref, dense_q_d=ref.q)
+        engine.run(setup)
+        assert setup.controller.events == [] and setup.controller.learning_scale == 1.0
+        mem.append(setup.controller.memory.get("u").copy())
+    np.testing.assert_array_equal(mem[0], mem[1])

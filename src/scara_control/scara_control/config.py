@@ -104,6 +104,14 @@ class NoilcConfig:
     w_raise: float = param(10.0, "supervisor: factor on w_rel at each rollback", "", 1.0,
                            1e6)
     max_raises: int = param(3, "supervisor: raises of w before learning stops", "", 0, 20)
+    averaging: bool = param(
+        True, "once the error score stops falling, learn with gain 1 / (j + 1) at the j-th "
+        "iteration since: u becomes the iteration-domain mean of the one-shot updates, which "
+        "averages out measurement noise")
+    stall_ratio: float = param(
+        0.99, "averaging starts at the first iteration whose error score exceeds "
+        "stall_ratio x the previous iteration's", "", 0.0, 10.0)
+    min_gain: float = param(0.05, "averaging: the learning gain's floor", "", 0.0, 1.0)
 
 
 @dataclass(frozen=True)

@@ -175,7 +175,11 @@ class NormOptimalIlc(DTypeIlc):
     once at construction; the update is one matrix-vector product per iteration.
     noilc.subsamples = m > 1: G has the positions at m times per interval and the cost
     weights the error between samples too (lifted.ContinuousDesign; needs reference.config).
-    A supervisor (noilc.supervisor) watches the run: `events` lists what it did."""
+    A supervisor (noilc.supervisor) watches the run: `events` lists what it did.
+    noilc.averaging: once the error score stops falling, u_k+1 = u_k + beta_j (L e_k + c),
+    beta_j = max(1 / (j + 1), min_gain): u is then the running mean over iterations of the
+    one-shot updates u_k + L e_k + c, so non-repeating measurement noise in e_k averages
+    out (variance / (j + 1)) instead of being copied into the next input."""
 
     name = "noilc"
     model_based = True
@@ -211,6 +215,8 @@ class NormOptimalIlc(DTypeIlc):
         self.learning = True
         self._best: tuple[int, float, Array, Array] | None = None  # iteration, score, u, e
         self._raises = 0
+        self.averaged = 0  # j: iterations learnt with the averaging gain (0: not started)
+        self.learning_scale = 1.0  # beta of the last update
 
     def _between_sample_offset(self, reference: Any, g: Array, points: int) -> Array:
         """z: the nominal closed loop's error at the dense times minus the model's image
@@ -250,16 +256,34 @@ class NormOptimalIlc(DTypeIlc):
         k = self.memory.iterations + 1
         score = self.design.score(e)
         self.scores.append(score)
+        self._average(k)
         if self.config.noilc.supervisor and not self._supervise(k, score, u, e):
             return
         if self.learning:
             self._step(u, e)
 
+    def _average(self, k: int) -> None:
+        """Sets learning_scale: 1 until the score stops falling, then 1 / (j + 1)."""
+        nc = self.config.noilc
+        if not nc.averaging:
+            return
+        if self.averaged == 0:
+            if len(self.scores) < 2 or self.scores[-1] <= nc.stall_ratio * self.scores[-2]:
+                return
+            self.events.append({
+                "iteration": k, "action": "average", "w": self.gain.w,
+                "reason": (f"error score {np.degrees(self.scores[-1]):.3g} deg > "
+                           f"{nc.stall_ratio:g} x the previous "
+                           f"{np.degrees(self.scores[-2]):.3g} deg: learning gain "
+                           f"1 / (j + 1) from here (floor {nc.min_gain:g})")})
+        self.averaged += 1
+        self.learning_scale = max(1.0 / (self.averaged + 1), nc.min_gain)
+
     def _step(self, u: Array, e: Array) -> None:
         du = self.gain.learning @ e
         if self.gain.offset is not None:
             du = du + self.gain.offset
-        u[:-1] += du.reshape(-1, 4)
+        u[:-1] += self.learning_scale * du.reshape(-1, 4)
 
     def _supervise(self, k: int, score: float, u: Array, e: Array) -> bool:
         """True: learn from this iteration as usual. A score above rise_factor x the best
