@@ -73,7 +73,7 @@ def test_resume_from_saved_memory_is_exact(ref, plant, tmp_path):
     s2 = setup_of(ref, plant, 3, **over)
     mem = ILCMemory.load(tmp_path / "mem.npz", controller="fuzzy_adaptive_ilc", samples=N)
     s2.controller.memory = mem
-    rec = engine.run_iteration(s2.controller, s2.simulator, s2.reference, 3)
+    rec = engine.run_iteration(s2.controller, s2.simulator, s2.reference, 3, s2.dense_q_d)
     assert rec.errors == straight[2]
 
 

@@ -56,7 +56,7 @@ def test_command_line(tmp_path, capsys) -> None:
     assert json.loads(out.read_text())["n_samples"] == 251
     assert "peak Cartesian speed" in capsys.readouterr().out
     bad = tmp_path / "bad.yaml"
-    bad.write_text("trajectory:\n  ros__parameters:\n    path:\n      start: [0, 0, -0.95, 0]\n")
+    bad.write_text("trajectory:\n  ros__parameters:\n    path:\n      start: [0.0, 0.0, -0.95, 0.0]\n")
     assert main(["--no-figure", "--params", str(bad)]) == 1
     assert "error: path leaves the workspace at t = 0.000 s" in capsys.readouterr().err
 

@@ -21,7 +21,7 @@ import pyarrow.parquet as pq
 from scara_common.files import atomic_write_text
 from scara_control.metrics import SUMMARY_FILE
 from scara_control.sweep.point import OK
-from scara_control.sweep.store import TABLE_FILE, SweepFolderError
+from scara_control.sweep.store import METRICS, TABLE_FILE, SweepFolderError
 
 REPORT_FILE = "report.md"
 SWEEP_DOC = "sweeps.md"
@@ -54,8 +54,7 @@ class Sweep:
     @property
     def parameters(self) -> list[str]:
         fixed = {"point", "law", "draw", "iteration", "status", "reason", "seconds", "worker"}
-        return [c for c in self.cols if c not in fixed and not c.startswith(
-            ("e_max_deg", "e_ave_deg", "e_rms_deg", "ev_max_deg_s"))]
+        return [c for c in self.cols if c not in fixed and not c.startswith(METRICS)]
 
     def final(self) -> dict[str, np.ndarray]:
         """One row per point: its last iteration."""
