@@ -13,7 +13,15 @@ plant:
     limits:
       torque: 0.0            # |tau_i| limit [N m]; 0 disables clipping
     integrator:
-      substeps: 1            # RK4 sub-steps per 1 ms plant step
+      scheme: adaptive       # 'adaptive': Cash-Karp 5(4) with error control inside each 1 ms
+                             # hold interval (most intervals take one step, those near a
+                             # velocity reversal sub-step); 'rk4': classical RK4 in `substeps`
+                             # fixed sub-steps (the plant before issue 18: 1e-4 off at 1 ms)
+      substeps: 1            # rk4: sub-steps per 1 ms plant step; adaptive: largest step dt/substeps
+      tolerance: 3.0e-11     # adaptive: local error per step on each actuated theta [rad]
+      velocity_tolerance: 3.0e-10  # adaptive: the same on each dtheta [rad/s] (binding: gives
+                             # 5e-11 rad / 3e-10 rad/s over an iteration, 20x below the
+                             # 1e-9 rad / 1e-8 rad/s target; src/scara_sim/README.md)
       method: tree           # 'tree' (constraintDynamics on the Pinocchio tree) or 'reduced'
       stabilization: 20.0    # Baumgarte rate of the tree method's drift correction [rad/s]
       implementation: auto   # tree step: compiled (scara_step C++) | fast (Python, scalar) |

@@ -30,10 +30,13 @@ def robot():  # noqa: ANN201
 @pytest.fixture(scope="module")
 def pick(robot):  # noqa: ANN001, ANN201
     """Both engines under the same torques over one iteration: the pick path's feedforward
-    plus seeded steps of 2 N m rms (a feedback loop's sample-to-sample jumps)."""
+    plus seeded steps of 2 N m rms (a feedback loop's sample-to-sample jumps). The Pinocchio
+    plant with the RK4 scheme, MujocoPlant's integrator (its default adaptive scheme is 4.5e-3
+    deg from this RK4, the RK4's own error)."""
     cfg = dataclasses.replace(load_plant_config(), engine="mujoco")
     ref = make_reference(load_path_config(), Kinematics(robot))
-    pin_plant = Plant(None, cfg, robot)
+    pin_plant = Plant(None, dataclasses.replace(cfg, integrator=dataclasses.replace(
+        cfg.integrator, scheme="rk4")), robot)
     tau = feedforward_torques(pin_plant.model, cfg, ref.q, ref.dq, ref.ddq)
     tau += np.random.default_rng(7).normal(0.0, 2.0, tau.shape)
     x0 = np.concatenate([ref.q[0], ref.dq[0]])

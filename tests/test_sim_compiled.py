@@ -25,8 +25,9 @@ def params():  # noqa: ANN201
     return load_robot_params()
 
 
-def _plant(params, impl: str) -> Plant:  # noqa: ANN001
-    return Plant(config=PlantConfig(integrator=IntegratorConfig(implementation=impl)),
+def _plant(params, impl: str, scheme: str = "adaptive") -> Plant:  # noqa: ANN001
+    return Plant(config=PlantConfig(integrator=IntegratorConfig(implementation=impl,
+                                                                scheme=scheme)),
                  params=params)
 
 
@@ -42,11 +43,12 @@ def _refusal(plant: Plant, x: np.ndarray, tau: np.ndarray, steps: int
 
 
 @needs_ext
-def test_compiled_step_leaves_the_workspace_as_the_fast_step(params) -> None:  # noqa: ANN001
+@pytest.mark.parametrize("scheme", ["adaptive", "rk4"])
+def test_compiled_step_leaves_the_workspace_as_the_fast_step(params, scheme) -> None:  # noqa: ANN001
     """Driven out of the workspace, both steps refuse at the same step, same message."""
     out = []
     for impl in ("fast", "compiled"):
-        plant = _plant(params, impl)
+        plant = _plant(params, impl, scheme)
         assert plant.implementation == impl
         x = np.concatenate([plant.model.kin.inverse(POSE), np.zeros(4)])
         out.append(_refusal(plant, x, np.full(4, -60.0), 2000))
@@ -176,6 +178,11 @@ def test_a_stale_or_missing_extension_is_not_used(monkeypatch) -> None:  # noqa:
     assert compiled_extension() == (None, (
         f"scara_step was built against pinocchio 0.0.1, {plant_mod.pin.__version__} is "
         "installed; re-run scripts/setup.sh"))
+    monkeypatch.setattr(plant_mod, "_compiled", None)
+    fake.PINOCCHIO_VERSION = plant_mod.pin.__version__  # type: ignore[attr-defined]
+    assert compiled_extension() == (None, (
+        "scara_step has API 1, this plant needs 2 (the adaptive step); re-run "
+        "scripts/setup.sh"))  # an extension built before issue 18 (no API_VERSION)
     monkeypatch.setattr(plant_mod, "_compiled", None)
     monkeypatch.setitem(__import__("sys").modules, "scara_step", None)  # import fails
     mod, why = compiled_extension()

@@ -1,4 +1,6 @@
-"""Plant: RK4 step (tree and reduced methods), energy drift, friction, limits, errors."""
+"""Plant: the step (adaptive Cash-Karp 5(4) and RK4; tree and reduced methods), dense output,
+work counters, energy drift, friction, limits, errors. Accuracy against an independent
+integrator: test_sim_accuracy.py."""
 
 import numpy as np
 import pytest
@@ -62,14 +64,14 @@ def test_tree_friction_matches_reduced(params, viscous, coulomb) -> None:  # noq
 
 
 def test_rk4_is_fourth_order(params) -> None:  # noqa: ANN001
-    plant = _plant(params, "reduced")
+    plant = _plant(params, "reduced", scheme="rk4")
     th = plant.model.kin.inverse(POSE)
     x0, tau = np.concatenate([th, 3 * DTH0]), np.array([3.0, -2.0, 1.0, 0.5])
     fine = Plant(plant.model, PlantConfig(integrator=IntegratorConfig(
-        method="reduced", substeps=16))).step(x0, tau, 0.02)
+        method="reduced", scheme="rk4", substeps=16))).step(x0, tau, 0.02)
     e1 = np.max(np.abs(plant.step(x0, tau, 0.02) - fine))
     two = Plant(plant.model, PlantConfig(integrator=IntegratorConfig(method="reduced",
-                                                                     substeps=2)))
+                                                                     scheme="rk4", substeps=2)))
     e2 = np.max(np.abs(two.step(x0, tau, 0.02) - fine))
     assert 10.0 < e1 / e2 < 22.0
 
@@ -184,21 +186,58 @@ def _iteration(impl: str, changes: dict):  # noqa: ANN202
     return _ITERATIONS[key]
 
 
-@pytest.mark.parametrize("impl", ["reference", pytest.param("compiled", marks=pytest.mark.skipif(
-    _EXT is None, reason=f"compiled step not available: {_WHY}"))])
+_IMPLS = ["reference", pytest.param("compiled", marks=pytest.mark.skipif(
+    _EXT is None, reason=f"compiled step not available: {_WHY}"))]
+
+
+@pytest.mark.parametrize("impl", _IMPLS)
 @pytest.mark.parametrize("changes", [{}, {"limits.torque": 30.0, "integrator.substeps": 2},
-                                     {"friction.coulomb": 0.0, "friction.viscous": 0.0}])
+                                     {"friction.coulomb": 0.0, "friction.viscous": 0.0},
+                                     {"integrator.scheme": "rk4"},
+                                     {"integrator.scheme": "rk4", "integrator.substeps": 2}])
 def test_fast_step_equals_the_reference_step_over_an_iteration(changes, impl) -> None:  # noqa: ANN001
-    """The Python 'fast' tree step against today's numpy step ('reference'), and the
-    compiled step (scara_step) against the fast one, the same closed-loop iteration (PD-type
-    ILC, the default mismatch): states to 1e-12."""
+    """The Python 'fast' tree step against the numpy step ('reference'), and the compiled
+    step (scara_step) against the fast one, the same closed-loop iteration (PD-type ILC,
+    the default mismatch), both schemes: states to 1e-12."""
     fast, other = _iteration("fast", changes), _iteration(impl, changes)
-    # measured: reference 4e-14, compiled 0 (bit for bit)
+    # measured: reference 5e-14 (adaptive), 2e-14 (rk4); compiled 0 (bit for bit)
     assert np.max(np.abs(other.x - fast.x)) < 1e-12
     np.testing.assert_allclose(other.tau_applied, fast.tau_applied, rtol=0, atol=1e-9)
     assert np.ptp(fast.x[:, 0]) > 0.5  # it moved along the path
     if "limits.torque" in changes:  # the limit acted
         assert np.max(np.abs(other.tau_applied)) == pytest.approx(30.0, rel=1e-12)
+
+
+def _dense_along(impl: str, changes: dict, m: int) -> tuple[np.ndarray, object]:
+    """step_dense under the fast step's recorded torques from its x[0], each plant on its
+    own states (the fast one's equal the record bit for bit)."""
+    from scara_control.config import load_experiment
+    from scara_sim.plant import make_plant
+
+    rec = _iteration("fast", changes)
+    cfg = load_experiment(iterations=1, overrides={"integrator.implementation": impl,
+                                                   **changes})
+    plant = make_plant(cfg.plant, cfg.robot)
+    out, x = [], rec.x[0]
+    for n in range(len(rec.tau_applied)):
+        x, xs = plant.step_dense(x, rec.tau_applied[n], 1e-3, m)
+        if impl == "fast":
+            assert np.array_equal(x, rec.x[n + 1])
+        out.append(xs)
+    assert np.max(np.abs(x - rec.x[-1])) < 1e-12
+    return np.array(out), plant
+
+
+@pytest.mark.parametrize("impl", _IMPLS)
+@pytest.mark.parametrize("changes", [{}, {"integrator.scheme": "rk4", "integrator.substeps": 2}])
+def test_dense_output_of_the_implementations_agrees(changes, impl) -> None:  # noqa: ANN001
+    """The dense output (m = 5) of the reference and compiled steps against the fast one's
+    over an iteration: measured reference 1.4e-12 (the velocity of a micro-step), compiled 0."""
+    fast, pf = _dense_along("fast", changes, 5)
+    other, po = _dense_along(impl, changes, 5)
+    assert fast.shape == (250, 4, 8)
+    assert np.max(np.abs(other - fast)) < 1e-11
+    assert po.work == pf.work  # the same steps, rejections and evaluations
 
 
 def test_scalar_check_decides_as_the_reference_check(params) -> None:  # noqa: ANN001
@@ -246,3 +285,77 @@ def test_simulator_refuses_bad_torques(params) -> None:  # noqa: ANN001
     x = sim.step(np.zeros(4))
     assert sim.n == 1 and np.all(np.isfinite(x))
     np.testing.assert_array_equal(sim.last_torque, np.zeros(4))
+
+
+FRICTION = FrictionConfig(viscous=0.05, coulomb=0.25, smoothing_velocity=0.01)  # plant.yaml
+
+
+def _fric_plant(params, method: str = "tree", **kw) -> Plant:  # noqa: ANN001
+    return Plant(config=PlantConfig(friction=FRICTION, integrator=IntegratorConfig(
+        method=method, **kw)), params=params)
+
+
+def _near_reversal(plant: Plant) -> tuple[np.ndarray, np.ndarray]:
+    """A state whose joints reverse in the next ms under gravity torque - 60 N m, one after
+    another (the adaptive step sub-steps)."""
+    th = plant.model.kin.inverse(POSE)
+    return np.concatenate([th, [0.02, -0.3, 0.2, 0.4]]), plant.model.gravity(th) - 60.0
+
+
+def test_step_dense_leaves_the_plant_as_step(params) -> None:  # noqa: ANN001
+    """x_next and the kept tree state bit for bit as step's, over steps with and without
+    sub-steps; X starts and ends next to x and x_next; m = 1 gives no interior point."""
+    a, b = _fric_plant(params), _fric_plant(params)
+    x, tau = _near_reversal(a)
+    xa = xb = x
+    for k in range(20):
+        xa = a.step(xa, tau, 1e-3)
+        xb, xs = b.step_dense(xb, tau, 1e-3, 1 if k % 2 else 6)
+        assert np.array_equal(xa, xb)
+        assert a._cache[0] == b._cache[0]
+        assert np.array_equal(a._cache[1], b._cache[1])
+        assert np.array_equal(a._cache[2], b._cache[2])
+        assert xs.shape == ((0, 8) if k % 2 else (5, 8))
+    assert a.work.rejected > 0 and a.work.worst > 6  # it did sub-step
+    with pytest.raises(StateError, match=r"^m must be an int >= 1, got 0$"):
+        b.step_dense(xb, tau, 1e-3, 0)
+    with pytest.raises(StateError, match=r"^m must be an int >= 1, got 2.0$"):
+        b.step_dense(xb, tau, 1e-3, 2.0)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("method", ["tree", "reduced"])
+def test_work_counters(params, method) -> None:  # noqa: ANN001
+    """RK4: 4 evaluations per sub-step. Cash-Karp: 6 per accepted step (5 stages and the
+    next step's first), 5 per rejected one, one more per dense interval."""
+    rk4 = _fric_plant(params, method, scheme="rk4", substeps=2)
+    x, tau = _near_reversal(rk4)
+    for _ in range(3):
+        x = rk4.step(x, tau, 1e-3)
+    assert (rk4.work.intervals, rk4.work.accepted, rk4.work.rejected, rk4.work.evaluations,
+            rk4.work.worst) == (3, 6, 0, 24, 8)
+    rk4.reset_work()
+    assert rk4.work.intervals == rk4.work.evaluations == rk4.work.worst == 0
+    ad = _fric_plant(params, method)
+    x, tau = _near_reversal(ad)
+    for _ in range(4):
+        x = ad.step(x, tau, 1e-3)
+    w = ad.work
+    assert w.intervals == 4 and w.accepted > 4 and w.rejected > 0
+    assert w.evaluations == 6 * w.accepted + 5 * w.rejected
+    assert w.evaluations_per_interval == w.evaluations / 4
+    ad.step_dense(x, tau, 1e-3, 3)
+    assert ad.work.intervals == 5 and ad.work.evaluations == (
+        6 * ad.work.accepted + 5 * ad.work.rejected + 1)
+
+
+def test_adaptive_step_too_small_raises(params, monkeypatch) -> None:  # noqa: ANN001
+    """A tolerance the step cannot meet above MIN_STEP of the interval: StepSizeError."""
+    from scara_sim import integrator
+
+    monkeypatch.setattr(integrator, "MIN_STEP", 0.5)  # (the compiled step keeps 1e-10)
+    plant = _fric_plant(params, implementation="fast")
+    x, tau = _near_reversal(plant)
+    with pytest.raises(integrator.StepSizeError, match=(
+            r"^integrator: the adaptive step fell below 0.5 of the 0.001 s interval "
+            r"\(integrator.tolerance too tight\?\)$")):
+        plant.step(x, tau, 1e-3)

@@ -26,6 +26,9 @@ import pinocchio as pin
 from scara_common.config import (ParameterError, build, check_fields, field_names, load_ros_params,
                               param)
 from scara_sim.dynamics import ClosedChainDynamics, ModelConfig
+from scara_sim.integrator import (BAND_STEP, FRICTION_BAND, IntegratorWork, StepSizeError,
+                                   ck45_second_order, hermite, rk4_second_order,
+                                   step_size_message)
 from scara_sim.model_api import Array, DynamicsModel, StateError, check_vector
 from scara_sim.params import PARAMS_DIR, RobotParams
 from scara_sim.stepper import ConstraintStepper
@@ -59,17 +62,28 @@ class LimitsConfig:
 
 
 METHODS = ("tree", "reduced")
+SCHEMES = ("adaptive", "rk4")
 
 
 @dataclass(frozen=True)
 class IntegratorConfig:
-    """Fixed-step integration (`plant.integrator.*`)."""
+    """Integration over each hold interval (`plant.integrator.*`; integrator.py)."""
 
-    substeps: int = param(1, "RK4 sub-steps per plant step (the step is dt / substeps)", "",
-                          1, 1000)
+    scheme: str = param(
+        "adaptive", "'adaptive': Cash-Karp 5(4) with error control inside each hold "
+        "interval (the interval end hit exactly); 'rk4': classical RK4 in `substeps` fixed "
+        "sub-steps", "", choices=SCHEMES)
+    substeps: int = param(1, "rk4: sub-steps per plant step (the step is dt / substeps); "
+                          "adaptive: the largest step is dt / substeps", "", 1, 1000)
+    tolerance: float = param(
+        3.0e-11, "adaptive: local error per step allowed on each actuated theta", "rad",
+        1.0e-15, 1.0)
+    velocity_tolerance: float = param(
+        3.0e-10, "adaptive: local error per step allowed on each actuated dtheta", "rad/s",
+        1.0e-14, 10.0)
     method: str = param(
-        "tree", "'tree': RK4 on the Pinocchio tree state with constraintDynamics (fast); "
-        "'reduced': RK4 on (theta, dtheta) with model.forward", "", choices=METHODS)
+        "tree", "'tree': the Pinocchio tree state with constraintDynamics (fast); "
+        "'reduced': (theta, dtheta) with model.forward", "", choices=METHODS)
     stabilization: float = param(
         20.0, "Baumgarte rate of the tree method's constraint drift correction "
         "(Kp = w^2, Kd = 2 w)", "rad/s", 0.0, 1.0e3)
@@ -151,6 +165,7 @@ def load_plant_config(path: str | Path | None = None, node_name: str = "plant",
 
 
 _log = logging.getLogger(__name__)
+SCARA_STEP_API = 2  # scara_step.API_VERSION this module calls (2: adaptive, dense output)
 _compiled: tuple[ModuleType | None, str] | None = None  # (scara_step or None, why), cached
 _told = False  # the 'auto' choice is logged once per process
 
@@ -166,9 +181,13 @@ def compiled_extension() -> tuple[ModuleType | None, str]:
                          "scripts/setup.sh builds it where a C++17 compiler is present")
         else:
             built = getattr(scara_step, "PINOCCHIO_VERSION", "?")
-            _compiled = ((scara_step, "") if built == pin.__version__ else (None, (
+            api = getattr(scara_step, "API_VERSION", 1)
+            _compiled = ((None, (
                 f"scara_step was built against pinocchio {built}, {pin.__version__} is "
-                "installed; re-run scripts/setup.sh")))
+                "installed; re-run scripts/setup.sh")) if built != pin.__version__ else (None, (
+                    f"scara_step has API {api}, this plant needs {SCARA_STEP_API} (the "
+                    "adaptive step); re-run scripts/setup.sh")) if api != SCARA_STEP_API
+                else (scara_step, ""))
     return _compiled
 
 
@@ -230,12 +249,15 @@ def dynamics(t: float, x: Array, u: Array, params: Mapping[str, Any]) -> Array:
 
 
 class Plant:
-    """`step(x, tau, dt)`: RK4 with `integrator.substeps` sub-steps, tau held (ZOH).
+    """`step(x, tau, dt)`: x(t + dt) under tau held (ZOH), by the scheme of
+    `integrator.scheme` (integrator.py): Cash-Karp 5(4) with error control (default) or RK4
+    in `integrator.substeps` sub-steps. `step_dense` also returns the state between.
 
-    With a ClosedChainDynamics model and `integrator.method = 'tree'`, the RK4 runs on the
-    Pinocchio tree's (q, v) with constraintDynamics (Baumgarte-stabilised), kept between calls
-    while the x passed in is the x last returned; otherwise on (theta, dtheta) with
-    `model.forward`. Both integrate the same ODE (tests compare them).
+    With a ClosedChainDynamics model and `integrator.method = 'tree'`, the integration runs
+    on the Pinocchio tree's (q, v) with constraintDynamics (Baumgarte-stabilised), kept
+    between calls while the x passed in is the x last returned; otherwise on (theta, dtheta)
+    with `model.forward`. Both integrate the same ODE (tests compare them). `work` counts
+    intervals, steps and acceleration evaluations (integrator.IntegratorWork).
     """
 
     def __init__(self, model: DynamicsModel | None = None, config: PlantConfig | None = None,
@@ -252,6 +274,13 @@ class Plant:
         self.model = model
         self.params = {"model": model, "config": self.config}
         integ = self.config.integrator
+        self.work = IntegratorWork()
+        self._adaptive = integ.scheme == "adaptive"
+        fric = self.config.friction
+        # the adaptive scheme's band test (integrator.py) acts with Coulomb friction only
+        self._band = ((FRICTION_BAND * fric.smoothing_velocity,
+                       BAND_STEP * fric.smoothing_velocity) if fric.coulomb > 0.0
+                      else (0.0, 1.0))
         self.stepper: ConstraintStepper | None = None
         if integ.method == "tree" and isinstance(model, ClosedChainDynamics):
             self.stepper = ConstraintStepper(model.params, model.config, integ.stabilization)
@@ -282,43 +311,101 @@ class Plant:
         """Forget the tree state kept between steps."""
         self._cache = None
 
+    def reset_work(self) -> None:
+        """Zero the work counters (`work`)."""
+        self.work = IntegratorWork()
+
     def step(self, x: Array, tau: Array, dt: float) -> Array:
-        """x(t + dt) from x(t) under constant tau, by classical RK4 sub-steps."""
+        """x(t + dt) from x(t) under constant tau  [rad, rad/s]."""
         if self._fast is not None and type(x) is np.ndarray and type(tau) is np.ndarray:
             cache = self._cache
             tl = tau.tolist()
             if (cache is not None and len(tl) == 4 and math.isfinite(sum(tl))
                     and cache[0] == x.tolist() and 0.0 < dt < math.inf):
-                n = self._fast
                 if self._compiled is not None:
-                    return self._step_tree_compiled(cache[1], cache[2], tl, dt / n, n)
-                return self._step_tree_fast(cache[1], cache[2], tl, dt / n, n)
+                    return self._step_tree_compiled(cache[1], cache[2], tl, dt, 0)[0]
+                return self._step_tree_fast(cache[1], cache[2], tl, dt, 0)[0]
+        return self._step(x, tau, dt, 0)[0]
+
+    def step_dense(self, x: Array, tau: Array, dt: float, m: int) -> tuple[Array, Array]:
+        """(x(t + dt), X): X (m-1, 8) is [theta, dtheta] at t + j dt / m, j = 1..m-1, from
+        the scheme's interpolant (quintic Hermite on each step). x(t + dt) and the kept
+        tree state are those `step` gives, bit for bit; it costs one more evaluation."""
+        if type(m) is not int or m < 1:  # noqa: E721 (bool is no count)
+            raise StateError(f"m must be an int >= 1, got {m!r}")
+        return self._step(x, tau, dt, m)  # type: ignore[return-value]
+
+    def _step(self, x: Array, tau: Array, dt: float, m: int) -> tuple[Array, Array | None]:
+        """step (m = 0) or step_dense (m >= 1) with the checks of the inputs."""
         x = np.asarray(x, dtype=float)
         if x.shape != (8,) or not np.isfinite(x).all():
             raise StateError(f"x must be a finite array of shape (8,), got {x!r}")
         tau = check_vector(tau, "tau")
         if not (dt > 0.0 and np.isfinite(dt)):
             raise StateError(f"dt must be positive and finite, got {dt!r}")
-        n = self.config.integrator.substeps
-        h = dt / n
         if self.stepper is not None:
             if self._fast is not None:
-                q, v = self.stepper.tree(x[:4], x[4:])
+                cache = self._cache
+                if cache is not None and cache[0] == x.tolist():
+                    q, v = cache[1], cache[2]
+                else:
+                    q, v = self.stepper.tree(x[:4], x[4:])
                 if self._compiled is not None:
-                    return self._step_tree_compiled(q, v, tau.tolist(), h, n)
-                return self._step_tree_fast(q, v, tau.tolist(), h, n)
-            return self._step_tree(x, tau, h, n)
-        f = self.xdot
-        for _ in range(n):
-            k1 = f(x, tau)
-            k2 = f(x + 0.5 * h * k1, tau)
-            k3 = f(x + 0.5 * h * k2, tau)
-            k4 = f(x + h * k3, tau)
-            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        return x
+                    return self._step_tree_compiled(q, v, tau.tolist(), dt, m)
+                return self._step_tree_fast(q, v, tau.tolist(), dt, m)
+            return self._step_tree(x, tau, dt, m)
+        return self._step_reduced(x, tau, dt, m)
 
-    def _step_tree_fast(self, q: Array, v: Array, tl: list[float], h: float, n: int
-                        ) -> Array:
+    def _integrate(self, f: Any, q: Array, v: Array, dt: float, m: int, it: Any
+                   ) -> tuple[Array, Array, Array | None]:
+        """The scheme on (q, v) with vdot = f(v, q): (q, v, X or None); counts the work."""
+        integ = self.config.integrator
+        n = integ.substeps
+        segs: list | None = [] if m > 0 else None
+        if self._adaptive:
+            q, v, acc, rej, ev = ck45_second_order(
+                f, q, v, dt, dt / n, integ.tolerance, integ.velocity_tolerance, it,
+                self._band[0], self._band[1], segs)
+        else:
+            q, v = rk4_second_order(f, q, v, dt / n, n, segs, it)
+            acc, rej, ev = n, 0, 4 * n
+        dense = None
+        if segs is not None:
+            dense = hermite(segs, f(v, q)[it], dt, m)
+            ev += 1
+        self.work.add(acc, rej, ev)
+        return q, v, dense
+
+    def _step_reduced(self, x: Array, tau: Array, dt: float, m: int
+                      ) -> tuple[Array, Array | None]:
+        """The generic path: (theta, dtheta) with model.forward (Plant.xdot)."""
+        if self._adaptive:
+            xdot = self.xdot
+
+            def f(vv: Array, qq: Array) -> Array:
+                return xdot(np.concatenate([qq, vv]), tau)[4:]
+
+            q, v, dense = self._integrate(f, x[:4], x[4:], dt, m, slice(None))
+            return np.concatenate([q, v]), dense
+        n = self.config.integrator.substeps  # today's RK4 on x, kept operation for operation
+        h = dt / n
+        fx = self.xdot
+        segs = []
+        for j in range(n):
+            k1 = fx(x, tau)
+            k2 = fx(x + 0.5 * h * k1, tau)
+            k3 = fx(x + 0.5 * h * k2, tau)
+            k4 = fx(x + h * k3, tau)
+            xn = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            if m > 0:
+                segs.append((j * h, h, x[:4], x[4:], k1[4:], xn[:4], xn[4:]))
+            x = xn
+        dense = hermite(segs, fx(x, tau)[4:], dt, m) if m > 0 else None
+        self.work.add(n, 0, 4 * n + (m > 0))
+        return x, dense
+
+    def _step_tree_fast(self, q: Array, v: Array, tl: list[float], dt: float, m: int
+                        ) -> tuple[Array, Array | None]:
         """`_step_tree` with python-float friction and limits, the constraintDynamics call
         inlined and the singularity test in scalar arithmetic (`passes_check`); the same
         operations in the same order otherwise, so the state agrees to round-off."""
@@ -349,24 +436,37 @@ class Plant:
                           t3 - (visc * w3 + coul * tanh(w3 / v_s)))
                 return cdyn(model, data, qq, vv, tt, cons, cdata, prox)
 
-        q, v = rk4_second_order(f, q, v, h, n)
+        q, v, dense = self._integrate(f, q, v, dt, m, it)
         if not st.passes_check(q):
             st.check(q)  # raises with the reference test's message
         out = np.empty(8)
         out[:4], out[4:] = q[it], v[it]
         self._cache = (out.tolist(), q, v)
-        return out
+        return out, dense
 
-    def _step_tree_compiled(self, q: Array, v: Array, tl: list[float], h: float, n: int
-                            ) -> Array:
+    def _step_tree_compiled(self, q: Array, v: Array, tl: list[float], dt: float, m: int
+                            ) -> tuple[Array, Array | None]:
         """`_step_tree_fast` as one scara_step call (tests hold the two equal)."""
-        out, q, v, ok = self._compiled.step(q, v, tl, h, n)  # type: ignore[union-attr]
-        if not ok:
+        integ = self.config.integrator
+        n = integ.substeps
+        comp = self._compiled
+        if self._adaptive:
+            out, q, v, status, acc, rej, ev, dense = comp.adaptive(  # type: ignore[union-attr]
+                q, v, tl, dt, dt / n, integ.tolerance, integ.velocity_tolerance,
+                self._band[0], self._band[1], m)
+        else:
+            out, q, v, status, dense = comp.step(q, v, tl, dt / n, n, m, dt)  # type: ignore
+            acc, rej, ev = n, 0, 4 * n + (m > 0)
+        self.work.add(acc, rej, ev)
+        if status != 1:
+            if status == 2:
+                raise StepSizeError(step_size_message(dt))
             cast(ConstraintStepper, self.stepper).check(q)  # raises the reference message
         self._cache = (out.tolist(), q, v)
-        return out
+        return out, (dense if m > 0 else None)
 
-    def _step_tree(self, x: Array, tau: Array, h: float, n: int) -> Array:
+    def _step_tree(self, x: Array, tau: Array, dt: float, m: int
+                   ) -> tuple[Array, Array | None]:
         stepper = cast(ConstraintStepper, self.stepper)
         cache = self._cache
         if cache is not None and cache[0] == x.tolist():  # lists: cheaper than array_equal
@@ -390,11 +490,11 @@ class Plant:
                 w = vv[it]
                 return acc(qq, vv, tau - (visc * w + coul * np.tanh(w / v_s)))
 
-        q, v = rk4_second_order(f, q, v, h, n)
+        q, v, dense = self._integrate(f, q, v, dt, m, it)
         stepper.check(q)
         out = np.concatenate([q[it], v[it]])
         self._cache = (out.tolist(), q, v)
-        return out
+        return out, dense
 
 
 def make_plant(config: PlantConfig, robot: RobotParams) -> Plant | MujocoPlant:
@@ -405,24 +505,6 @@ def make_plant(config: PlantConfig, robot: RobotParams) -> Plant | MujocoPlant:
         from scara_sim.mujoco_plant import MujocoPlant  # imports mujoco only when asked
         return MujocoPlant(config, robot)
     return Plant(None, config, robot)
-
-
-def rk4_second_order(f: Any, q: Array, v: Array, h: float, n: int) -> tuple[Array, Array]:
-    """n classical RK4 steps of h on (q, v) with qdot = v, vdot = f(v, q): the q stages
-    are q + c h v_stage (the tree steps and MujocoPlant; the C++ step in src/scara_step
-    repeats these operations)."""
-    h2, h6, hh6 = 0.5 * h, h / 6.0, h * h / 6.0
-    for _ in range(n):
-        a1 = f(v, q)
-        v2 = v + h2 * a1
-        a2 = f(v2, q + h2 * v)
-        v3 = v + h2 * a2
-        a3 = f(v3, q + h2 * v2)
-        a4 = f(v + h * a3, q + h * v3)
-        s23 = a2 + a3
-        q = q + h * v + hh6 * (a1 + s23)  # = q + h/6 (v1 + 2 v2 + 2 v3 + v4)
-        v = v + h6 * (a1 + a4 + 2.0 * s23)
-    return q, v
 
 
 @dataclass(frozen=True)
