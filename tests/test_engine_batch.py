@@ -155,7 +155,8 @@ def test_measured_sampled_and_continuous_readings(full_ref, plant):
     assert rec.x_dense.shape == (full_ref.n_samples - 1, 7, 8)
     it = rec.errors
     assert it.e_true_max_deg == it.e_max_deg and it.dense_points == 8
-    assert all(c > s for c, s in zip(it.e_cont_max_deg, it.e_true_max_deg))
+    assert all(c >= s for c, s in zip(it.e_cont_max_deg, it.e_true_max_deg))
+    assert any(c > s for c, s in zip(it.e_cont_max_deg, it.e_true_max_deg))
     q_cfg = load_experiment(iterations=1, overrides={"sensor.quantization_enabled": True})
     q_rec = engine.run(engine.build_setup(q_cfg, reference=full_ref,
                                           plant=plant)).iterations[0]

@@ -94,7 +94,8 @@ def test_old_rk4_at_one_millisecond_fails_the_check() -> None:
     eq, edq = _max_errors(rec.x[:61], glob)
     # measured 7.5e-8 rad, 3.7e-5 rad/s (the whole iteration: 1.0e-5 rad, 1.9e-4 rad/s)
     assert eq > 30 * TARGET_Q and edq > 1e3 * TARGET_DQ
-    assert setup.plant.work.evaluations == 4 * setup.plant.work.intervals
+    # 4 per interval, and 1 more for the dense output's end acceleration (dense_points > 1)
+    assert setup.plant.work.evaluations == 5 * setup.plant.work.intervals
 
 
 def test_dense_output_against_the_oracle(records, local_fuzzy) -> None:  # noqa: ANN001
