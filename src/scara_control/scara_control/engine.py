@@ -244,7 +244,7 @@ def format_table(errors: Sequence[IterationErrors]) -> str:
     cont = bool(errors) and all(it.e_cont_max_deg is not None for it in errors)
     names = [f"e_rms_{j}" for j in range(1, 5)] + [f"e_max_{j}" for j in range(1, 5)] + (
         [f"cont_max_{j}" for j in range(1, 5)] if cont else [])
-    head = "  k  " + "".join(f"{n + ' [deg]':>16}" for n in names)
+    head = "  k  " + "".join(f"{n + ' [deg]':>18}" for n in names)
     rows = [f"{it.iteration:3d}  " + "".join(
         f"{v:18.4e}" for v in (*it.e_rms_deg, *it.e_max_deg,
                                *(it.e_cont_max_deg or () if cont else ()))) for it in errors]
