@@ -163,3 +163,22 @@ def test_measured_sampled_and_continuous_readings(full_ref, plant):
     count = 2 * np.pi / q_cfg.scenario.sensor.counts_per_rev
     gap = np.abs(q_rec.e - q_rec.e_true)
     assert 0.3 * count < gap.max() <= 0.5 * count + 1e-15
+
+
+def test_continuous_error_against_an_independent_integration():
+    """The record's continuous error, interval by interval, against SciPy's DOP853 on the
+    reduced ODE from the record's own true state under the torque that acted (the plant's
+    oracle, _sim_helpers) and the path at the same times: the whole reading, not only the
+    plant."""
+    from _sim_helpers import oracle_interval
+
+    cfg = load_experiment(iterations=1, overrides={"controller.name": "pd_ilc"})
+    setup = engine.build_setup(cfg)
+    rec = engine.run(setup).iterations[0]
+    m, dt = rec.errors.dense_points, setup.reference.dt
+    worst = 0.0
+    for n in range(0, rec.tau_applied.shape[0], 5):  # every 5th interval (time)
+        q = oracle_interval(setup.plant, rec.x[n], rec.tau_applied[n], dt, m)[1:m, :4]
+        e = setup.dense_q_d[n * m + 1:(n + 1) * m] - q
+        worst = max(worst, float(np.abs(e - rec.e_cont[n * m + 1:(n + 1) * m]).max()))
+    assert worst < 2e-12  # rad, measured 5.4e-13

@@ -98,30 +98,6 @@ def test_pd_run_lands_on_the_lifted_fixed_point():
     assert ratio < 0.03  # measured 0.012 after 40 iterations
 
 
-def test_between_samples_against_the_path():
-    from scara_control.intersample import inter_sample_errors
-    from scara_sim.kinematics import Kinematics
-
-    def record(substeps):  # noqa: ANN001, ANN202
-        cfg = load_experiment(iterations=1, overrides={"controller.name": "pd_ilc",
-                                                       "integrator.substeps": substeps})
-        setup = engine.build_setup(cfg)
-        return cfg, setup, engine.run(setup).iterations[0]
-
-    cfg, setup, rec = record(1)
-    kin = Kinematics(cfg.robot)
-    one = inter_sample_errors(rec, setup.plant, cfg.path, kin, substeps=1)
-    # one sub-step: the sub-step times are the samples, so the sampled E_max comes back
-    np.testing.assert_allclose(one.e_max_deg, rec.errors.e_max_deg, rtol=1e-9)
-    assert one.end_mismatch < 1e-9
-    cfg, setup, rec = record(4)
-    four = inter_sample_errors(rec, setup.plant, cfg.path, kin, substeps=4)
-    assert four.end_mismatch < 1e-9  # the plant's own 4 sub-steps, re-integrated
-    assert np.all(np.array(four.e_max_deg) >= np.array(rec.errors.e_max_deg) * (1 - 1e-9))
-    with pytest.raises(ValueError, match="substeps must be at least 1, got 0"):
-        inter_sample_errors(rec, setup.plant, cfg.path, kin, substeps=0)
-
-
 # -- continuous-error weighting, the hold floor, the supervisor ---------------------------
 
 def _nominal_and_reference(n: int):  # noqa: ANN202

@@ -57,7 +57,6 @@ class Run:
     law: str
     overrides: dict[str, Any]
     iterations: int = 15
-    inter_sample: bool = False
     floors: bool = False  # also compute the learning floors on this run's plant
 
 
@@ -91,9 +90,6 @@ def runs() -> list[Run]:
     for w in NOILC_W:
         out.append(Run(f"noilc_w_{w:g}", "noilc", {"controller.noilc.w_rel": w}))
     out.append(Run("noilc_paper_nominal", "noilc", {"nominal.ee_inertia": 0.0}))
-    for law in ("fuzzy_adaptive_ilc", "pd_ilc", "noilc"):
-        out.append(Run(f"intersample_{law}", law, {"integrator.substeps": 8},
-                       inter_sample=True))
     for law in ENGINE_LAWS:
         out.append(Run(f"engine_mujoco_{law}", law, {"engine": "mujoco"}))
     return out
@@ -125,8 +121,6 @@ NOILC_W = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)
 
 def run_one(run: Run, folder: Path) -> dict[str, Any]:
     """One engine run into folder/run.key; its result (or its divergence) as a dict."""
-    from scara_sim.kinematics import Kinematics
-
     cfg = load_experiment(iterations=run.iterations,
                           overrides={"controller.name": run.law, **run.overrides})
     t0 = time.perf_counter()
@@ -141,18 +135,13 @@ def run_one(run: Run, folder: Path) -> dict[str, Any]:
     out: dict[str, Any] = {
         "key": run.key, "law": run.law, "diverged": "", "seconds": time.perf_counter() - t0,
         "e_max_first": list(its[0].e_max_deg), "e_max_final": list(its[-1].e_max_deg),
+        "e_cont_max_final": list(its[-1].e_cont_max_deg or [float("nan")] * 4),
         "e_rms_final": list(its[-1].e_rms_deg),
         "e_max_curve": [max(i.e_max_deg) for i in its],
         "e_rms_curve": [max(i.e_rms_deg) for i in its]}
     gain = getattr(setup.controller, "gain", None)
     if gain is not None:
         out["noilc"] = {**gain.as_dict(), **setup.controller.build_seconds}
-    if run.inter_sample:
-        from scara_control.intersample import inter_sample_errors
-        ise = inter_sample_errors(res.iterations[-1], setup.plant, cfg.path,
-                                  Kinematics(cfg.robot), 8)
-        out["between_e_max"] = ise.e_max_deg
-        out["between_end_mismatch"] = ise.end_mismatch
     if run.floors:
         out["floors"] = floors(setup, res)
     return out
@@ -322,9 +311,8 @@ def section(data: dict[str, Any], fig_rel: str) -> str:
                      f"{extra.get('fast_modes', float('nan')):.3f} | {_mx(r)} |")
     npn = d["noilc_paper_nominal"]
     inter = "\n".join(
-        f"| {law} | {_mx(d[f'intersample_{law}'])} | "
-        f"{_f(max(d[f'intersample_{law}']['between_e_max']))} | "
-        f"{d[f'intersample_{law}']['between_end_mismatch']:.1e} |"
+        f"| {law} | {_mx(d[f'mismatch_{law}_0'])} | "
+        f"{_mx(d[f'mismatch_{law}_0'], 'e_cont_max_final')} |"
         for law in ("fuzzy_adaptive_ilc", "pd_ilc", "noilc"))
     no = d["noilc_w_0.0001"].get("noilc", {})
     default_key = {"fuzzy_adaptive_ilc": "mismatch_fuzzy_adaptive_ilc_0",
@@ -436,11 +424,11 @@ error per iteration) was fixed before these runs. With the paper's nominal model
 end-effector inertia) `noilc` goes from {npn_first} to {npn}: the heavy screw mode then
 has the wrong gain in L.
 
-**Between the samples.** Run with 8 RK4 sub-steps per 1 ms plant step, the error at the
-sub-step times against the path itself (`scara_control.intersample`):
+**Between the samples.** The default runs above, their true motion against the path
+itself at 8 points per interval (the continuous error of every summary):
 
-| law | sampled E_max | worst between samples | sub-steps vs. next sample |
-| --- | --- | --- | --- |
+| law | sampled E_max | continuous E_max (worst between samples) |
+| --- | --- | --- |
 {inter_rows}
 
 ### 5. The same laws on a second physics engine
