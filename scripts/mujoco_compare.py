@@ -12,7 +12,7 @@
 
     .venv/bin/python scripts/mujoco_compare.py [--iterations 15] [--quick]
 
-Prints markdown tables and writes bench/mujoco_compare.json.
+Prints markdown tables and writes bench/mujoco_compare.json (or --out).
 """
 
 from __future__ import annotations
@@ -167,6 +167,8 @@ def main(argv: list[str] | None = None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--iterations", type=int, default=15)
     ap.add_argument("--quick", action="store_true", help="open loop only")
+    ap.add_argument("--out", type=Path, default=REPO_ROOT / "bench" / "mujoco_compare.json",
+                    help="the JSON written (the study reads runs/study/mujoco_compare.json)")
     args = ap.parse_args(argv)
     ol = open_loop()
     out: dict[str, Any] = {"mujoco": mujoco.__version__, "open_loop": ol}
@@ -188,10 +190,10 @@ def main(argv: list[str] | None = None) -> int:
             e = r["e_max_deg"]
             print(f"| {r['law']} | {r['setting']} | {e[0]:.3e} | {min(e):.3e} | {e[-1]:.3e} "
                   f"(it. {len(e)}) | {r['stopped'] or '-'} |")
-    path = REPO_ROOT / "bench" / "mujoco_compare.json"
-    path.parent.mkdir(exist_ok=True)
+    path = args.out
+    path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2) + "\n")
-    print(f"\nwrote {path.relative_to(REPO_ROOT)}")
+    print(f"\nwrote {path}")
     return 0
 
 

@@ -11,6 +11,11 @@ start=$(date +%s)
 scripts/sweep.sh params/sweeps/mismatch100.yaml --out runs/study/sweep_mismatch100
 scripts/sweep.sh params/sweeps/sampling_time.yaml --out runs/study/sweep_dt
 scripts/sweep.sh study runs/study/sweep_mismatch100 runs/study/sweep_dt --docs docs
+# The engine cross-check (open loop), the ZOH floor of the continuous error and the
+# robustness table (every learning law, 40 iterations per case); the page reads all three.
+.venv/bin/python scripts/mujoco_compare.py --quick --out runs/study/mujoco_compare.json
+.venv/bin/python -m scara_control.hold_floor --json > runs/study/hold_floor.json
+.venv/bin/python -m scara_control.robustness --runs runs/study/robust
 .venv/bin/python -m scara_control.study --runs runs/study --docs docs "$@"
 # The README's animation: a short lockstep cell run (15 iterations, the default fuzzy
 # adaptive ILC) recorded into runs/study/ros_cell, its first and last bags side by side.

@@ -204,7 +204,9 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(prog="python -m scara_control.hold_floor")
     ap.add_argument("--points", type=int, default=8, help="dense points per interval")
-    ap.add_argument("--substeps", type=int, default=64, help="RK4 sub-steps per ms")
+    ap.add_argument("--substeps", type=int, default=8,
+                    help="plant steps per ms (the plant's scheme: adaptive, error-controlled "
+                    "in each step; rk4: fixed)")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = ap.parse_args(argv)
     cfg = load_experiment(iterations=1, overrides={"controller.name": "noilc"})
@@ -213,11 +215,12 @@ def main(argv: list[str] | None = None) -> int:
     fl = hold_floor(setup.plant, setup.reference, Kinematics(cfg.robot), c.kp0, c.kd0,
                     setup.controller.tau_ff, args.points, per_ms=args.substeps)
     if args.json:
-        print(json.dumps(fl.as_dict(), indent=2))
+        print(json.dumps({"points": args.points, "plant_steps_per_ms": args.substeps,
+                          **fl.as_dict()}, indent=2))
         return 0
     fmt = "  ".join
     print(f"ZOH floor of the default path, {args.points} points per 1 ms interval, "
-          f"{args.substeps} RK4 sub-steps per ms, {len(fl.costs)} Gauss-Newton evaluations "
+          f"{args.substeps} plant steps per ms, {len(fl.costs)} Gauss-Newton evaluations "
           f"(gradient {fl.gradient:.1e})")
     print("  worst [deg]   " + fmt(f"{v:.3e}" for v in np.degrees(fl.worst)))
     print("  rms [deg]     " + fmt(f"{v:.3e}" for v in np.degrees(fl.rms)))

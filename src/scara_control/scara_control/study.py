@@ -23,7 +23,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from scara_control import engine
+from scara_control import engine, study_truth
 from scara_control.config import load_experiment
 from scara_control.metrics import IterationErrors, read_errors, read_summary, reduction
 from scara_control.stability import spectral_radius
@@ -36,7 +36,7 @@ PAPER_FIG13 = {"d_ilc": (0.87, 1.9e-4), "pd_ilc": (0.61, 1.5e-4),
 TARGET_FINAL_MAX = 0.7e-4  # deg
 BOTH_DIST = {"disturbance.periodic.enabled": True, "disturbance.non_periodic.enabled": True}
 NOISE = {"sensor.noise_enabled": True, "sensor.quantization_enabled": True}
-TARGET_NOILC = 1e-6  # deg, issue 'Accuracy'
+TARGET_NOILC = 2e-6  # deg, at the samples (issue 18; the continuous target: study_truth)
 PAPER_REF34 = "cited by the paper from its ref. [34]"
 
 
@@ -306,7 +306,9 @@ def page_fields(runs_dir: Path, fig_rel: str, seconds: dict[str, float] | None,
     comparison.append(_row(["noilc (beyond the paper)", "-", _f(max(it[0].e_max_deg)), "-",
                             _f(max(it[-1].e_max_deg)), _f(max(it[-1].e_cont_max_deg))]))
     cond_text, cond_ok = facts.get("paper_conditions", ("not measured", False))
+    counts = load_experiment(iterations=1, overrides=NOISE).scenario.sensor.counts_per_rev
     return {
+        **study_truth.fields(runs_dir, s, _ok, counts),
         "diagnosis": facts.get("diagnosis", ""),
         "sweep_section": facts.get("sweep_section", ""),
         "paper_cond_text": cond_text, "paper_cond_ok": _ok(cond_ok),
