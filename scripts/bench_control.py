@@ -3,6 +3,9 @@
 Measures ms per batch iteration (251 steps, plant + controller) for every law, us per
 controller step, and the plant-only iteration as the same-run reference (ratios). The goal
 is a batch iteration of the fuzzy adaptive law within 15 ms; the paper reports 0.3-0.5 s per iteration.
+`integrator`: the fuzzy law's batch iteration on the adaptive plant (integrator.scheme
+adaptive, the default) over the old 1-sub-step RK4 plant, timed alternately (issue 18: <= 2x,
+stretch 1.3x), and the adaptive plant's evaluations of the acceleration per interval.
 """
 
 from __future__ import annotations
@@ -68,6 +71,37 @@ def interleaved_fuzzy(ref, plant, plant_only, repeat: int = 9) -> dict:  # noqa:
             "fused_over_goal": 1e3 * best["fused"] / GOAL_MS}
 
 
+ISSUE18_GOAL, ISSUE18_STRETCH = 2.0, 1.3  # adaptive over rk4, fuzzy law batch iteration
+
+
+def integrator_cost(ref, repeat: int = 9) -> dict:  # noqa: ANN001
+    """The default fuzzy law's batch iteration on the adaptive plant and on the RK4 plant (1
+    sub-step), timed alternately, iterations 1..repeat of each (the law learns, both alike);
+    Plant.work over those iterations: evaluations per interval (average, worst)."""
+    setups = {scheme: engine.build_setup(load_experiment(iterations=1, overrides={
+        "integrator.scheme": scheme, "integrator.substeps": 1}), ref)
+        for scheme in ("adaptive", "rk4")}
+    best = {k: float("inf") for k in setups}
+    for s in setups.values():
+        s.plant.reset_work()
+    for k in range(repeat):
+        for scheme, s in setups.items():
+            t0 = time.perf_counter()
+            engine.run_iteration(s.controller, s.simulator, ref, k + 1)
+            best[scheme] = min(best[scheme], time.perf_counter() - t0)
+    ratio = best["adaptive"] / best["rk4"]
+    w = setups["adaptive"].plant.work
+    return {"ms": {k: 1e3 * v for k, v in best.items()},
+            "implementation": setups["adaptive"].plant.implementation,
+            "adaptive_over_rk4": ratio, "goal": ISSUE18_GOAL, "stretch": ISSUE18_STRETCH,
+            "goal_met": bool(ratio <= ISSUE18_GOAL), "stretch_met": bool(ratio <= ISSUE18_STRETCH),
+            "intervals": w.intervals, "evaluations_per_interval": w.evaluations_per_interval,
+            "worst_evaluations_in_an_interval": w.worst,
+            "steps_per_interval": w.accepted / w.intervals,
+            "rejected_per_interval": w.rejected / w.intervals,
+            "rk4_evaluations_per_interval": setups["rk4"].plant.work.evaluations_per_interval}
+
+
 def main() -> None:
     warnings.simplefilter("ignore")
     base = engine.build_setup(load_experiment(iterations=1))
@@ -120,7 +154,8 @@ def main() -> None:
            "plant_us_per_step": 1e6 * t_plant / (n_s - 1), "goal_ms_per_iteration": GOAL_MS,
            "paper_s_per_iteration": [0.3, 0.5], "controllers": rows,
            "noilc_over_pd_ilc_iteration": interleaved_ratio(ref, plant, "noilc", "pd_ilc"),
-           "fuzzy_interleaved": interleaved_fuzzy(ref, plant, plant_only)}
+           "fuzzy_interleaved": interleaved_fuzzy(ref, plant, plant_only),
+           "integrator": integrator_cost(ref)}
     print(f"plant only: {1e3 * t_plant:.1f} ms per iteration ({n_s - 1} steps)")
     print(f"{'controller':32s} {'ms/iter':>9s} {'us/step':>9s} {'x plant':>8s} {'x goal':>8s}")
     for label, r in rows.items():
@@ -131,6 +166,14 @@ def main() -> None:
           f"{f['ms']['general']:.1f} ms, plant only {f['ms']['plant_only']:.1f} ms: fused "
           f"{f['fused_over_plant_only']:.2f}x plant only, {f['fused_over_general']:.2f}x "
           f"general, {f['fused_over_goal']:.2f}x the {GOAL_MS:.0f} ms goal")
+    g = out["integrator"]
+    print(f"integrator (fuzzy law, {g['implementation']} step): adaptive {g['ms']['adaptive']:.1f} ms, "
+          f"rk4 {g['ms']['rk4']:.1f} ms per iteration: {g['adaptive_over_rk4']:.2f}x (goal <= "
+          f"{ISSUE18_GOAL:g}: {'met' if g['goal_met'] else 'missed'}; stretch {ISSUE18_STRETCH:g}: "
+          f"{'met' if g['stretch_met'] else 'missed'}); evaluations per interval "
+          f"{g['evaluations_per_interval']:.2f} average, {g['worst_evaluations_in_an_interval']} "
+          f"worst (rk4: {g['rk4_evaluations_per_interval']:.0f}); steps per interval "
+          f"{g['steps_per_interval']:.3f}, rejected {g['rejected_per_interval']:.3f}")
     b = rows["noilc"].get("build_seconds", {})
     print(f"noilc iteration / pd_ilc iteration: {out['noilc_over_pd_ilc_iteration']:.3f} "
           f"(goal <= 1.2); noilc build once per path: lifted model "

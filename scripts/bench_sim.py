@@ -1,10 +1,12 @@
 #!/usr/bin/env python3
 """Benchmark of the robot model: forward dynamics, the 1 ms plant step, energy drift.
 
-Timings are the best of several repeats, reported in microseconds and as ratios to one bare
+The tree steps are timed with both integrator schemes (adaptive, the default, and rk4: the
+suffix _rk4); the adaptive scheme's cost per batch iteration is bench_control.py's. Timings
+are the best of several repeats, reported in microseconds and as ratios to one bare
 pinocchio.aba call on the (mimic-free) tree measured in the same run. Writes
 bench/results_sim.json. Goals: one 1 ms integration step within 100 us (issue 2); the
-compiled tree step (scara_step) within 12 aba calls (issue 11), against the floor of four
+compiled RK4 tree step (scara_step) within 12 aba calls (issue 11), against the floor of four
 constraintDynamics calls. The three tree-step implementations are timed in alternating
 rounds of the same run (best of all rounds), with aba in each round.
 """
@@ -99,20 +101,22 @@ def main() -> int:
     for _ in range(3):
         aba, cdyn = min(aba, aba_us()), min(cdyn, cdyn_us())
         for impl in impls:
-            pc = PlantConfig(model=cfg.model, friction=cfg.friction, limits=cfg.limits,
-                             integrator=IntegratorConfig(
-                                 stabilization=cfg.integrator.stabilization,
-                                 implementation=impl))
-            plant = Plant(config=pc, params=params)
-            state = {"x": np.concatenate([th, DTH])}
+            for scheme in ("adaptive", "rk4"):
+                pc = PlantConfig(model=cfg.model, friction=cfg.friction, limits=cfg.limits,
+                                 integrator=IntegratorConfig(
+                                     stabilization=cfg.integrator.stabilization,
+                                     implementation=impl, scheme=scheme))
+                plant = Plant(config=pc, params=params)
+                state = {"x": np.concatenate([th, DTH])}
 
-            def run(plant: Plant = plant, state: dict = state) -> None:
-                state["x"] = plant.step(state["x"], tau, 1e-3)
-            t = best_us(run, 200, 5)
-            steps[impl] = min(steps.get(impl, t), t)
+                def run(plant: Plant = plant, state: dict = state) -> None:
+                    state["x"] = plant.step(state["x"], tau, 1e-3)
+                t = best_us(run, 200, 5)
+                key = impl if scheme == "adaptive" else f"{impl}_rk4"
+                steps[key] = min(steps.get(key, t), t)
     times["pinocchio_aba_tree"], times["constraint_dynamics_tree"] = aba, cdyn
-    for impl in impls:
-        times[f"plant_step_tree_{impl}"] = steps[impl]
+    for key in steps:
+        times[f"plant_step_tree_{key}"] = steps[key]
     plants = {}
     for method in ("tree", "reduced"):
         pc = PlantConfig(model=cfg.model, friction=cfg.friction, limits=cfg.limits,
@@ -146,13 +150,19 @@ def main() -> int:
     for k in impls:
         print(f"tree step {k:9s}: {to_fast[k]:.2f}x the fast step, "
               f"{times[f'plant_step_tree_{k}'] / floor:.2f}x 4 constraintDynamics")
+    for k in impls:
+        print(f"tree step {k:9s}: adaptive {times[f'plant_step_tree_{k}']:.1f} us, rk4 "
+              f"{times[f'plant_step_tree_{k}_rk4']:.1f} us: "
+              f"{times[f'plant_step_tree_{k}'] / times[f'plant_step_tree_{k}_rk4']:.2f}x "
+              "(this state's intervals, free motion under gravity torque from DTH)")
     if ext is None:
         compiled_met = None
         print(f"compiled step not measured: {why}")
     else:
-        x_aba = times["plant_step_tree_compiled"] / aba
+        # issue 11's goal was set for the RK4 step (the adaptive one: bench_control.py)
+        x_aba = times["plant_step_tree_compiled_rk4"] / aba
         compiled_met = bool(x_aba <= GOAL_COMPILED_X_ABA)
-        print(f"goal: compiled tree step <= {GOAL_COMPILED_X_ABA:.0f}x aba: {x_aba:.1f}x, "
+        print(f"goal: compiled tree step (rk4) <= {GOAL_COMPILED_X_ABA:.0f}x aba: {x_aba:.1f}x, "
               f"{'met' if compiled_met else 'missed'}")
     for k, e in drift.items():
         print(f"energy drift over 1 s, {k:7s}: {e:.3e} (relative, goal < 1e-6)")

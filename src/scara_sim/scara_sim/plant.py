@@ -1,4 +1,6 @@
-"""The simulated robot: a dynamics model, joint friction, torque limits and an RK4 step.
+"""The simulated robot: a dynamics model, joint friction, torque limits and the 1 ms step
+(integrator.py: Cash-Karp 5(4) with error control, or RK4). Over 350 lines: the configs, the
+compiled-step loader and the three tree-step variants share their state with Plant.
 
 State and input (python-control style, `dynamics(t, x, u, params)`):
 
