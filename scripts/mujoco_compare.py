@@ -4,7 +4,8 @@
 1. Open loop: the applied torques of one closed-loop iteration (iteration 1 of the default
    experiment, fuzzy_adaptive_ilc on the Pinocchio plant, batch engine; 250 steps of 1 ms,
    44 deg of motion) replayed on MuJoCo under each setting and on the Pinocchio plant (its
-   oracle: 4 RK4 sub-steps friction off, 16 with friction; 1 for the row marked so); max
+   oracle: its default error-controlled scheme with at most 1/4 ms steps friction off, 1/16
+   ms with friction; the rk4 scheme at 1 sub-step for the row that compares RK4s); max
    joint deviation [deg] over the iteration, with the cause each row isolates.
 2. Closed loop: 15 iterations of fuzzy_adaptive_ilc and noilc through the batch engine on
    each honest MuJoCo setting (`engine=mujoco`, `mujoco.*` overrides) and on Pinocchio;
@@ -62,8 +63,8 @@ VARIANTS: list[tuple[str, str, int, dict[str, Any], str]] = [
     ("implicitfast, 4 sub-steps", OFF, 4, {"integrator": "implicitfast"}, "4x less"),
     ("implicitfast, friction on", ON, 1, {"integrator": "implicitfast"}, "integrator + dry"),
     ("Euler", OFF, 1, {"integrator": "Euler"}, "1st-order integrator"),
-    ("project_rk4_on_mj_forward, friction on (Pinocchio at 1 sub-step)", "same", 1,
-     {"integrator": PROJECT_RK4}, "same ODE, same RK4: not a cross-check"),
+    ("project_rk4_on_mj_forward, friction on (Pinocchio: the rk4 scheme, 1 sub-step)", "same",
+     1, {"integrator": PROJECT_RK4}, "same ODE, same RK4: not a cross-check"),
 ]
 # honest settings of the closed-loop runs: name -> overrides
 SETTINGS: dict[str, dict[str, Any]] = {
@@ -120,7 +121,11 @@ def open_loop() -> dict[str, Any]:
     for label, kind, sub, mj, cause in VARIANTS:
         if kind not in pins:
             n, f = oracle[kind]
-            pins[kind] = replay(make_plant(_with(cfg, "pinocchio", n, f), robot), x0, tau, dt)
+            pcfg = _with(cfg, "pinocchio", n, f)
+            if kind == "same":  # the project's RK4 on both sides
+                pcfg = dataclasses.replace(pcfg, integrator=dataclasses.replace(
+                    pcfg.integrator, scheme="rk4"))
+            pins[kind] = replay(make_plant(pcfg, robot), x0, tau, dt)
         t0 = time.perf_counter()
         plant = make_plant(_with(cfg, "mujoco", sub, fr[kind] if kind != "held" else fr[OFF],
                                  **mj), robot)
