@@ -114,7 +114,8 @@ def shm_files(pids) -> set[str]:
 class ShmWatch:
     """The Fast DDS /dev/shm files of one domain's processes, sampled every 50 ms while
     they run, so that a leak check counts only the test's own files: `leaked()` gives those
-    that still exist once the processes are gone and that no live process uses. Port files
+    that still exist once the processes are gone, that no live process uses and that were
+    not there before. Port files
     (fastrtps_port<N>...) count only for a port N of the domain's RTPS range: others (the
     7000 + participant-index ones) are shared by every domain on the machine."""
 
@@ -122,6 +123,9 @@ class ShmWatch:
         import threading
 
         self.domain, self.seen, self._stop = domain, set(), threading.Event()
+        # what is there before: an earlier run's files of a reused domain (a kill -9 test
+        # leaves its port files; this test's processes then map them again) are not ours
+        self.before = {f.name for f in Path("/dev/shm").iterdir() if self._ours(f.name)}
         self._thread = threading.Thread(target=self._sample, daemon=True)
         self._thread.start()
 
@@ -141,7 +145,7 @@ class ShmWatch:
         self._stop.set()
         self._thread.join()
         wait_for(lambda: not domain_pids(self.domain), timeout, what="the domain's processes")
-        left = {f for f in self.seen if (Path("/dev/shm") / f).exists()}
+        left = {f for f in self.seen - self.before if (Path("/dev/shm") / f).exists()}
         if not left:
             return set()
         return left - shm_files(int(p.name) for p in Path("/proc").iterdir()

@@ -79,8 +79,10 @@ def test_every_sample_is_within_the_target_of_the_oracle(name, records, oracle) 
     assert eq < 2e-10 and edq < 1e-9
     # and at its cost: measured 8.11 to 8.18 evaluations per interval, 143 to 148 at worst
     # (a broken stage coefficient the error control makes up for shows here)
-    w = setup.plant.work
-    assert w.intervals == 250 and w.evaluations / w.intervals < 8.6 and w.worst < 170
+    w = setup.plant.work  # (the engine's dense output adds one evaluation per interval)
+    extra = w.intervals if setup.simulator.dense_points > 1 else 0
+    assert w.intervals == 250 and (w.evaluations - extra) / w.intervals < 8.6
+    assert w.worst < 170
 
 
 def test_every_interval_is_within_its_tolerance(records, local_fuzzy) -> None:  # noqa: ANN001
