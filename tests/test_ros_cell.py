@@ -299,6 +299,10 @@ def _drive_iteration(probe, states, k: int, run_id: str) -> None:
     """What the coordinator does for iteration k: run id, resets, start."""
     from std_srvs.srv import Trigger
 
+    # an aborted run's controller is still in it (it refuses a new run id then): its own
+    # reset ends it (the coordinator stops the experiment at an abort instead); before the
+    # path arrives the call fails, and there is no run to end
+    probe.call(Trigger, "/controller/reset_iteration")
     _set(probe, "plant", iteration=k, run_id=run_id)
     _set(probe, "controller", run_id=run_id)
     for srv in ("/controller/reset_iteration", "/trajectory/reset", "/plant/reset"):
@@ -361,7 +365,9 @@ def test_reset_mid_iteration_and_invalid_commands(tmp_path, batch):
                 parameters=[Parameter(name=name, value=value)])).results[0]
             assert not res.successful and "read-only" in res.reason, (node, res)
         _drive_iteration(probe, states, 1, "t-1")
-        probe.wait_for(lambda: len(states) >= 100, 30, "100 samples")
+        # early in the run: the probe reads the samples behind the cell (a reset after 100
+        # read ones once came after the run's last sample, on a loaded machine)
+        probe.wait_for(lambda: len(states) >= 20, 30, "20 samples")
         assert probe.call(Trigger, "/plant/reset").success  # mid-iteration
         _drain(probe, states)
         n_aborted = len(states)
