@@ -38,8 +38,9 @@ def dense_path(path_config: Any, kinematics: Any, intervals: int, points: int) -
 
 
 def point_plant(plant: Any, points: int, per_ms: int | None = None) -> Any:
-    """A copy of `plant` whose step over dt / points takes per_ms / points RK4 sub-steps
-    (per_ms: the plant's own integrator.substeps by default)."""
+    """A copy of `plant` whose step over dt / points takes per_ms / points sub-steps of its
+    scheme (rk4: fixed; adaptive: at most that long, error-controlled inside; per_ms: the
+    plant's own integrator.substeps by default)."""
     from scara_sim.plant import Plant
 
     cfg = plant.config

@@ -24,6 +24,7 @@ ROBUST_DIR = "robust"
 
 
 def _cells(values: Any) -> str:
+    """Table cells of floats: 'a | b | c' in the page's 3-digit form."""
     return " | ".join(f"{float(v):.2e}" for v in values)
 
 
