@@ -56,9 +56,7 @@ from scara_control.metrics import (dense_positions, error_rows, iteration_errors
                                    tracking_errors, write_errors, write_summary)
 from scara_control.preflight import stability_report
 from scara_control.recording import ForeignMessageError, RunRecord
-from scara_sim.kinematics import Kinematics
 from scara_sim.marker_msgs import marker_array_cdr, path_poses, path_spec, run_markers
-from scara_traj.path import dense_reference
 from scara_traj.ros_convert import reference_from_msg
 
 # topic -> (type, type name, the node that alone may publish it)
@@ -122,6 +120,9 @@ class Coordinator:
         if warning:
             print(f"[coordinator] warning: {warning}", file=sys.stderr, flush=True)
         self.expected_q = setup.reference.q  # the path of the run's params
+        # the path between the samples, for the continuous error (the engine's own grid)
+        self.dense_points = setup.simulator.dense_points
+        self.dense_q_d = setup.dense_q_d
         self.kin, self.marker_config = bag_markers(folder)
         self.shared = loop is not None
         self.loop = node_loop(node, loop, batch_period=BATCH_PERIOD)
@@ -152,8 +153,6 @@ class Coordinator:
         self.t_up = time.monotonic()
         self.session = cfg.session or secrets.token_hex(4)
         self.reference: Any = None
-        self.dense_points = 1  # from the experiment's scenario once the cell is up
-        self.dense_q_d: np.ndarray | None = None
         self._reports: tuple[dict[str, Any], dict[str, Any]] = ({}, {})
         self._path_markers: tuple[bytes, np.ndarray, bytes] | None = None
 
@@ -283,9 +282,6 @@ class Coordinator:
             raise CellError(f"the /planned_path received is not the path of the run's "
                             f"params ({diff}; publishers: "
                             f"{', '.join(publisher_names(self.node, 'planned_path'))})")
-        exp = self.experiment
-        self.dense_points = exp.scenario.dense_points
-        self.dense_q_d = dense_reference(exp.path, Kinematics(exp.robot), self.dense_points)
         if self.record:  # the bags' type definitions: at start-up, not in the first pause
             prepare_types([t for _, t in LATCHED.values()] + [t for _, t, _ in STREAMS.values()]
                           + [ERRORS_TOPIC[1], MARKERS_TOPIC[1]])
