@@ -59,26 +59,11 @@ def domain_pids(domain: int) -> dict[int, str]:
     return out
 
 
-def _proc_net_udp() -> dict[int, str]:
-    """socket inode -> 'address:port' of every UDP socket, from /proc/net/udp and udp6."""
-    import ipaddress
-
-    out = {}
-    for table, v6 in (("/proc/net/udp", False), ("/proc/net/udp6", True)):
-        for row in Path(table).read_text().splitlines()[1:]:
-            cols = row.split()
-            addr, port = cols[1].rsplit(":", 1)
-            raw = bytes.fromhex(addr)
-            # the kernel prints each 32-bit word in host (little-endian) order
-            raw = b"".join(raw[i:i + 4][::-1] for i in range(0, len(raw), 4))
-            ip = ipaddress.IPv6Address(raw) if v6 else ipaddress.IPv4Address(raw)
-            out[int(cols[9])] = f"{ip}:{int(port, 16)}"
-    return out
-
-
 def udp_sockets(pids) -> list[tuple[int, str]]:
     """(pid, 'address:port') of every UDP socket the processes `pids` hold."""
-    table = _proc_net_udp()
+    from scara_control.domain_leases import udp_table
+
+    table = {inode: f"{ip}:{port}" for inode, (ip, port) in udp_table().items()}
     out = []
     for pid in pids:
         try:
@@ -133,9 +118,10 @@ class ShmWatch:
         import re
 
         port = re.match(r"(?:sem\.)?fastrtps_port(\d+)", name)
-        lo = 7400 + 250 * self.domain
+        from scara_control.domain_leases import rtps_ports
+
         return name.startswith(("fastrtps_", "sem.fastrtps_")) and (
-            port is None or lo <= int(port.group(1)) < lo + 250)
+            port is None or int(port.group(1)) in rtps_ports(self.domain))
 
     def _sample(self) -> None:
         while not self._stop.wait(0.05):

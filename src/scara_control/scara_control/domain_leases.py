@@ -40,22 +40,39 @@ def test_domains(env: Mapping[str, str] | None = None) -> range:
     return range(lo, hi + 1)
 
 
-def domain_ports_bound(domain: int) -> list[int]:
-    """Local UDP ports of `domain`'s RTPS range (7400 + 250 d .. + 249, the participants'
-    discovery and data ports of any RMW on this machine, any user) bound now, from
-    /proc/net/udp and udp6."""
+def rtps_ports(domain: int) -> range:
+    """The UDP ports of `domain` (RTPS: 7400 + 250 d .. + 249, every participant's discovery
+    and data ports, any RMW)."""
     lo = 7400 + 250 * domain
-    ports: set[int] = set()
-    for table in ("/proc/net/udp", "/proc/net/udp6"):
+    return range(lo, lo + 250)
+
+
+def udp_table() -> dict[int, tuple[str, int]]:
+    """socket inode -> (address, port) of every local UDP socket, from /proc/net/udp and
+    udp6 (a table that cannot be read is left out)."""
+    import ipaddress
+
+    out: dict[int, tuple[str, int]] = {}
+    for table, v6 in (("/proc/net/udp", False), ("/proc/net/udp6", True)):
         try:
             rows = Path(table).read_text().splitlines()[1:]
         except OSError:
             continue
         for row in rows:
-            port = int(row.split()[1].rsplit(":", 1)[1], 16)
-            if lo <= port < lo + 250:
-                ports.add(port)
-    return sorted(ports)
+            cols = row.split()
+            addr, port = cols[1].rsplit(":", 1)
+            raw = bytes.fromhex(addr)
+            # the kernel prints each 32-bit word in host (little-endian) order
+            raw = b"".join(raw[i:i + 4][::-1] for i in range(0, len(raw), 4))
+            ip = ipaddress.IPv6Address(raw) if v6 else ipaddress.IPv4Address(raw)
+            out[int(cols[9])] = (str(ip), int(port, 16))
+    return out
+
+
+def domain_ports_bound(domain: int) -> list[int]:
+    """Local UDP ports of `domain`'s RTPS range bound now (anyone's participant, any RMW)."""
+    ours = rtps_ports(domain)
+    return sorted({port for _, port in udp_table().values() if port in ours})
 
 
 class DomainLease:
