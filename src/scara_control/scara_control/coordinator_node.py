@@ -52,8 +52,8 @@ from scara_control.bag import prepare as prepare_types
 from scara_control.bag_markers import MARKERS_TOPIC, bag_markers
 from scara_control.config import CoordinatorConfig, load_experiment
 from scara_control.engine import format_table, scenario_dict
-from scara_control.metrics import (dense_positions, error_rows, iteration_errors,
-                                   tracking_errors, write_errors, write_summary)
+from scara_control.metrics import (error_rows, iteration_errors, tracking_errors,
+                                   true_errors, write_errors, write_summary)
 from scara_control.preflight import stability_report
 from scara_control.recording import ForeignMessageError, RunRecord
 from scara_sim.marker_msgs import marker_array_cdr, path_poses, path_spec, run_markers
@@ -374,12 +374,11 @@ class Coordinator:
         """The true motion's errors at the samples and on the dense grid, from the plant's
         report of the finished run (metrics.py)."""
         try:
-            x, x_dense = unpack(truth["x"]), unpack(truth["x_dense"])
-            e_cont = self.dense_q_d - dense_positions(x, x_dense)
+            return true_errors(self.reference.q, self.dense_q_d, unpack(truth["x"]),
+                               unpack(truth["x_dense"]))
         except (TypeError, KeyError, ValueError) as exc:
             raise CellError(f"iteration {k}: the plant's report has no usable true states "
                             f"({exc})") from exc
-        return self.reference.q - x[:, :4], e_cont
 
     def _check_stopped(self, k: int) -> None:
         plant = json.loads(self._trigger("plant_report"))

@@ -23,9 +23,8 @@ from numpy.typing import NDArray
 
 from scara_control.config import CONTROLLER_NAMES, ExperimentConfig, load_experiment
 from scara_control.controllers import Controller, make_controller, nominal_model
-from scara_control.metrics import (IterationErrors, dense_positions, error_rows,
-                                   iteration_errors, tracking_errors, write_errors,
-                                   write_summary)
+from scara_control.metrics import (IterationErrors, error_rows, iteration_errors,
+                                   tracking_errors, true_errors, write_errors, write_summary)
 from scara_control.overrides import parse_sets
 from scara_control.stability import StabilityReport, check_controller, enforce
 from scara_common.config import to_dict
@@ -167,17 +166,10 @@ def run_iteration(ctrl: Controller, sim: PlantSimulator, reference: Any, iterati
     e, de = tracking_errors(reference.q, reference.dq, q_meas, dq_meas)
     if dense_q_d is None:
         return IterationRecord(iteration_errors(iteration, e, de), e, de, taus, x_true, applied)
-    e_true, e_cont, x_dense = true_errors(sim, reference.q, dense_q_d)
+    x_dense = sim.truth()[1]  # the states at the samples are x_true
+    e_true, e_cont = true_errors(reference.q, dense_q_d, x_true, x_dense)
     errs = iteration_errors(iteration, e, de, e_true, e_cont, sim.dense_points)
     return IterationRecord(errs, e, de, taus, x_true, applied, x_dense, e_true, e_cont)
-
-
-def true_errors(sim: PlantSimulator, q_d: Array, dense_q_d: Array
-                ) -> tuple[Array, Array, Array]:
-    """(e_true at the samples, e_cont on the dense grid, the dense states) of the iteration
-    the simulator just ran (batch engine and plant node alike)."""
-    x, x_dense = sim.truth()
-    return np.asarray(q_d) - x[:, :4], dense_q_d - dense_positions(x, x_dense), x_dense
 
 
 def run(setup: Setup, iterations: int | None = None,

@@ -132,6 +132,13 @@ def dense_positions(x: Array, x_dense: Array) -> Array:
     return np.concatenate([q.reshape(-1, 4), x[-1:, :4]])
 
 
+def true_errors(q_d: Array, dense_q_d: Array, x: Array, x_dense: Array
+                ) -> tuple[Array, Array]:
+    """(e_true (N, 4), e_cont ((N - 1) m + 1, 4)): the path q_d at the samples and dense_q_d
+    on the dense grid minus the true states x (N, 8) and x_dense (N - 1, m - 1, 8)."""
+    return np.asarray(q_d) - np.asarray(x)[:, :4], dense_q_d - dense_positions(x, x_dense)
+
+
 def interval_worst(e_cont: Array, points: int) -> Array:
     """max |e| over [t_n, t_n+1] for every sample n (the last: |e| at t_N-1), (N, 4)."""
     a = np.abs(np.asarray(e_cont, dtype=float))
