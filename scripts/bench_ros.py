@@ -142,7 +142,7 @@ def single(iterations: int, domain: int) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        res = subprocess.run([exe("scara_control", "single_process_cell"), "--params",
+        res = subprocess.run([exe("scara_cell", "single_process_cell"), "--params",
                               str(PARAMS), "--iterations", str(iterations), "--out", str(out)],
                              env=ros_env(domain), capture_output=True, text=True, timeout=600)
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -187,7 +187,7 @@ def bench_viewer(first: dict, domain: int) -> dict:
 
 
 def main() -> int:
-    from scara_control.domain_leases import lease_domain
+    from scara_cell.domain_leases import lease_domain
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     # one domain of SCARA_TEST_DOMAINS (default 40-99) for the whole benchmark: held from

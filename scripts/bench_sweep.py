@@ -31,7 +31,7 @@ SPEC = {"laws": ["fuzzy_adaptive_ilc", "pd_ilc"], "iterations": 15,
 
 
 def _sweep(spec, out: Path, workers: int) -> dict:
-    from scara_control.sweep import run_sweep
+    from scara_study.sweep import run_sweep
 
     t0 = time.perf_counter()
     res = run_sweep(spec, out, workers=workers, progress=False)
@@ -63,7 +63,7 @@ def _surface() -> dict:
 
 def main() -> None:
     from scara_control import engine
-    from scara_control.sweep import expand, parse_spec
+    from scara_study.sweep import expand, parse_spec
 
     load0 = os.getloadavg()
     spec = parse_spec(SPEC)

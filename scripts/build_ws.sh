@@ -11,7 +11,7 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 py="$root/.venv/bin/python"
 ws="$root/ros_ws"
-pkgs=(scara_common scara_sim scara_traj scara_control)
+pkgs=(scara_common scara_sim scara_traj scara_control scara_cell)
 mode="${SCARA_INSTALL_MODE:-symlink}"
 [ -x "$py" ] || { echo "[build_ws] $py missing: run scripts/setup.sh first" >&2; exit 1; }
 mkdir -p "$ws"

@@ -5,7 +5,7 @@ through the user's own scripts, and print what they see, the exit code and what 
     scripts/fault_drill.sh [--runs 20] [--json FILE]
 
 Each case runs on a ROS domain of its own, leased from SCARA_TEST_DOMAINS (default 40-99;
-scara_control.domain_leases: none another test, drill or benchmark holds, none with a
+scara_cell.domain_leases: none another test, drill or benchmark holds, none with a
 participant on this machine or its ROS graph) and freed after the case. It needs the workspace
 built (scripts/setup.sh); the disk-full case needs root (it mounts a 1 MiB tmpfs) and is
 skipped otherwise. With `ros2` on PATH the nodes start through `ros2 run`, as for a user;
@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from scara_control.processes import PACKAGES
+from scara_cell.processes import PACKAGES
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ROOT / "scripts"
@@ -59,7 +59,7 @@ class Drill:
 
     def next_domain(self) -> dict[str, str]:
         """A fresh leased domain (the previous case's is freed)."""
-        from scara_control.domain_leases import lease_domain
+        from scara_cell.domain_leases import lease_domain
 
         self.free_domain()
         self.lease = lease_domain(graph_wait=1.5)

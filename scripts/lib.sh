@@ -1,5 +1,5 @@
 # Shared set-up of the cell's scripts (sourced, not run): the environment, the workspace.
-# The scripts' logic lives in `python -m scara_control.cell` (argparse); it starts each node
+# The scripts' logic lives in `python -m scara_cell.cell` (argparse); it starts each node
 # with `ros2 run` when ros2 is on PATH, else as ros_ws/install/<pkg>/lib/<pkg>/<exe>.
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"

@@ -4,4 +4,4 @@
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 ensure_built
-exec "$PY" -m scara_control.cell replay "$@"
+exec "$PY" -m scara_cell.cell replay "$@"

@@ -8,4 +8,4 @@
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 ensure_built
-exec "$PY" -m scara_control.cell run "$@"
+exec "$PY" -m scara_cell.cell run "$@"

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the paper's study: runs every experiment (15 iterations each) into runs/study,
-# then docs/figures/*.png and docs/results.md. Extra arguments go to scara_control.study.
+# then docs/figures/*.png and docs/results.md. Extra arguments go to scara_study.study.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -14,9 +14,9 @@ scripts/sweep.sh study runs/study/sweep_mismatch100 runs/study/sweep_dt --docs d
 # The engine cross-check (open loop), the ZOH floor of the continuous error and the
 # robustness table (every learning law, 40 iterations per case); the page reads all three.
 .venv/bin/python scripts/mujoco_compare.py --quick --out runs/study/mujoco_compare.json
-.venv/bin/python -m scara_control.hold_floor --json > runs/study/hold_floor.json
-.venv/bin/python -m scara_control.robustness --runs runs/study/robust
-.venv/bin/python -m scara_control.study --runs runs/study --docs docs "$@"
+.venv/bin/python -m scara_study.zoh_floor --json > runs/study/hold_floor.json
+.venv/bin/python -m scara_study.robustness --runs runs/study/robust
+.venv/bin/python -m scara_study.study --runs runs/study --docs docs "$@"
 # The README's animation: a short lockstep cell run (15 iterations, the default fuzzy
 # adaptive ILC) recorded into runs/study/ros_cell, its first and last bags side by side.
 scripts/run_experiment.sh --iterations 15 --out runs/study/ros_cell --force >/dev/null

@@ -18,6 +18,7 @@ fi
 # The ROS-free cores import straight from src/ (no copy to go stale).
 site="$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
 printf '%s\n' "$root/src/scara_common" "$root/src/scara_sim" "$root/src/scara_traj" "$root/src/scara_control" \
+  "$root/src/scara_cell" "$root/src/scara_study" \
   > "$site/scara_src.pth"
 # The compiled plant step (src/scara_step: C++17 against the pin wheel's headers; optional:
 # without it integrator.implementation 'auto' runs the Python step). Built once per source

@@ -5,4 +5,4 @@
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/lib.sh"
 ensure_built
-exec "$PY" -m scara_control.cell start "$@"
+exec "$PY" -m scara_cell.cell start "$@"

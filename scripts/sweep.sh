@@ -5,4 +5,4 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 export MPLBACKEND="${MPLBACKEND:-Agg}"
-exec "$root/.venv/bin/python" -m scara_control.sweep "$@"
+exec "$root/.venv/bin/python" -m scara_study.sweep "$@"

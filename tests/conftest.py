@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from scara_control.processes import node_env
+from scara_cell.processes import node_env
 
 # the test process's own probe nodes use the cell's DDS profile, as the nodes do: with the
 # default 3 s announcements a short-lived coordinator could exit before it ever saw a probe

@@ -18,11 +18,11 @@ _held: dict[int, Any] = {}  # domain -> its DomainLease
 
 
 def new_domain() -> int:
-    """A ROS_DOMAIN_ID of SCARA_TEST_DOMAINS (default 40-99; scara_control.domain_leases)
+    """A ROS_DOMAIN_ID of SCARA_TEST_DOMAINS (default 40-99; scara_cell.domain_leases)
     that no other test, suite, fault drill or benchmark holds and that has no participant
     on this machine; freed after the test (conftest's release_domains), or at exit for a
     module fixture's."""
-    from scara_control.domain_leases import lease_domain
+    from scara_cell.domain_leases import lease_domain
 
     lease = lease_domain(avoid=tuple(_held))
     _held[lease.domain] = lease
@@ -61,7 +61,7 @@ def domain_pids(domain: int) -> dict[int, str]:
 
 def udp_sockets(pids) -> list[tuple[int, str]]:
     """(pid, 'address:port') of every UDP socket the processes `pids` hold."""
-    from scara_control.domain_leases import udp_table
+    from scara_cell.domain_leases import udp_table
 
     table = {inode: f"{ip}:{port}" for inode, (ip, port) in udp_table().items()}
     out = []
@@ -118,7 +118,7 @@ class ShmWatch:
         import re
 
         port = re.match(r"(?:sem\.)?fastrtps_port(\d+)", name)
-        from scara_control.domain_leases import rtps_ports
+        from scara_cell.domain_leases import rtps_ports
 
         return name.startswith(("fastrtps_", "sem.fastrtps_")) and (
             port is None or int(port.group(1)) in rtps_ports(self.domain))
@@ -155,7 +155,7 @@ def ros_env(domain: int, ros2: bool = False) -> dict[str, str]:
                PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
     path = [p for p in env.get("PATH", "").split(os.pathsep) if p != str(FAKE_ROS2_BIN)]
     env["PATH"] = os.pathsep.join(([str(FAKE_ROS2_BIN)] if ros2 else []) + path)
-    from scara_control.processes import node_env
+    from scara_cell.processes import node_env
 
     return node_env(env)  # the cell's DDS profile, as the launcher gives its nodes
 
@@ -210,7 +210,7 @@ class Cell:
                  extra: dict[str, list[str]] | None = None, viewer: bool = False) -> None:
         self.domain, self.env = domain, ros_env(domain)
         logdir.mkdir(parents=True, exist_ok=True)
-        pkgs = {"plant": "scara_sim", "trajectory": "scara_traj", "controller": "scara_control"}
+        pkgs = {"plant": "scara_sim", "trajectory": "scara_traj", "controller": "scara_cell"}
         if viewer:
             pkgs["viewer"] = "scara_sim"
         self.procs = {
@@ -225,7 +225,7 @@ class Cell:
 
 def coordinator_cmd(out: Path, iterations: int, params: Path = PARAMS,
                     extra: list[str] | None = None) -> list[str]:
-    return [exe("scara_control", "coordinator"), *node_args("coordinator", params),
+    return [exe("scara_cell", "coordinator"), *node_args("coordinator", params),
             "-p", f"iterations:={iterations}", "-p", f"out_dir:={out}", *(extra or [])]
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from scara_control.bag import PARTIAL, BagError, BagWriter, QosInfo, type_hash
+from scara_cell.bag import PARTIAL, BagError, BagWriter, QosInfo, type_hash
 
 
 def installed_hash(type_name: str) -> str:

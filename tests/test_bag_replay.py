@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from scara_control.bag import BagWriter, QosInfo
-from scara_control.replay import ReplayError, read_bag, wall_offsets
+from scara_cell.bag import BagWriter, QosInfo
+from scara_cell.replay import ReplayError, read_bag, wall_offsets
 
 
 def _bag(folder):
@@ -178,7 +178,7 @@ def test_replay_command_refuses_an_8_byte_bag_in_one_line(tmp_path):
 
     bag = _iteration_bag(tmp_path / "iteration_01", 1, 10**9)
     (bag / "iteration_01.mcap").write_bytes((bag / "iteration_01.mcap").read_bytes()[:8])
-    r = subprocess.run([sys.executable, "-m", "scara_control.cell", "replay", str(bag)],
+    r = subprocess.run([sys.executable, "-m", "scara_cell.cell", "replay", str(bag)],
                        capture_output=True, text=True, timeout=60,
                        env={**os.environ, "ROS_DOMAIN_ID": "0"})
     assert r.returncode == 2 and r.stdout == ""

@@ -93,7 +93,7 @@ def test_ctrl_c_mid_run_stops_every_node_and_keeps_finished_iterations(tmp_path,
     t0 = time.monotonic()
     if background:  # `kill -INT` of the launcher itself (Ctrl-C cannot reach it)
         launcher = [int(x) for x in subprocess.run(
-            ["pgrep", "-s", str(p.pid), "-f", "scara_control.cell"],
+            ["pgrep", "-s", str(p.pid), "-f", "scara_cell.cell"],
             capture_output=True, text=True).stdout.split()]
         assert len(launcher) == 1
         os.kill(launcher[0], signal.SIGINT)
@@ -153,7 +153,7 @@ def test_second_cell_and_foreign_publisher_refused(tmp_path):
 
     from ros_helpers import coordinator_cmd
     from scara_common.ros_io import STREAM_QOS
-    from scara_control.domains import DomainClaim
+    from scara_cell.domains import DomainClaim
 
     domain = new_domain()
     state = REPO / "runs" / f"cell_{domain}"
@@ -227,7 +227,7 @@ def test_bad_parameter_fails_fast_with_the_nodes_reason(tmp_path, sets, node, na
 
 
 def test_start_cell_with_a_bad_parameter_starts_nothing():
-    from scara_control.domains import DomainClaim
+    from scara_cell.domains import DomainClaim
 
     domain = new_domain()
     res = _script("start_cell.sh", "--set", "friction.viscous=-1.0", domain=domain,
@@ -275,7 +275,7 @@ def test_params_copy_of_the_run_is_what_the_nodes_read(tmp_path):
 
 
 @pytest.mark.parametrize("node,exe_path", [("plant", "lib/scara_sim/plant "),
-                                           ("coordinator", "lib/scara_control/coordinator ")])
+                                           ("coordinator", "lib/scara_cell/coordinator ")])
 def test_kill_9_of_a_node_mid_run_is_named_at_once(tmp_path, node, exe_path):
     """kill -9 of a node behind `ros2 run`: the launcher names the node within about a
     second, stops the rest and marks the summary failed; finished iterations are kept."""
@@ -307,7 +307,7 @@ def test_kill_9_of_a_node_mid_run_is_named_at_once(tmp_path, node, exe_path):
 
 
 def test_replay_script_through_ros2_run_leaves_nothing(tmp_path):
-    from scara_control.bag import BagWriter
+    from scara_cell.bag import BagWriter
 
     bag = tmp_path / "bags" / "iteration_01"
     with BagWriter(bag) as w:
@@ -333,7 +333,7 @@ def test_single_process_cell_refuses_a_bad_start_with_the_nodes_name(tmp_path):
     text = (params / "controller.yaml").read_text()
     (params / "controller.yaml").write_text(text.replace("name: fuzzy_adaptive_ilc",
                                                          "name: fuzzy_adaptive_ilx"))
-    res = subprocess.run([exe("scara_control", "single_process_cell"), "--params", str(params), "--iterations", "1", "--out",
+    res = subprocess.run([exe("scara_cell", "single_process_cell"), "--params", str(params), "--iterations", "1", "--out",
                           str(tmp_path / "run")], env=ros_env(new_domain()),
                          capture_output=True, text=True, timeout=60)
     assert res.returncode == 2, res.stdout + res.stderr

@@ -22,7 +22,7 @@ pytestmark = pytest.mark.timeout(240)
 
 def _check(tmp_path: Path, sets: dict, iterations: int = 2, mode: str = "lockstep",
            source: Path = PARAMS):
-    from scara_control.run_folder import check_params, write_params
+    from scara_cell.run_folder import check_params, write_params
 
     return check_params(write_params(tmp_path / "check", source, sets), iterations, mode)
 
@@ -192,7 +192,7 @@ def test_the_batch_engine_refuses_what_it_cannot_reproduce(tmp_path, capsys):
 ])
 def test_the_launcher_refuses_before_start_with_one_line(tmp_path, capfd, monkeypatch,
                                                          argv, message):
-    from scara_control import cell
+    from scara_cell import cell
 
     monkeypatch.setenv("ROS_DOMAIN_ID", str(new_domain()))
     out = tmp_path / "run"
@@ -210,7 +210,7 @@ def coordinator(tmp_path):
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from scara_control.coordinator_node import Coordinator
+    from scara_cell.coordinator_node import Coordinator
     from scara_control.overrides import ros_args
     from scara_traj.path import make_reference
     from scara_sim.kinematics import Kinematics
@@ -246,7 +246,7 @@ def test_a_foreign_command_during_the_start_wait_ends_in_the_summary(coordinator
     /plant/start: one line, exit 1, summary.json failed with the reason (was a traceback
     and a summary left 'running')."""
     from scara_common.cdr import joint_state_cdr
-    from scara_control.coordinator_node import _spin
+    from scara_cell.coordinator_node import _spin
 
     c = coordinator
     c.on_start = lambda: c._on_stream("/joint_torque_cmd", joint_state_cdr(
@@ -262,7 +262,7 @@ def test_a_foreign_command_during_the_start_wait_ends_in_the_summary(coordinator
 
 
 def test_a_live_parameter_changed_from_outside_stops_the_run(coordinator, capsys):
-    from scara_control.coordinator_node import _spin
+    from scara_cell.coordinator_node import _spin
 
     c = coordinator
     c.answers["plant_reset"] = ('{{"iteration": {k}, "run_id": "hand-1", "start_ns": 0, '
@@ -274,7 +274,7 @@ def test_a_live_parameter_changed_from_outside_stops_the_run(coordinator, capsys
 
 
 def test_a_second_planned_path_is_refused_copy_or_not(coordinator):
-    from scara_control.coordinator_node import CellError
+    from scara_cell.coordinator_node import CellError
 
     c = coordinator
     c._on_latched("/planned_path", b"first")

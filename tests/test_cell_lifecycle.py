@@ -46,9 +46,9 @@ def _until_line(p: subprocess.Popen, prefix: str) -> list[str]:
 
 
 def _launcher_pid(p: subprocess.Popen) -> int:
-    """The `python -m scara_control.cell` process (run_experiment.sh execs into it)."""
+    """The `python -m scara_cell.cell` process (run_experiment.sh execs into it)."""
     cmd = Path(f"/proc/{p.pid}/cmdline").read_bytes()
-    assert b"scara_control.cell" in cmd, cmd
+    assert b"scara_cell.cell" in cmd, cmd
     return p.pid
 
 
@@ -89,8 +89,8 @@ def test_the_cell_dies_with_its_launcher_and_says_so(tmp_path, sig):
 def test_stop_cell_and_the_next_run_clean_up_after_a_dead_launcher(tmp_path, monkeypatch):
     """What an old launcher left (its nodes alive, summary running): stop_cell.sh stops the
     nodes' groups and marks the summary failed; a claim by the next run does the same."""
-    from scara_control import domains
-    from scara_control.domains import DomainClaim
+    from scara_cell import domains
+    from scara_cell.domains import DomainClaim
 
     monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
     monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait: [])
@@ -108,7 +108,7 @@ def test_stop_cell_and_the_next_run_clean_up_after_a_dead_launcher(tmp_path, mon
             claim.add(n.pid)
         if how == "stop_cell":
             env = {**ros_env(5), "XDG_RUNTIME_DIR": str(tmp_path)}
-            res = subprocess.run([sys.executable, "-m", "scara_control.cell", "stop"],
+            res = subprocess.run([sys.executable, "-m", "scara_cell.cell", "stop"],
                                  env=env, capture_output=True, text=True, timeout=60)
             said = res.stdout
             assert res.returncode == 0, res.stderr
@@ -132,14 +132,14 @@ def test_stop_cell_and_the_next_run_clean_up_after_a_dead_launcher(tmp_path, mon
 def test_a_live_launchers_run_is_still_refused(tmp_path, monkeypatch):
     """Recovery never touches a run whose launcher lives: the next run and stop_cell.sh
     refuse it, and its node is left alone."""
-    from scara_control import domains
-    from scara_control.domains import DomainClaim
-    from scara_control.processes import CellLaunchError
+    from scara_cell import domains
+    from scara_cell.domains import DomainClaim
+    from scara_cell.processes import CellLaunchError
 
     monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
     monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait: [])
     launcher = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)",
-                                 "scara_control.cell"])
+                                 "scara_cell.cell"])
     node = subprocess.Popen(["sleep", "60"], start_new_session=True)
     try:
         held = DomainClaim(6)
@@ -150,7 +150,7 @@ def test_a_live_launchers_run_is_still_refused(tmp_path, monkeypatch):
                            r"started here \(run_experiment: mine\): wait for it or stop it"):
             DomainClaim(6).claim("run_experiment", "other")
         env = {**ros_env(6), "XDG_RUNTIME_DIR": str(tmp_path)}
-        res = subprocess.run([sys.executable, "-m", "scara_control.cell", "stop"], env=env,
+        res = subprocess.run([sys.executable, "-m", "scara_cell.cell", "stop"], env=env,
                              capture_output=True, text=True, timeout=60)
         assert res.returncode == 2
         assert ("[stop_cell] error: ROS_DOMAIN_ID=6 runs a run_experiment (mine), not a "
@@ -164,8 +164,8 @@ def test_a_live_launchers_run_is_still_refused(tmp_path, monkeypatch):
 
 # -- item 5: claims that cannot be hijacked -------------------------------------------------
 def test_claim_directory_is_private_and_checked(tmp_path, monkeypatch):
-    from scara_control.domains import DomainClaim, registry_dir
-    from scara_control.processes import CellLaunchError
+    from scara_cell.domains import DomainClaim, registry_dir
+    from scara_cell.processes import CellLaunchError
 
     monkeypatch.delenv("XDG_RUNTIME_DIR", raising=False)
     monkeypatch.setenv("TMPDIR", str(tmp_path))
@@ -200,9 +200,9 @@ def test_claim_directory_is_private_and_checked(tmp_path, monkeypatch):
 
 
 def test_a_planted_lock_symlink_is_refused_and_its_target_untouched(tmp_path, monkeypatch):
-    from scara_control import domains
-    from scara_control.domains import DomainClaim
-    from scara_control.processes import CellLaunchError
+    from scara_cell import domains
+    from scara_cell.domains import DomainClaim
+    from scara_cell.processes import CellLaunchError
 
     monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
     monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait: [])
@@ -222,8 +222,8 @@ def test_a_planted_lock_symlink_is_refused_and_its_target_untouched(tmp_path, mo
 
 RACER = textwrap.dedent("""
     import json, os, sys, time
-    from scara_control import domains
-    from scara_control.domains import DomainClaim
+    from scara_cell import domains
+    from scara_cell.domains import DomainClaim
     domain, go = int(sys.argv[1]), float(sys.argv[2])
     time.sleep(max(0.0, go - time.time()))
     try:
@@ -244,7 +244,7 @@ def test_two_racing_launchers_one_wins(tmp_path):
     env = {**ros_env(domain), "XDG_RUNTIME_DIR": str(tmp_path)}
     go = time.time() + 3.0
     racers = [subprocess.Popen([sys.executable, "-c", RACER, str(domain), str(go),
-                                "scara_control.cell"],
+                                "scara_cell.cell"],
                                env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                text=True) for _ in range(2)]
     said = [json.loads(r.communicate(timeout=60)[0] or "{}") for r in racers]
@@ -284,7 +284,7 @@ def test_every_socket_of_a_running_cell_is_on_loopback(tmp_path):
 
 def test_subnet_range_gives_the_network_profile():
     """The one option for a cell reachable from other machines."""
-    from scara_control.processes import node_env
+    from scara_cell.processes import node_env
 
     env = node_env({"PATH": "/bin", "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"})
     assert Path(env["FASTRTPS_DEFAULT_PROFILES_FILE"]).name == "fastdds_cell_network.xml"
@@ -296,8 +296,8 @@ def test_subnet_range_gives_the_network_profile():
 
 # -- item 10: test domains from one setting -------------------------------------------------
 def test_test_domains_come_from_one_setting(monkeypatch):
-    from scara_control.domain_leases import lease_domain, test_domains
-    from scara_control.processes import CellLaunchError
+    from scara_cell.domain_leases import lease_domain, test_domains
+    from scara_cell.processes import CellLaunchError
 
     monkeypatch.setenv("SCARA_TEST_DOMAINS", "120-121")
     assert test_domains() == range(120, 122)
@@ -319,7 +319,7 @@ def test_test_domains_come_from_one_setting(monkeypatch):
 def test_a_domain_with_a_participant_is_never_leased(monkeypatch):
     """A participant of someone else (here: a plain rclpy context, default transports)
     on a domain of the range keeps that domain out of every lease."""
-    from scara_control.domain_leases import domain_ports_bound, lease_domain
+    from scara_cell.domain_leases import domain_ports_bound, lease_domain
 
     monkeypatch.setenv("SCARA_TEST_DOMAINS", "123-124")
     other = subprocess.Popen([sys.executable, "-c", textwrap.dedent("""

@@ -18,7 +18,7 @@ from scara_control.lifted import NonMonotoneError, learning_floor, norm_optimal_
 def paper_plant_exact(law: str, iterations: int, **extra: object) -> engine.Setup:
     """The paper's model structure as the plant (point-mass bars, no end-effector inertia,
     no friction), the controller's masses exact: the study's 'paper plant'."""
-    from scara_control.diagnosis import plant_overrides
+    from scara_study.diagnosis import plant_overrides
 
     overrides = plant_overrides("paper")
     assert overrides["model.bar_inertia"] == "lumped" and overrides["friction.coulomb"] == 0.0

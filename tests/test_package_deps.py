@@ -1,17 +1,26 @@
-"""ament conventions of the four packages: every import is a declared dependency, and the
-import graph has layers (scara_common at the bottom, no import upwards, no cycle)."""
+"""Package conventions: every import is a declared dependency (package.xml for the ament
+packages, pyproject.toml for the plain-Python scara_study), and the import graph has layers
+(scara_common at the bottom, no import upwards; test_code_rules checks modules)."""
 
 from __future__ import annotations
 
 import ast
 import sys
+import tomllib
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src"
-LAYERS = ["scara_common", "scara_sim", "scara_traj", "scara_control"]  # bottom first
+LAYERS = ["scara_common", "scara_sim", "scara_traj", "scara_control", "scara_cell",
+          "scara_study"]  # bottom first
+PLAIN = {"scara_study"}  # plain Python: dependencies in pyproject.toml, outside colcon
+# pyproject.toml's distribution names -> the rosdep keys used below
+PIP_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "pyyaml": "python3-yaml",
+            "matplotlib": "python3-matplotlib", "dask": "python3-dask-pip",
+            "distributed": "python3-distributed-pip", "pyarrow": "python3-pyarrow-pip",
+            "tqdm": "python3-tqdm"}
 # import name -> the rosdep key package.xml declares for it
 KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
         "matplotlib": "python3-matplotlib", "pinocchio": "pinocchio",
@@ -44,6 +53,9 @@ def _imports(pkg: str) -> dict[str, set[str]]:
 
 
 def _declared(pkg: str) -> set[str]:
+    if pkg in PLAIN:  # the project's own packages come from src/ (scripts/setup.sh)
+        deps = tomllib.loads((SRC / pkg / "pyproject.toml").read_text())["project"]
+        return {PIP_KEYS[d] for d in deps["dependencies"]} | set(LAYERS[:LAYERS.index(pkg)])
     root = ET.parse(SRC / pkg / "package.xml").getroot()
     return {e.text.strip() for tag in ("exec_depend", "depend") for e in root.iter(tag)
             if e.text}
@@ -110,4 +122,4 @@ def test_no_stale_python_dependency(pkg):
     used = {KEYS[m] for m in _imports(pkg) if m in KEYS}
     stale = {d for d in _declared(pkg) if d.startswith("python3-") and d != "python3-pytest"
              } - used
-    assert stale == set(), f"{pkg}/package.xml declares unused {sorted(stale)}"
+    assert stale == set(), f"{pkg} declares unused {sorted(stale)}"

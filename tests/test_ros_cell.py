@@ -240,7 +240,7 @@ def test_replay_reproduces_bag(experiment, tmp_path):
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
-    from scara_control.replay import read_bag
+    from scara_cell.replay import read_bag
 
     bag = experiment["out"] / "bags" / "iteration_02"
     content = read_bag(bag)
@@ -252,7 +252,7 @@ def test_replay_reproduces_bag(experiment, tmp_path):
     for topic, typ in (("/joint_states", JointState), ("/clock", Clock),
                        ("/joint_torque_cmd", JointState)):
         probe.node.create_subscription(typ, topic, got[topic].append, qos, raw=True)
-    rep = Proc([exe("scara_control", "replay"), "--ros-args", "-p", f"bag:={bag}",
+    rep = Proc([exe("scara_cell", "replay"), "--ros-args", "-p", f"bag:={bag}",
                 "-p", "rate:=2.0", "-p", "wait_subscribers:=3"], ros_env(domain),
                tmp_path / "replay.log")
     try:
@@ -425,7 +425,7 @@ def _bad_params(tmp_path: Path, fname: str, old: str, new: str) -> Path:
 ])
 def test_bad_parameter_stops_node(tmp_path, node, fname, old, new, name):
     params = _bad_params(tmp_path, fname, old, new)
-    pkg = {"plant": "scara_sim", "trajectory": "scara_traj", "controller": "scara_control"}
+    pkg = {"plant": "scara_sim", "trajectory": "scara_traj", "controller": "scara_cell"}
     res = subprocess.run([exe(pkg[node], node), *node_args(node, params)], timeout=60,
                          env=ros_env(new_domain()), capture_output=True, text=True)
     assert res.returncode == 2, res.stderr

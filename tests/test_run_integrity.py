@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from scara_control.recording import ForeignMessageError, RunRecord
+from scara_cell.recording import ForeignMessageError, RunRecord
 
 START, DT, N = 5_000_000_000, 1_000_000, 4
 
@@ -69,7 +69,7 @@ def test_run_record_needs_a_real_run():
 
 # -- launcher options -----------------------------------------------------------------
 def _cell(argv, env=None, capsys=None):
-    from scara_control import cell
+    from scara_cell import cell
 
     old = dict(os.environ)
     try:
@@ -84,8 +84,8 @@ def _cell(argv, env=None, capsys=None):
 
 @pytest.mark.parametrize("text", ["abc", "-1", "233", "1.5"])
 def test_domain_id_refused_with_its_value(text):
-    from scara_control.domains import domain_id
-    from scara_control.processes import CellLaunchError
+    from scara_cell.domains import domain_id
+    from scara_cell.processes import CellLaunchError
 
     with pytest.raises(CellLaunchError, match=f"ROS_DOMAIN_ID='{text}' is not a number "
                        "from 0 to 232"):
@@ -125,8 +125,8 @@ def test_bad_domain_refused_by_the_launcher(capsys, tmp_path):
 
 
 def test_run_folder_reuse_refused_unless_forced(tmp_path):
-    from scara_control.processes import CellLaunchError
-    from scara_control.run_folder import prepare_run_dir
+    from scara_cell.processes import CellLaunchError
+    from scara_cell.run_folder import prepare_run_dir
 
     run = tmp_path / "a run"
     (run / "bags").mkdir(parents=True)
@@ -150,7 +150,7 @@ def test_run_folder_reuse_refused_unless_forced(tmp_path):
 
 
 def test_truncated_bag_refused_by_replay(tmp_path, capsys):
-    from scara_control.bag import BagWriter
+    from scara_cell.bag import BagWriter
 
     bag = tmp_path / "bags" / "iteration_01"
     with BagWriter(bag) as w:
@@ -186,7 +186,7 @@ time.sleep(60)
 def test_stop_groups_reaches_the_node_behind_a_wrapper():
     """SIGINT to the group reaches a node behind a ros2run-like wrapper: no escalation,
     no orphan."""
-    from scara_control.processes import group_alive, stop_groups
+    from scara_cell.processes import group_alive, stop_groups
 
     p = subprocess.Popen([sys.executable, "-c", WRAPPER, NODE], start_new_session=True,
                          stdout=subprocess.PIPE, text=True)
@@ -196,7 +196,7 @@ def test_stop_groups_reaches_the_node_behind_a_wrapper():
 
 
 def test_stop_groups_escalates_for_a_node_that_ignores_sigint():
-    from scara_control.processes import group_alive, stop_groups
+    from scara_cell.processes import group_alive, stop_groups
 
     stubborn = "import signal,time; signal.signal(signal.SIGINT, signal.SIG_IGN); " \
                "print('up', flush=True); time.sleep(60)"
@@ -211,7 +211,7 @@ def test_stop_groups_escalates_for_a_node_that_ignores_sigint():
 
 # -- results that survive -------------------------------------------------------------
 def test_disk_full_names_the_iteration(monkeypatch, capsys, tmp_path):
-    from scara_control import coordinator_node
+    from scara_cell import coordinator_node
 
     class Full:
         k, out, reference = 4, tmp_path, None
@@ -247,7 +247,7 @@ def test_atomic_write_keeps_the_old_file_on_failure(tmp_path, monkeypatch):
 
 
 def test_interrupted_coordinator_keeps_what_it_has(tmp_path, capsys):
-    from scara_control import coordinator_node
+    from scara_cell import coordinator_node
 
     class Coord:
         k, saved = 3, []
@@ -297,7 +297,7 @@ def test_a_stop_signal_is_never_lost():
 def test_a_group_of_only_zombies_is_not_alive():
     """A node that exited but was not reaped yet (its parent gone, a container's init slow to
     reap) must not hold up a stop until SIGTERM/SIGKILL."""
-    from scara_control.processes import group_alive
+    from scara_cell.processes import group_alive
 
     p = subprocess.Popen(["true"], start_new_session=True)
     end = time.monotonic() + 5
@@ -367,9 +367,9 @@ while time.monotonic() < end:
 def test_a_stale_claim_is_taken_over_and_a_live_one_refused(tmp_path, monkeypatch):
     """A record left by a crash (its processes gone) never blocks a domain; one whose
     processes live does, naming them; release removes only our own record."""
-    from scara_control import domains
-    from scara_control.domains import DomainClaim
-    from scara_control.processes import CellLaunchError
+    from scara_cell import domains
+    from scara_cell.domains import DomainClaim
+    from scara_cell.processes import CellLaunchError
 
     monkeypatch.setattr(domains, "registry_dir", lambda: tmp_path)
     monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait: [])
@@ -395,9 +395,9 @@ def test_a_stale_claim_is_taken_over_and_a_live_one_refused(tmp_path, monkeypatc
 
 
 def test_a_cell_on_the_graph_is_refused(tmp_path, monkeypatch):
-    from scara_control import domains
-    from scara_control.domains import DomainClaim
-    from scara_control.processes import CellLaunchError
+    from scara_cell import domains
+    from scara_cell.domains import DomainClaim
+    from scara_cell.processes import CellLaunchError
 
     monkeypatch.setattr(domains, "registry_dir", lambda: tmp_path)
     monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait: ["/plant"])
@@ -411,7 +411,7 @@ def test_a_cell_on_the_graph_is_refused(tmp_path, monkeypatch):
 def test_nodes_get_the_cell_dds_profile_unless_the_user_has_one(tmp_path):
     import xml.etree.ElementTree as ET
 
-    from scara_control.processes import node_env
+    from scara_cell.processes import node_env
 
     env = node_env({"PATH": "/bin"})
     profile = Path(env["FASTRTPS_DEFAULT_PROFILES_FILE"])
@@ -427,8 +427,8 @@ def test_nodes_get_the_cell_dds_profile_unless_the_user_has_one(tmp_path):
 
 def test_a_claim_naming_a_reused_pid_is_stale(tmp_path, monkeypatch):
     """The record's launcher pid now belongs to another program: not a cell, not in use."""
-    from scara_control import domains
-    from scara_control.domains import DomainClaim
+    from scara_cell import domains
+    from scara_cell.domains import DomainClaim
 
     monkeypatch.setattr(domains, "registry_dir", lambda: tmp_path)
     monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait: [])

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 
-from scara_control import robustness, study_truth
+from scara_study import robustness, study_truth
 from scara_control.metrics import iteration_errors, read_summary, write_summary
 
 

@@ -1,5 +1,5 @@
 """Sweeps without a cluster: spec refusals, point hashes, resume, failures, summaries
-(scara_control.sweep; the Dask integration test is tests/test_sweep_cluster.py)."""
+(scara_study.sweep; the Dask integration test is tests/test_sweep_cluster.py)."""
 
 import json
 import statistics
@@ -12,10 +12,10 @@ import pytest
 
 from scara_common.config import leaf_fields
 from scara_control.config import load_experiment
-from scara_control.sweep import (ERROR, FAILED, OK, SweepFolderError, SweepSpecError, expand,
+from scara_study.sweep import (ERROR, FAILED, OK, SweepFolderError, SweepSpecError, expand,
                                  load_spec, parse_spec, point_key, run_sweep)
-from scara_control.sweep import point as point_mod
-from scara_control.sweep.report import GENERATED, grid_section, write_study_doc
+from scara_study.sweep import point as point_mod
+from scara_study.sweep.report import GENERATED, grid_section, write_study_doc
 
 MASSES = {f"nominal.{m}": {"uniform": [0.85, 1.15], "times": f"robot.{m}"}
           for m in ("m_b", "m_l", "m_1", "m_2")}
@@ -124,7 +124,7 @@ def test_point_hash_is_stable_across_orderings_and_processes():
          "iterations": 2, "laws": ["d_ilc", "pd_ilc"]}
     ka, kb = ([p.key for p in expand(parse_spec(d))] for d in (a, b))
     assert len(set(ka)) == 4 and set(ka) == set(kb) and ka != kb
-    code = ("import json, sys; from scara_control.sweep import expand, parse_spec; "
+    code = ("import json, sys; from scara_study.sweep import expand, parse_spec; "
             "print(json.dumps([p.key for p in expand(parse_spec(json.loads(sys.argv[1])))]))")
     out = subprocess.run([sys.executable, "-c", code, json.dumps(a)], capture_output=True,
                          text=True, check=True, env={"PYTHONHASHSEED": "123",
@@ -252,7 +252,7 @@ def test_folder_of_something_else_is_refused(tmp_path):
 
 
 def test_command_line_refuses_a_bad_spec_before_running(tmp_path, capsys, monkeypatch):
-    from scara_control.sweep.__main__ import main
+    from scara_study.sweep.__main__ import main
 
     monkeypatch.setattr(point_mod.engine, "run", lambda *a, **k: pytest.fail("ran"))
     spec = tmp_path / "bad.yaml"
@@ -291,8 +291,8 @@ def test_disk_full_is_one_line_exit_3_and_a_failed_summary(tmp_path, capsys, mon
     'running' before); then a resume after room is made finishes the sweep."""
     import errno
 
-    from scara_control.sweep import runner, store
-    from scara_control.sweep.__main__ import main
+    from scara_study.sweep import runner, store
+    from scara_study.sweep.__main__ import main
 
     real, writes = store.pq.write_table, []
 
@@ -340,7 +340,7 @@ def test_disk_full_on_a_real_small_filesystem(tmp_path):
         pytest.skip("mount -t tmpfs is not permitted here")
     try:
         out = disk / "sw"
-        r = subprocess.run([sys.executable, "-m", "scara_control.sweep",
+        r = subprocess.run([sys.executable, "-m", "scara_study.sweep",
                             str(_spec_file(tmp_path, 60, 0.05)), "--out", str(out),
                             "--workers", "0", "--no-progress"],
                            capture_output=True, text=True, timeout=120)

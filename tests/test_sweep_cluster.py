@@ -10,8 +10,8 @@ import pytest
 
 from scara_control import engine
 from scara_control.config import load_experiment
-from scara_control.sweep import OK, expand, load_spec, run_sweep
-from scara_control.sweep.report import law_stats, load, write_report
+from scara_study.sweep import OK, expand, load_spec, run_sweep
+from scara_study.sweep.report import law_stats, load, write_report
 
 METRICS = ("e_max_deg", "e_ave_deg", "e_rms_deg", "ev_max_deg_s")
 

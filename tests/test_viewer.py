@@ -186,7 +186,7 @@ def _tiny_bag(folder: Path, samples: int = 25, every: int = 10) -> None:
     (serialized with rosbags, as the cell's wire bytes are), the viewer's markers."""
     from rclpy.serialization import serialize_message
 
-    from scara_control.bag import BagWriter, typestore
+    from scara_cell.bag import BagWriter, typestore
     from scara_sim.marker_msgs import path_markers, run_markers
     from scara_sim.markers import MarkerConfig
 
@@ -223,7 +223,7 @@ def _tiny_bag(folder: Path, samples: int = 25, every: int = 10) -> None:
 def test_render_bag_writes_one_gif_frame_per_marker_sample(tmp_path):
     from PIL import Image
 
-    from scara_control.animation import read_run
+    from scara_cell.animation import read_run
 
     bag = tmp_path / "iteration_01"
     _tiny_bag(bag)
@@ -240,9 +240,9 @@ def test_render_bag_writes_one_gif_frame_per_marker_sample(tmp_path):
 
 
 def test_render_bag_refuses_a_bag_without_markers_and_a_bad_suffix(tmp_path):
-    from scara_control.animation import AnimationError, render
+    from scara_cell.animation import AnimationError, render
 
-    from scara_control.bag import BagWriter
+    from scara_cell.bag import BagWriter
 
     bag = tmp_path / "empty"
     with BagWriter(bag) as w:
@@ -258,7 +258,7 @@ def test_set_markers_every_reaches_the_viewer_and_the_bag_markers(tmp_path):
     """`--set markers.every=5` goes to the viewer's section of overrides.yaml only (the
     coordinator declares no markers.*), and the coordinator's bag markers read it back."""
     from scara_common.config import ParameterError
-    from scara_control.bag_markers import bag_markers
+    from scara_cell.bag_markers import bag_markers
     from scara_control.overrides import route, write_run_params
 
     routed = route({"markers.every": 5})

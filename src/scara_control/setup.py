@@ -6,7 +6,6 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    package_data={package_name: ["templates/*.in"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -15,14 +14,6 @@ setup(
     zip_safe=True,
     maintainer="SCARA cell maintainers",
     maintainer_email="scara-cell@example.com",
-    description="Fuzzy adaptive iterative learning control, batch engine, controller/coordinator/replay nodes",
+    description="ROS-free control laws (fuzzy adaptive ILC and baselines), batch engine, metrics",
     license="Apache-2.0",
-    entry_points={
-        "console_scripts": [
-            'controller = scara_control.controller_node:main',
-            'coordinator = scara_control.coordinator_node:main',
-            'replay = scara_control.replay_node:main',
-            'single_process_cell = scara_control.single_process:main',
-        ],
-    },
 )

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8" ?>
-<!-- Fast DDS profile the cell's launcher gives its nodes by default (scara_control.processes
+<!-- Fast DDS profile the cell's launcher gives its nodes by default (scara_cell.processes
      .node_env: the user sets no profile of their own, ROS_AUTOMATIC_DISCOVERY_RANGE unset or
      LOCALHOST): every socket on loopback. Shared memory plus UDPv4 restricted to 127.0.0.1
      (interface allowlist), discovery by unicast to 127.0.0.1 (up to 32 participants, as

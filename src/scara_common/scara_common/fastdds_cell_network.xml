@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!-- Fast DDS profile of a cell reachable from other machines: what the launcher gives its
-     nodes (scara_control.processes.node_env) when the user sets no profile of their own and
+     nodes (scara_cell.processes.node_env) when the user sets no profile of their own and
      ROS_AUTOMATIC_DISCOVERY_RANGE is SUBNET (or OFF, SYSTEM_DEFAULT): Fast DDS's default
      transports, and every participant announces itself every 250 ms instead of every 3 s,
      so a new participant (the coordinator, a graph check, ros2 node list) sees the cell

@@ -56,7 +56,7 @@ def params_dir() -> Path:
                             "setup.bash, or set SCARA_PARAMS_DIR")
 
 
-# The launcher's lifeline (scara_control.processes.Launcher, scara_common.ros_io
+# The launcher's lifeline (scara_cell.processes.Launcher, scara_common.ros_io
 # .watch_lifeline): SCARA_LIFELINE names the launcher's pid when a node's stdin is the read
 # end of its lifeline pipe; SCARA_NODE_LOG the log the node's output goes to once the
 # launcher, which copied it there, is gone.

@@ -1,1 +1,1 @@
-"""Fuzzy adaptive iterative learning control, batch engine, controller/coordinator/replay nodes."""
+"""ROS-free control laws (Eq. 6-10 of the paper and baselines), the batch engine and metrics."""

@@ -9,6 +9,7 @@ One place builds everything from the params files, so the batch engine and the R
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping
@@ -229,6 +230,18 @@ class ExperimentConfig:
     nominal_extras: NominalExtras = field(default_factory=NominalExtras)
 
 
+def check_reset_state(reset: Any) -> None:
+    """ParameterError unless every entry of `reset_state` is NaN (the path's start): the
+    batch engine starts every iteration at q_d(0), dq_d(0) (Assumption 1), so a run with
+    another start state would differ from it silently."""
+    values = [float(v) for v in reset]
+    if not all(math.isnan(v) for v in values):
+        raise ParameterError(
+            f"parameter 'reset_state' = {values!r}: an experiment starts every iteration at "
+            "the path's start (q_d(0), dq_d(0), as the batch engine does); leave reset_state "
+            "unset (all .nan) for run_experiment.sh (start_cell.sh takes it)")
+
+
 def _only(flat: Mapping[str, Any], heads: set[str], where: str) -> dict[str, Any]:
     """The names of `flat` under `heads`; ParameterError naming any other."""
     other = sorted(k for k in flat if k.split(".")[0] not in heads)
@@ -275,7 +288,6 @@ def load_experiment(files: ParamFiles | None = None, iterations: int = 15,
         raise ParameterError(f"parameter 'mode' = {plant['mode']!r}: the batch engine runs "
                              "lockstep only")
     if "reset_state" in plant:
-        from scara_control.preflight import check_reset_state
         check_reset_state(plant["reset_state"])
     scenario = build(ScenarioConfig, {k: v for k, v in plant.items()
                                       if k.split(".")[0] in scen_heads}, "")

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -283,3 +284,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+def stability_report(experiment: Any, plant: Any = None, reference: Any = None,
+                     dense_q_d: Any = None) -> tuple[Any, Any, str]:
+    """(the batch engine's Setup, its StabilityReport, the warning of a marginal loop or
+    ''), raising UnstableLoopError per controller.stability.action, as the engine does."""
+    setup = build_setup(experiment, reference, plant, dense_q_d)
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        report = check_stability(setup)
+    return setup, report, "; ".join(str(w.message) for w in seen)

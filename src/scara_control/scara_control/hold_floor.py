@@ -8,7 +8,7 @@ each interval linearised by central differences of its own step, minimising the 
 squared position errors at the dense times (the lifted least squares of lifted.py, on the
 true plant). The PD loop only parametrises the inputs (any held sequence is reachable).
 
-    python -m scara_control.hold_floor [--points 8] [--substeps 64]
+    python -m scara_study.zoh_floor [--points 8] [--substeps 8] [--json]
 
 prints the floor of the default path (worst and rms per joint, deg).
 """
@@ -193,41 +193,3 @@ def _lifted_jacobian(plant: Any, run: DenseRun, k: Array, dt: float, points: int
         row = out[p4:]
     return jac
 
-
-def main(argv: list[str] | None = None) -> int:
-    """python -m scara_control.hold_floor: the ZOH floor of the default path."""
-    import argparse
-    import json
-
-    from scara_control import engine
-    from scara_control.config import load_experiment
-    from scara_sim.kinematics import Kinematics
-
-    ap = argparse.ArgumentParser(prog="python -m scara_control.hold_floor")
-    ap.add_argument("--points", type=int, default=8, help="dense points per interval")
-    ap.add_argument("--substeps", type=int, default=8,
-                    help="plant steps per ms (the plant's scheme: adaptive, error-controlled "
-                    "in each step; rk4: fixed)")
-    ap.add_argument("--json", action="store_true", help="print the figures as JSON")
-    args = ap.parse_args(argv)
-    cfg = load_experiment(iterations=1, overrides={"controller.name": "noilc"})
-    setup = engine.build_setup(cfg)
-    c = cfg.controller
-    fl = hold_floor(setup.plant, setup.reference, Kinematics(cfg.robot), c.kp0, c.kd0,
-                    setup.controller.tau_ff, args.points, per_ms=args.substeps)
-    if args.json:
-        print(json.dumps({"points": args.points, "plant_steps_per_ms": args.substeps,
-                          **fl.as_dict()}, indent=2))
-        return 0
-    fmt = "  ".join
-    print(f"ZOH floor of the default path, {args.points} points per 1 ms interval, "
-          f"{args.substeps} plant steps per ms, {len(fl.costs)} Gauss-Newton evaluations "
-          f"(gradient {fl.gradient:.1e})")
-    print("  worst [deg]   " + fmt(f"{v:.3e}" for v in np.degrees(fl.worst)))
-    print("  rms [deg]     " + fmt(f"{v:.3e}" for v in np.degrees(fl.rms)))
-    print("  at samples    " + fmt(f"{v:.3e}" for v in np.degrees(fl.sampled_worst)))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
