@@ -19,6 +19,7 @@ import numpy as np
 
 from scara_control import engine
 from scara_control.config import CONTROLLER_NAMES, load_experiment
+from scara_common.bench_stamp import bench_stamp
 
 ROOT = Path(__file__).resolve().parents[1]
 GOAL_MS = 15.0  # issue 11 (issue 5 asked 20 ms)
@@ -179,7 +180,8 @@ def main() -> None:
           f"(goal <= 1.2); noilc build once per path: lifted model "
           f"{b.get('lifted_model', float('nan')):.2f} s, L {b.get('learning_gain', float('nan')):.2f} s")
     (ROOT / "bench").mkdir(exist_ok=True)
-    (ROOT / "bench" / "results_control.json").write_text(json.dumps(out, indent=2) + "\n")
+    (ROOT / "bench" / "results_control.json").write_text(
+        json.dumps({**bench_stamp(), **out}, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ import skfuzzy
 from scara_control.fuzzy import (FuzzyConfig, FuzzyScheduler, MamdaniInference, RuleBase,
                                  build_surface_table)
 from scara_common.config import to_dict
+from scara_common.bench_stamp import bench_stamp
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))  # the scikit-fuzzy oracle is test support
@@ -144,7 +145,7 @@ def main() -> None:
               f"{r['surface_max_abs_diff_d_kp']:>16.3f}{r['surface_max_abs_diff_d_kd']:>8.3f}"
               f"{r['surface_build_s']:>9.2f}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(out, indent=2) + "\n")
+    args.out.write_text(json.dumps({**bench_stamp(), **out}, indent=2) + "\n")
     print(f"wrote {args.out}")
     if args.figure is not None:
         plot(args.figure)

@@ -25,6 +25,7 @@ from scara_sim.mujoco_plant import feedforward_torques, replay
 from scara_sim.params import load_robot_params
 from scara_sim.plant import load_plant_config, make_plant
 from scara_traj.path import load_path_config, make_reference
+from scara_common.bench_stamp import bench_stamp
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 POSE = np.array([0.02, -0.03, -0.55, 0.3])
@@ -81,7 +82,6 @@ def main() -> int:
         print(f"{k:30s} {best[k]:8.1f} {best[k] / ours:7.2f} {best[k] / aba:7.1f} {d}")
     print(f"{'pinocchio.aba (tree)':30s} {aba:8.1f}")
     out = {
-        "machine": platform.processor() or platform.machine(),
         "python": platform.python_version(),
         "mujoco": mujoco.__version__,
         "pinocchio": pin.__version__,
@@ -93,7 +93,7 @@ def main() -> int:
     }
     path = REPO_ROOT / "bench" / "results_mujoco.json"
     path.parent.mkdir(exist_ok=True)
-    path.write_text(json.dumps(out, indent=2) + "\n")
+    path.write_text(json.dumps({**bench_stamp(), **out}, indent=2) + "\n")
     print(f"wrote {path.relative_to(REPO_ROOT)}")
     return 0
 

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scara_common.bench_stamp import bench_stamp
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
@@ -236,7 +237,7 @@ def _main(domain: int) -> int:
         "goal_single_process_met": one["sim_to_wall"] >= GOAL_SINGLE,
         "load_average_1min_before": load_before, "load_average_1min_after": os.getloadavg()[0],
         "cpus": os.cpu_count(),
-        "machine": platform.platform(), "python": platform.python_version(),
+        "python": platform.python_version(),
     }
     print(f"{'engine':32s}{'sim/wall':>10s}{'s/iter':>9s}")
     for name, d in (("batch (in-process)", b), ("ROS lockstep, fuzzy (median)", r),
@@ -265,7 +266,8 @@ def _main(domain: int) -> int:
           f"{' / '.join(f'{c:.2f}' for c in viewer['plant_cpu_s'] if c is not None)} s "
           f"over the {ITERATIONS} iterations and start-up")
     Path(REPO / "bench").mkdir(exist_ok=True)
-    (REPO / "bench" / "results_ros.json").write_text(json.dumps(out, indent=2) + "\n")
+    (REPO / "bench" / "results_ros.json").write_text(
+        json.dumps({**bench_stamp(), **out}, indent=2) + "\n")
     return 0
 
 

@@ -27,6 +27,7 @@ from scara_sim.lumped import LumpedDynamics
 from scara_sim.params import load_robot_params
 from scara_sim.plant import (IntegratorConfig, Plant, PlantConfig, compiled_extension,
                              free_motion, load_plant_config)
+from scara_common.bench_stamp import bench_stamp
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -169,7 +170,6 @@ def main() -> int:
     for k, val in diffs.items():
         print(f"{k:44s} {val:.4g}")
     out = {
-        "machine": platform.processor() or platform.machine(),
         "python": platform.python_version(),
         "pinocchio": pin.__version__,
         "times_us": times,
@@ -185,7 +185,7 @@ def main() -> int:
     }
     path = REPO_ROOT / "bench" / "results_sim.json"
     path.parent.mkdir(exist_ok=True)
-    path.write_text(json.dumps(out, indent=2) + "\n")
+    path.write_text(json.dumps({**bench_stamp(), **out}, indent=2) + "\n")
     print(f"wrote {Path(path).relative_to(REPO_ROOT)}")
     return 0
 

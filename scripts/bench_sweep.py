@@ -22,6 +22,7 @@ import shutil
 import tempfile
 import time
 from pathlib import Path
+from scara_common.bench_stamp import bench_stamp
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = {"laws": ["fuzzy_adaptive_ilc", "pd_ilc"], "iterations": 15,
@@ -116,7 +117,8 @@ def main() -> None:
     print(f"fuzzy surface: build {fs['build_s']:.2f} s, disk load {fs['disk_load_s'] * 1e3:.1f}"
           f" ms ({fs['build_over_load']:.0f}x)")
     (ROOT / "bench").mkdir(exist_ok=True)
-    (ROOT / "bench" / "results_sweep.json").write_text(json.dumps(out, indent=2) + "\n")
+    (ROOT / "bench" / "results_sweep.json").write_text(
+        json.dumps({**bench_stamp(), **out}, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ import numpy as np
 from scara_sim.kinematics import Kinematics
 from scara_sim.params import load_robot_params
 from scara_traj.path import PathConfig, PickPath, make_reference
+from scara_common.bench_stamp import bench_stamp
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -61,7 +62,7 @@ def main() -> None:
     }
     out = REPO_ROOT / "bench" / "results_traj.json"
     Path(out).parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2) + "\n")
+    out.write_text(json.dumps({**bench_stamp(), **result}, indent=2) + "\n")
     print(f"wrote {out}")
 
 

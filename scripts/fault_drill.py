@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from scara_cell.processes import PACKAGES
+from scara_common.bench_stamp import bench_stamp
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ROOT / "scripts"
@@ -325,9 +326,11 @@ def main(argv: list[str] | None = None) -> int:
         print("[fault_drill] interrupted: the table so far", file=sys.stderr)
     finally:
         d.free_domain()
+        stamp = bench_stamp()
         print(markdown(d.rows))
+        print(f"\nMeasured by scripts/fault_drill.sh on {stamp['date'][:10]}, {stamp['machine']}.")
         if args.json:
-            args.json.write_text(json.dumps(d.rows, indent=2) + "\n")
+            args.json.write_text(json.dumps({**stamp, "rows": d.rows}, indent=2) + "\n")
         shutil.rmtree(d.work, ignore_errors=True)
     return 0
 
