@@ -120,3 +120,15 @@ def test_the_stamp_is_todays_date_and_this_machine():
 def test_every_bench_script_stamps_its_results():
     for script in sorted((ROOT / "scripts").glob("bench_*.py")):
         assert "bench_stamp()" in script.read_text(), f"{script.name} writes no date/machine"
+
+
+def test_the_sweep_reports_run_time_says_when_and_where():
+    from types import SimpleNamespace
+
+    from scara_study.sweep.report import _timing
+    call = {"started": "2026-12-17T19:46:30+0000", "machine": "x86_64, 2 CPUs, Linux",
+            "workers": 2, "scheduler": "local", "points_run": 4, "wall_seconds": 3.0,
+            "cluster_seconds": 1.0, "point_seconds_sum": 5.0}
+    line = _timing(SimpleNamespace(summary={"calls": [call], "points_total": 4}))
+    assert line.startswith("Run time (2026-12-17, x86_64, 2 CPUs, Linux): 4 of 4 points")
+    assert DATED.search(line) and claims(line)

@@ -276,7 +276,9 @@ def _timing(sw: Sweep) -> str:
     c = calls[-1]
     total, w = c["point_seconds_sum"], max(int(c.get("workers") or 1), 1)
     bound = 2 * total / w
-    return (f"Run time: {c['points_run']} of {sw.summary.get('points_total', '?')} points on "
+    when = str(c.get("started", ""))[:10]  # the date and machine of the measurement
+    where = f", {c['machine']}" if c.get("machine") else ""
+    return (f"Run time{f' ({when}{where})' if when else ''}: {c['points_run']} of {sw.summary.get('points_total', '?')} points on "
             f"{w} worker(s) ({c.get('scheduler')}) in {c['wall_seconds']:.1f} s wall, "
             f"cluster start {c['cluster_seconds']:.1f} s included; the points themselves "
             f"took {total:.1f} s in all, so the bound 2 x {total:.1f} / {w} is {bound:.1f} s "

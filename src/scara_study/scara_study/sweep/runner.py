@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
+from scara_common.bench_stamp import bench_stamp
 from scara_control.engine import scenario_dict
 from scara_study.sweep.point import ERROR, OK, PointResult, run_point
 from scara_study.sweep.spec import Point, Spec, expand, resolved_params
@@ -92,7 +93,8 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
     load_before = _loadavg()
 
     def summary(counts: dict[str, int] | None = None) -> int:
-        call = {"started": started, "status": state["status"],
+        call = {"started": started, "machine": bench_stamp()["machine"],
+                "status": state["status"],
                 "workers": state.get("workers", n_workers),
                 "scheduler": info["scheduler"], "points_run": state["ran"],
                 "wall_seconds": time.perf_counter() - t0,
