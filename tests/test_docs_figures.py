@@ -42,6 +42,7 @@ DATED = re.compile(r"\b20\d\d-\d\d-\d\d\b")
 # (file, text on the line): figures that are no measured time, with the reason.
 ALLOW = {
     ("src/scara_traj/README.md", "about 3x the default path's worst"),  # a condition number
+    ("src/scara_control/README.md", "2.5x per iteration from"),  # an error's growth
 }
 
 
