@@ -35,7 +35,7 @@ ALWAYS = re.compile(NUM + r"\s*(?:µs|us|min|minutes?|hours?)\b|"
 DURATION = re.compile(r"(?<!every )" + NUM + r"\s*(?:ms|s|seconds?)\b|\b(?:a|one) (?:second|minute)\b")
 RATIO = re.compile(NUM + r"\s*[x×](?!\s*\d)")
 MEASURE = re.compile(r"\b(?:took|takes?|taking|about|around|roughly|faster|slower|speed-?up|"
-                     r"measured|here|this machine|wall|costs?|spends?|instead of|per (?:call|step|iteration|"
+                     r"measured|here|this machine|wall|sim/wall|costs?|spends?|instead of|per (?:call|step|iteration|"
                      r"bag|run|point|take|publish|command|second))\b|~|≈")
 DATED = re.compile(r"\b20\d\d-\d\d-\d\d\b")
 
