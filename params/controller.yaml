@@ -74,18 +74,22 @@ controller:
       evaluation: surface      # precomputed surface, linear on kink-following triangles;
                                # 'exact' = full inference per call (docs/fuzzy.md)
       surface_resolution: 32   # grid intervals per unit of the fuzzy domain (even)
-    nominal:                   # the controller's own robot model: geometry exact, every
-      a_x: 0.286               # mass off by 10-15 % (the plant uses params/robot.yaml)
-      a_y: 0.132
-      b: 0.300
-      l: 0.600
-      r: 0.100
-      h: 0.010
-      m_b: 0.4336              # 0.85 x 0.5101
-      m_l: 0.3071              # 1.15 x 0.2670
-      m_1: 0.8614              # 0.88 x 0.9789
-      m_2: 1.0161              # 1.14 x 0.8914
-      g: 9.81
-      platform_gap: 0.0
-      ee_inertia: 8.0e-6       # 0.8 x the plant's 1e-5: end-effector inertia, used by noilc
-                               # only (the paper's Eq. 3a has none) [kg m^2]
+    nominal:                   # the controller's own robot model: the robot's parameters
+      mismatch:                # (robot.*, params/robot.yaml, the plant's) x these factors;
+                               # a --set robot.X moves plant and model together (README)
+        a_x: 1.0               # geometry exact
+        a_y: 1.0
+        b: 1.0
+        l: 1.0
+        r: 1.0
+        h: 1.0
+        m_b: 0.8500294059988237  # = 0.4336 / 0.5101: model m_b 0.4336 kg (~0.85 x)
+        m_l: 1.150187265917603   # = 0.3071 / 0.2670: 0.3071 kg (~1.15 x)
+        m_1: 0.8799673102461948  # = 0.8614 / 0.9789: 0.8614 kg (~0.88 x)
+        m_2: 1.1398923042405207  # = 1.0161 / 0.8914: 1.0161 kg (~1.14 x)
+                               # (exact ratios: the model of before issue 20 bit for bit)
+        g: 1.0
+        platform_gap_offset: 0.0  # model gap = robot.platform_gap + this [m]
+      ee_inertia: 8.0e-6       # 0.8 x the plant's 1e-5 (model.ee_inertia, plant.yaml; an
+                               # absolute value): end-effector inertia, used by noilc only
+                               # (the paper's Eq. 3a has none) [kg m^2]

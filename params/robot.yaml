@@ -1,6 +1,6 @@
 # Geometry and masses of the simulated robot (paper Table 1), SI units.
-# Shared by every node ('/**'); the controller's nominal model has its own copy
-# (controller.yaml, 'nominal.*') so plant and controller can disagree.
+# Shared by every node ('/**'); the controller's nominal model is these values times
+# the named factors nominal.mismatch.* of controller.yaml (plant and model disagree there).
 /**:
   ros__parameters:
     robot:

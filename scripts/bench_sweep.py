@@ -26,7 +26,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = {"laws": ["fuzzy_adaptive_ilc", "pd_ilc"], "iterations": 15,
         "draws": {"count": 8, "seed": 11, "parameters": {
-            f"nominal.{m}": {"uniform": [0.85, 1.15], "times": f"robot.{m}"}
+            f"nominal.mismatch.{m}": {"uniform": [0.85, 1.15]}
             for m in ("m_b", "m_l", "m_1", "m_2")}}}
 
 

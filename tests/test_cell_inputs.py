@@ -90,7 +90,10 @@ def test_a_written_override_reads_back_as_itself():
     ({"path.dt": 1e-300}, r"parameter 'path.dt' = 1e-300 gives 2.5e\+299 samples"),
     ({"robot.a_x": 0}, r"the robot model \(or the path on it\) cannot be built \(Singular "
                        r"matrix\) \(this run's overrides: robot.a_x = 0\)"),
-    ({"nominal.a_x": 0}, r"the controller's nominal model cannot be built .*nominal.a_x = 0"),
+    ({"nominal.mismatch.a_x": 0}, r"parameter 'nominal.mismatch.a_x' = 0.0: a mismatch "
+                                  r"factor must be above 0"),
+    ({"nominal.a_x": 0.3}, r"parameter 'nominal.a_x' is no longer taken: the nominal model "
+                           r"is robot.\* x nominal.mismatch.\*; set nominal.mismatch.a_x"),
     ({"friction.viscous": 1e308}, r"the plant's first step from the path's start failed "
                                   r".*friction.viscous = 1e\+308"),
     ({"idle_rate": 0}, r"parameter 'idle_rate' = 0.0 is below its minimum 0.1"),
@@ -101,8 +104,8 @@ def test_a_written_override_reads_back_as_itself():
     ({"reset_state": [0.1, 0.2]}, r"parameter 'reset_state' needs 8 entries"),
     ({"reset_state": [math.nan] * 4 + [0.05] + [math.nan] * 3},
      r"parameter 'reset_state' = .*an experiment starts every iteration at the path's start"),
-    ({"robot.l": 0.8, "nominal.l": 0.8}, r"discrete PD loop unstable: spectral radius "
-                                         r"1.310 >= 1"),
+    # the nominal model follows robot.l (factor 1): one --set changes plant and model
+    ({"robot.l": 0.8}, r"discrete PD loop unstable: spectral radius 1.310 >= 1"),
     ({"seed": "8_388_608"}, r"parameter 'seed' has the wrong type: '8_388_608' is a string"),
     ({"fuzzy.kp_max": -600.0}, r"kp_min = -500.0 must be below kp_max = -600.0"),
     ({"markers.every": 0}, r"parameter 'markers.every'"),
@@ -187,7 +190,7 @@ def test_the_batch_engine_refuses_what_it_cannot_reproduce(tmp_path, capsys):
 # -- through the launcher's main: exit 2, one line, no run folder --------------------------
 @pytest.mark.parametrize("argv,message", [
     (["--set", "path.travel=0.7"], "path nears a singularity"),
-    (["--set", "robot.l=0.8", "--set", "nominal.l=0.8"], "spectral radius 1.310"),
+    (["--set", "robot.l=0.8"], "spectral radius 1.310"),
     (["--set", "mode=realtime"], "use --realtime"),
 ])
 def test_the_launcher_refuses_before_start_with_one_line(tmp_path, capfd, monkeypatch,

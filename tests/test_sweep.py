@@ -17,7 +17,7 @@ from scara_control.sweep import (ERROR, FAILED, OK, SweepFolderError, SweepSpecE
 from scara_control.sweep import point as point_mod
 from scara_control.sweep.report import GENERATED, grid_section, write_study_doc
 
-MASSES = {f"nominal.{m}": {"uniform": [0.85, 1.15], "times": f"robot.{m}"}
+MASSES = {f"nominal.mismatch.{m}": {"uniform": [0.85, 1.15]}  # factors on robot.*
           for m in ("m_b", "m_l", "m_1", "m_2")}
 
 
@@ -46,16 +46,16 @@ def small(**extra):
      "least 1, got 0"),
     ({"draws": {"count": 2, "n": 3}}, "unknown key 'draws.n'; valid keys: count, seed, "
      "parameters"),
-    ({"draws": {"count": 2, "parameters": {"nominal.m_b": {"gauss": [0, 1]}}}},
-     "draws.parameters.nominal.m_b: unknown distribution 'gauss'; give exactly one of "
+    ({"draws": {"count": 2, "parameters": {"nominal.mismatch.m_b": {"gauss": [0, 1]}}}},
+     "draws.parameters.nominal.mismatch.m_b: unknown distribution 'gauss'; give exactly one of "
      "uniform, normal (and optionally times)"),
-    ({"draws": {"count": 2, "parameters": {"nominal.m_b": {"uniform": [1.2, 0.8]}}}},
-     "draws.parameters.nominal.m_b.uniform: low 1.2 is above high 0.8"),
-    ({"draws": {"count": 2, "parameters": {"nominal.m_b": {"normal": [1.0]}}}},
-     "draws.parameters.nominal.m_b.normal: expected two finite numbers, got [1.0]"),
-    ({"draws": {"count": 2, "parameters": {"nominal.m_b": {"uniform": [0, 1],
+    ({"draws": {"count": 2, "parameters": {"nominal.mismatch.m_b": {"uniform": [1.2, 0.8]}}}},
+     "draws.parameters.nominal.mismatch.m_b.uniform: low 1.2 is above high 0.8"),
+    ({"draws": {"count": 2, "parameters": {"nominal.mismatch.m_b": {"normal": [1.0]}}}},
+     "draws.parameters.nominal.mismatch.m_b.normal: expected two finite numbers, got [1.0]"),
+    ({"draws": {"count": 2, "parameters": {"nominal.mismatch.m_b": {"uniform": [0, 1],
                                                            "times": "rob.m_b"}}}},
-     "draws.parameters.nominal.m_b.times: unknown parameter 'rob.m_b'"),
+     "draws.parameters.nominal.mismatch.m_b.times: unknown parameter 'rob.m_b'"),
 ])
 def test_spec_refusals_name_the_key(doc, message):
     with pytest.raises(SweepSpecError) as err:
@@ -71,14 +71,14 @@ def test_spec_refusals_name_the_key(doc, message):
     ({"draws": {"count": 1, "parameters": {"model.bar_inertia": {"uniform": [0, 1]}}}},
      "draws.parameters.model.bar_inertia: only number parameters can be drawn; "
      "'model.bar_inertia' is 'uniform'"),
-    ({"draws": {"count": 1, "parameters": {"nominal.m_bx": {"uniform": [0, 1]}}}},
-     "draws.parameters.nominal.m_bx: unknown parameter 'nominal.m_bx'"),
-    ({"draws": {"count": 1, "parameters": {"nominal.m_b": {"uniform": [0, 1],
+    ({"draws": {"count": 1, "parameters": {"nominal.mismatch.m_bx": {"uniform": [0, 1]}}}},
+     "draws.parameters.nominal.mismatch.m_bx: unknown parameter 'nominal.mismatch.m_bx'"),
+    ({"draws": {"count": 1, "parameters": {"nominal.mismatch.m_b": {"uniform": [0, 1],
                                                            "times": "robot.m_x"}}}},
-     "draws.parameters.nominal.m_b.times: unknown parameter 'robot.m_x'"),
-    ({"draws": {"count": 1, "parameters": {"nominal.m_b": {"uniform": [0, 1],
+     "draws.parameters.nominal.mismatch.m_b.times: unknown parameter 'robot.m_x'"),
+    ({"draws": {"count": 1, "parameters": {"nominal.mismatch.m_b": {"uniform": [0, 1],
                                                            "times": "path.start"}}}},
-     "draws.parameters.nominal.m_b.times: 'path.start' is not a number parameter (got "
+     "draws.parameters.nominal.mismatch.m_b.times: 'path.start' is not a number parameter (got "
      "[-0.1525, 0.0, -0.55, 0.0])"),
 ])
 def test_values_are_refused_before_anything_runs(doc, message, monkeypatch):
@@ -235,8 +235,8 @@ def test_point_summary_records_every_resolved_parameter(tmp_path):
     assert doc["samples"] == 301
     # every leaf field of every config dataclass (enumerated from the dataclass fields)
     leaves = {"iterations"} | {n for pre, obj in (
-        ("controller.", cfg.controller), ("fuzzy.", cfg.fuzzy), ("nominal.", cfg.nominal),
-        ("nominal.", cfg.nominal_extras),
+        ("controller.", cfg.controller), ("fuzzy.", cfg.fuzzy),
+        ("nominal.mismatch.", cfg.mismatch), ("nominal.", cfg.nominal_extras),
         ("robot.", cfg.robot), ("path.", cfg.path), ("", cfg.plant), ("", cfg.scenario))
         for n, _, _ in leaf_fields(obj, pre)}
     assert set(doc["resolved"]) == leaves and len(leaves) > 90

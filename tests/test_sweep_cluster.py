@@ -81,6 +81,6 @@ def test_report_table_equals_a_recomputation_from_parquet(swept):
         s = stats[law]
         assert f"| `{law}` | 3 | 0 | {s.median:.2e} | {s.p90:.2e} | {s.worst:.2e} | " \
                f"{s.wins} |" in text
-    for fig in ("sweep_final_emax.png", "sweep_erms_bands.png", "sweep_axis_nominal_m_1.png"):
+    for fig in ("sweep_final_emax.png", "sweep_erms_bands.png", "sweep_axis_nominal_mismatch_m_1.png"):
         assert (out / "figures" / fig).stat().st_size > 10_000
         assert f"(figures/{fig})" in text

@@ -9,7 +9,7 @@ draws:
   count: 100
   seed: 2023
   parameters:
-    nominal.m_b: {uniform: [0.85, 1.15], times: robot.m_b}
-    nominal.m_l: {uniform: [0.85, 1.15], times: robot.m_l}
-    nominal.m_1: {uniform: [0.85, 1.15], times: robot.m_1}
-    nominal.m_2: {uniform: [0.85, 1.15], times: robot.m_2}
+    nominal.mismatch.m_b: {uniform: [0.85, 1.15]}
+    nominal.mismatch.m_l: {uniform: [0.85, 1.15]}
+    nominal.mismatch.m_1: {uniform: [0.85, 1.15]}
+    nominal.mismatch.m_2: {uniform: [0.85, 1.15]}

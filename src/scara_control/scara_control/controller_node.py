@@ -25,7 +25,9 @@ from rcl_interfaces.msg import SetParametersResult
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from scara_control.config import ControllerConfig, NominalExtras, check_controller_name
+from scara_control.config import (ControllerConfig, NominalExtras, NominalMismatch,
+                                  check_controller_name, check_no_absolute_nominal,
+                                  nominal_params)
 from scara_control.controllers import make_controller, nominal_model
 from scara_control.fuzzy import FuzzyConfig
 from scara_control.memory import ILCMemory, check_memory_file
@@ -60,19 +62,24 @@ def timing_stats(arrivals: list[float], computes: list[float], dt: float) -> dic
 def declare(p: ParameterSource) -> tuple[ControllerConfig, FuzzyConfig, RobotParams,
                                           NominalExtras, str]:
     """The controller's parameters (a live node's, or the launcher's ROS-free check): law,
-    fuzzy tuning, nominal model (+ extras), memory file (checked writable)."""
+    fuzzy tuning, nominal model (robot.* x nominal.mismatch.*, + extras), memory file
+    (checked writable)."""
     if p.value("controller.name") is not None:
         try:
             check_controller_name(str(p.value("controller.name")))
         except ParameterError as exc:
             raise ParameterError(f"parameter 'controller.name': {exc}") from exc
-    missing = [f"nominal.{n}" for n in field_names(RobotParams)
-               if p.value(f"nominal.{n}") is None]
+    check_no_absolute_nominal({n for n in (f"nominal.{f}" for f in field_names(RobotParams))
+                               if p.value(n) is not None})
+    missing = [f"robot.{n}" for n in field_names(RobotParams)
+               if p.value(f"robot.{n}") is None]
     if missing:
         raise ParameterError(f"missing required parameter '{missing[0]}'")
     config = p.declare_config(ControllerConfig, "controller.")
     fuzzy = p.declare_config(FuzzyConfig, "fuzzy.")
-    nominal = p.declare_config(RobotParams, "nominal.")
+    # the nominal model: the robot's own parameters x the named mismatch factors
+    nominal = nominal_params(p.declare_config(RobotParams, "robot."),
+                             p.declare_config(NominalMismatch, "nominal.mismatch."))
     extras = p.declare_config(NominalExtras, "nominal.")
     memory_file = p.declare_value("memory.file", "", "ILC memory file (.npz) loaded at start "
                                   "if present, saved after ~/learn")

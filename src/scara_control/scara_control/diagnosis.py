@@ -35,9 +35,8 @@ PAPER_PLANT = {"model.bar_inertia": "lumped", "model.ee_inertia": 0.0,
 
 
 def exact_masses() -> dict[str, float]:
-    """nominal.* masses set to the plant's own (params/robot.yaml)."""
-    robot = load_experiment(iterations=1).robot
-    return {f"nominal.{m}": float(getattr(robot, m)) for m in ("m_b", "m_l", "m_1", "m_2")}
+    """The nominal masses set to the plant's own (params/robot.yaml): factors 1."""
+    return {f"nominal.mismatch.{m}": 1.0 for m in ("m_b", "m_l", "m_1", "m_2")}
 
 
 PLANTS = ("default", "paper")  # 'paper': PAPER_PLANT + exact masses

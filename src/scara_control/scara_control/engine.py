@@ -21,7 +21,8 @@ from typing import Any, Callable, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from scara_control.config import CONTROLLER_NAMES, ExperimentConfig, load_experiment
+from scara_control.config import (CONTROLLER_NAMES, ExperimentConfig, load_experiment,
+                                  mismatch_line, mismatch_table)
 from scara_control.controllers import Controller, make_controller, nominal_model
 from scara_control.metrics import (IterationErrors, error_rows, iteration_errors,
                                    tracking_errors, true_errors, write_errors, write_summary)
@@ -196,6 +197,7 @@ def scenario_dict(config: ExperimentConfig) -> dict[str, Any]:
     return {**to_dict(config.scenario), "controller_config": to_dict(config.controller),
             "fuzzy": to_dict(config.fuzzy),
             "nominal": {**to_dict(config.nominal), **to_dict(config.nominal_extras)},
+            "nominal_mismatch": mismatch_table(config),  # robot, nominal, factor of each
             "robot": to_dict(config.robot), "plant": to_dict(config.plant),
             "path": to_dict(config.path), "overrides": dict(config.overrides),
             "files": {k: str(v) for k, v in to_dict(config.files).items()}}
@@ -265,6 +267,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             overrides["controller.name"] = args.controller
         config = load_experiment(None, args.iterations, overrides, args.params_dir)
         setup = build_setup(config)
+        print(mismatch_line(config), flush=True)
         result = run(setup, progress=lambda it: print(format_row(it), flush=True))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -9,7 +9,7 @@ params/controller.yaml. The runtime guard (spectral radius of the ZOH loop) is s
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -193,20 +193,25 @@ def compute_learning_gains(nominal: Any, reference: Any, kp0: ArrayLike, kd0: Ar
                          {"d_ilc": d, "pd_ilc": pd, "ocl_pd_ilc": ocl})
 
 
-def main() -> int:
-    """python -m scara_control.gain_design: the computed learning gains for controller.yaml."""
+def main(argv: Sequence[str] | None = None) -> int:
+    """python -m scara_control.gain_design [--set NAME=YAML ...]: the computed learning
+    gains for controller.yaml, on the experiment's own robot, path and nominal model."""
+    import argparse
     import json
 
     from scara_control.config import load_experiment
+    from scara_control.overrides import parse_sets
     from scara_sim.kinematics import Kinematics
     from scara_sim.lumped import LumpedDynamics
-    from scara_sim.params import load_robot_params
-    from scara_traj.path import load_path_config, make_reference
+    from scara_traj.path import make_reference
 
-    cfg = load_experiment(iterations=1)
+    ap = argparse.ArgumentParser(prog="python -m scara_control.gain_design")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=YAML",
+                    help="override a parameter, e.g. --set robot.b=0.35")
+    args = ap.parse_args(argv)
+    cfg = load_experiment(iterations=1, overrides=parse_sets(args.set))
     c = cfg.controller
-    ref = make_reference(load_path_config(cfg.files.trajectory),
-                         Kinematics(load_robot_params(cfg.files.robot)))
+    ref = make_reference(cfg.path, Kinematics(cfg.robot))  # the geometry it is given
     lg = compute_learning_gains(LumpedDynamics(cfg.nominal), ref, c.kp0, c.kd0,
                                 c.ilc.ocl_alpha, c.ilc.ocl_beta)
     print(json.dumps(lg.as_dict(), indent=2))

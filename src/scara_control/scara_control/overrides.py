@@ -23,7 +23,7 @@ from scara_common.config import ParameterError, flatten, load_ros_params
 NODE_FILES: dict[str, tuple[str, ...]] = {
     "plant": ("robot", "plant", "scenario"),
     "trajectory": ("robot", "trajectory"),
-    "controller": ("controller",),
+    "controller": ("robot", "controller"),  # robot.*: the nominal model's base
     "coordinator": ("coordinator",),
     "viewer": ("robot", "viewer"),
 }
@@ -45,7 +45,7 @@ def node_heads() -> dict[str, set[str]]:
         "plant": {"robot", "mode", "idle_rate", "reset_state"} | _heads(PlantConfig)
         | _heads(ScenarioConfig),
         "trajectory": {"robot", "path"},
-        "controller": {"controller", "fuzzy", "nominal", "memory"},
+        "controller": {"controller", "fuzzy", "nominal", "memory", "robot"},
         "coordinator": {"iterations", "startup_timeout", "service_timeout", "run_timeout",
                         "record", "session"},
         "viewer": {"robot", "markers"},

@@ -23,7 +23,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from scara_control import engine
-from scara_control.config import load_experiment
+from scara_control.config import factor_for, load_experiment
 from scara_control.metrics import IterationErrors, MetricsError, read_summary
 
 LAWS = ("d_ilc", "pd_ilc", "ocl_pd_ilc", "fuzzy_adaptive_ilc", "noilc")
@@ -44,21 +44,23 @@ class Case:
 
 
 def _masses(scale: float) -> dict[str, float]:
-    robot = load_experiment(iterations=1).robot
-    return {f"nominal.{m}": scale * float(getattr(robot, m)) for m in MASSES}
+    """The nominal masses at `scale` x the plant's (factors on robot.*, params/robot.yaml)."""
+    return {f"nominal.mismatch.{m}": scale for m in MASSES}
 
 
 def cases() -> list[Case]:
     """The robustness cases (the nominal masses relative to the plant's own)."""
-    robot = load_experiment(iterations=1).robot
-    ee = load_experiment(iterations=1).nominal_extras.ee_inertia
+    exp = load_experiment(iterations=1)
+    robot, nominal, ee = exp.robot, exp.nominal, exp.nominal_extras.ee_inertia
     return [
         Case("masses_plus30", "nominal masses +30 %", _masses(1.3)),
         Case("masses_minus30", "nominal masses -30 %", _masses(0.7)),
         Case("ee_plus50", "nominal ee inertia +50 %", {"nominal.ee_inertia": 1.5 * ee}),
         Case("ee_minus50", "nominal ee inertia -50 %", {"nominal.ee_inertia": 0.5 * ee}),
         Case("payload", f"{PAYLOAD:g} kg payload on the platform",
-             {"robot.m_2": robot.m_2 + PAYLOAD}),
+             # the model keeps its m_2: its factor on the heavier robot.m_2, exactly
+             {"robot.m_2": robot.m_2 + PAYLOAD,
+              "nominal.mismatch.m_2": factor_for(robot.m_2 + PAYLOAD, nominal.m_2)}),
         Case("slow_path", "slower path (0.35 s)", {"path.duration": 0.35}),
         Case("fast_path", "faster path (0.20 s)", {"path.duration": 0.20}),
         Case("dist_noise", "both disturbances + noise + quantisation", BOTH_DIST_NOISE),

@@ -11,7 +11,7 @@ A spec (YAML; params/sweeps/*.yaml):
       count: 100
       seed: 2023
       parameters:
-        nominal.m_b: {uniform: [0.85, 1.15], times: robot.m_b}   # +-15 % of the truth
+        nominal.mismatch.m_b: {uniform: [0.85, 1.15]}   # +-15 % of the truth
         friction.viscous: {normal: [0.05, 0.005]}
     params_dir: null                       # another params folder (default: params/)
 
@@ -253,7 +253,8 @@ def resolved_params(config: ExperimentConfig) -> dict[str, Any]:
     """Every parameter of a run under its --set name (plain JSON values), plus iterations."""
     flat: dict[str, Any] = {"iterations": config.iterations}
     for prefix, obj in (("controller.", config.controller), ("fuzzy.", config.fuzzy),
-                        ("nominal.", config.nominal), ("nominal.", config.nominal_extras),
+                        ("nominal.mismatch.", config.mismatch),
+                        ("nominal.", config.nominal_extras),
                         ("robot.", config.robot),
                         ("path.", config.path), ("", config.plant), ("", config.scenario)):
         flat.update(flatten(to_dict(obj), prefix))
