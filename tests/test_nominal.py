@@ -94,3 +94,23 @@ def test_factor_for_keeps_a_model_value_exactly():
     cfg = load_experiment(iterations=1, overrides={"robot.m_2": 0.8914 + 0.5,
                                                    "nominal.mismatch.m_2": f})
     assert cfg.nominal.m_2 == 1.0161 and cfg.robot.m_2 == 0.8914 + 0.5
+
+
+def test_a_cell_run_folder_gives_the_controller_and_the_summary_the_same_model(tmp_path):
+    """The launcher's params folder (overrides.yaml routed to each node): the controller
+    node reads robot.* too, and the coordinator's summary block (scenario_dict of the
+    experiment it loads from that folder) lists the mismatch the controller runs with."""
+    from scara_control import controller_node
+    from scara_control.engine import scenario_dict
+    from scara_control.overrides import param_files, write_run_params
+
+    write_run_params(PARAMS_DIR, tmp_path, {"robot.b": 0.35, "nominal.mismatch.m_1": 1.2})
+    assert [f.name for f in param_files(tmp_path, "controller")] == [
+        "robot.yaml", "controller.yaml", "overrides.yaml"]
+    flat = node_params(tmp_path, "controller")
+    _, _, nominal, _, _ = controller_node.declare(FlatParameters("controller", flat))
+    table = scenario_dict(load_experiment(iterations=1, params_dir=tmp_path))[
+        "nominal_mismatch"]
+    assert table["b"] == {"robot": 0.35, "nominal": nominal.b, "factor": 1.0}
+    assert table["m_1"] == {"robot": 0.9789, "nominal": nominal.m_1, "factor": 1.2}
+    assert nominal.m_1 == 0.9789 * 1.2 and nominal.b == 0.35

@@ -50,7 +50,7 @@ from scara_common.ros_params import make_node
 from scara_control.bag import BagWriter, QosInfo
 from scara_control.bag import prepare as prepare_types
 from scara_control.bag_markers import MARKERS_TOPIC, bag_markers
-from scara_control.config import CoordinatorConfig, load_experiment
+from scara_control.config import CoordinatorConfig, load_experiment, mismatch_line
 from scara_control.engine import format_table, scenario_dict
 from scara_control.metrics import (error_rows, iteration_errors, tracking_errors,
                                    true_errors, write_errors, write_summary)
@@ -468,6 +468,7 @@ class Coordinator:
         print(f"[coordinator] cell up in {self.t_up - t_start:.2f} s on ROS_DOMAIN_ID="
               f"{self._domain()}; {self.iterations} iterations of "
               f"{self.reference.n_samples} samples -> {self.out}", flush=True)
+        print(f"[coordinator] {mismatch_line(self.experiment)}", flush=True)
         self.write_results("running")
         for k in range(1, self.iterations + 1):
             self.k = k
