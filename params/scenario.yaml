@@ -1,6 +1,6 @@
 # Disturbances and sensor of an experiment (scara_sim.disturbance), shared by all nodes.
 # SI units. All off by default: the default scenario's only imperfection is model mismatch
-# (controller.yaml nominal.* vs robot.yaml, plus the plant's bar inertia and friction).
+# (controller.yaml nominal.mismatch.* x robot.yaml, plus the plant's bar inertia and friction).
 /**:
   ros__parameters:
     disturbance:
