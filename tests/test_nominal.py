@@ -8,7 +8,8 @@ import pytest
 
 from scara_common.config import ParameterError
 from scara_common.flat_params import FlatParameters
-from scara_control.config import NominalMismatch, factor_for, load_experiment
+from scara_control.config import load_experiment
+from scara_control.nominal import NominalMismatch, factor_for
 from scara_control.overrides import node_params
 from scara_sim.params import PARAMS_DIR
 

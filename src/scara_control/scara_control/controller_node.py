@@ -25,12 +25,12 @@ from rcl_interfaces.msg import SetParametersResult
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from scara_control.config import (ControllerConfig, NominalExtras, NominalMismatch,
-                                  check_controller_name, check_no_absolute_nominal,
-                                  nominal_params)
+from scara_control.config import ControllerConfig, check_controller_name
 from scara_control.controllers import make_controller, nominal_model
 from scara_control.fuzzy import FuzzyConfig
 from scara_control.memory import ILCMemory, check_memory_file
+from scara_control.nominal import (NominalExtras, NominalMismatch, check_no_absolute_nominal,
+                                   nominal_params)
 from scara_common.cdr import cdr_header, joint_state_arrays, joint_state_cdr
 from scara_common.config import ParameterError, field_names
 from scara_common.flat_params import ParameterSource

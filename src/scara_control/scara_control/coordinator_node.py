@@ -50,10 +50,11 @@ from scara_common.ros_params import make_node
 from scara_control.bag import BagWriter, QosInfo
 from scara_control.bag import prepare as prepare_types
 from scara_control.bag_markers import MARKERS_TOPIC, bag_markers
-from scara_control.config import CoordinatorConfig, load_experiment, mismatch_line
+from scara_control.config import CoordinatorConfig, load_experiment
 from scara_control.engine import format_table, scenario_dict
 from scara_control.metrics import (error_rows, iteration_errors, tracking_errors,
                                    true_errors, write_errors, write_summary)
+from scara_control.nominal import mismatch_line
 from scara_control.preflight import stability_report
 from scara_control.recording import ForeignMessageError, RunRecord
 from scara_sim.marker_msgs import marker_array_cdr, path_poses, path_spec, run_markers

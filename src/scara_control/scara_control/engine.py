@@ -21,11 +21,11 @@ from typing import Any, Callable, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from scara_control.config import (CONTROLLER_NAMES, ExperimentConfig, load_experiment,
-                                  mismatch_line, mismatch_table)
+from scara_control.config import CONTROLLER_NAMES, ExperimentConfig, load_experiment
 from scara_control.controllers import Controller, make_controller, nominal_model
 from scara_control.metrics import (IterationErrors, error_rows, iteration_errors,
                                    tracking_errors, true_errors, write_errors, write_summary)
+from scara_control.nominal import mismatch_line, mismatch_table
 from scara_control.overrides import parse_sets
 from scara_control.stability import StabilityReport, check_controller, enforce
 from scara_common.config import to_dict

@@ -23,8 +23,9 @@ from typing import Any, Sequence
 import numpy as np
 
 from scara_control import engine
-from scara_control.config import factor_for, load_experiment
+from scara_control.config import load_experiment
 from scara_control.metrics import IterationErrors, MetricsError, read_summary
+from scara_control.nominal import factor_for
 
 LAWS = ("d_ilc", "pd_ilc", "ocl_pd_ilc", "fuzzy_adaptive_ilc", "noilc")
 ITERATIONS = 40
