@@ -55,6 +55,7 @@ from scara_control.engine import format_table, scenario_dict
 from scara_control.metrics import (error_rows, iteration_errors, tracking_errors,
                                    true_errors, write_errors, write_summary)
 from scara_control.engine import stability_report
+from scara_control.nominal import mismatch_line
 from scara_cell.recording import ForeignMessageError, RunRecord
 from scara_sim.marker_msgs import marker_array_cdr, path_poses, path_spec, run_markers
 from scara_traj.ros_convert import reference_from_msg
@@ -468,6 +469,7 @@ class Coordinator:
         print(f"[coordinator] cell up in {self.t_up - t_start:.2f} s on ROS_DOMAIN_ID="
               f"{self._domain()}; {self.iterations} iterations of "
               f"{self.reference.n_samples} samples -> {self.out}", flush=True)
+        print(f"[coordinator] {mismatch_line(self.experiment)}", flush=True)
         self.write_results("running")
         for k in range(1, self.iterations + 1):
             self.k = k

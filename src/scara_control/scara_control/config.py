@@ -2,7 +2,8 @@
 
 One place builds everything from the params files, so the batch engine and the ROS nodes
 (controller, coordinator) get identical objects:
-  params/controller.yaml  node 'controller': controller.*, fuzzy.*, nominal.*
+  params/controller.yaml  node 'controller': controller.*, fuzzy.*, nominal.* (the
+                          model: robot.* of robot.yaml x nominal.mismatch.*)
   params/scenario.yaml    '/**': disturbance.*, sensor.*, seed
   params/plant.yaml, params/robot.yaml, params/trajectory.yaml (the other packages').
 """
@@ -16,6 +17,7 @@ from typing import Any, Mapping
 
 from scara_common.config import ParameterError, build, param
 from scara_sim.disturbance import ScenarioConfig
+from scara_control.nominal import NominalExtras, NominalMismatch, build_nominal
 from scara_sim.params import PARAMS_DIR, RobotParams
 
 CONTROLLER_NAMES = ("fuzzy_adaptive_ilc", "d_ilc", "pd_ilc", "ocl_pd_ilc", "noilc",
@@ -163,25 +165,6 @@ def build_controller_config(flat: Mapping[str, Any]) -> ControllerConfig:
 
 
 @dataclass(frozen=True)
-class NominalExtras:
-    """'nominal.*' beyond RobotParams: what the model-based law (`noilc`) adds to Eq. 2-3."""
-
-    ee_inertia: float = param(8.0e-6, "the controller's end-effector inertia about z (Eq. 3a "
-                              "leaves it out; used by noilc only)", "kg m^2", 0.0, 1.0)
-
-
-NOMINAL_EXTRA_NAMES = tuple(f"nominal.{n}" for n in ("ee_inertia",))
-
-
-def build_nominal(flat: Mapping[str, Any]) -> tuple[RobotParams, NominalExtras]:
-    """The controller's nominal model parameters from flat 'nominal.*' params."""
-    base = {k: v for k, v in flat.items() if k not in NOMINAL_EXTRA_NAMES}
-    extra = {k: v for k, v in flat.items() if k in NOMINAL_EXTRA_NAMES}
-    return (build(RobotParams, base, "nominal.", require_all=True),
-            build(NominalExtras, extra, "nominal."))
-
-
-@dataclass(frozen=True)
 class ParamFiles:
     """The params files of one experiment (defaults: the repository's params/)."""
 
@@ -219,7 +202,7 @@ class ExperimentConfig:
 
     controller: ControllerConfig
     fuzzy: Any  # scara_control.fuzzy.FuzzyConfig
-    nominal: RobotParams  # the controller's (mismatched) robot model
+    nominal: RobotParams  # the controller's robot model: robot x mismatch
     scenario: ScenarioConfig
     iterations: int = 15
     files: ParamFiles = field(default_factory=ParamFiles)
@@ -228,6 +211,7 @@ class ExperimentConfig:
     path: Any = None  # scara_traj.path.PathConfig
     overrides: Mapping[str, Any] = field(default_factory=dict)
     nominal_extras: NominalExtras = field(default_factory=NominalExtras)
+    mismatch: NominalMismatch = field(default_factory=NominalMismatch)
 
 
 def check_reset_state(reset: Any) -> None:
@@ -274,10 +258,10 @@ def load_experiment(files: ParamFiles | None = None, iterations: int = 15,
         check_controller_name(str(ctrl["controller.name"]))
     plant = node_params(folder, "plant", overrides)
     traj = node_params(folder, "trajectory", overrides)
-    _only(ctrl, {"controller", "fuzzy", "nominal", "memory"}, "the controller")
+    _only(ctrl, {"controller", "fuzzy", "nominal", "memory", "robot"}, "the controller")
     controller = build_controller_config(ctrl)
     fuzzy = build(FuzzyConfig, ctrl, "fuzzy.")
-    nominal, extras = build_nominal(ctrl)
+    nominal, mismatch, extras = build_nominal(ctrl)
     scen_heads = {f.name for f in fields(ScenarioConfig)}
     plant_heads = {f.name for f in fields(PlantConfig)}
     extra = {"mode", "idle_rate", "reset_state"}
@@ -297,4 +281,5 @@ def load_experiment(files: ParamFiles | None = None, iterations: int = 15,
     _only(traj, {"robot", "path"}, "the trajectory")
     path = build(PathConfig, traj, "path.")
     return ExperimentConfig(controller, fuzzy, nominal, scenario, iterations, files, robot,
-                            plant_cfg, path, {**read_overrides(folder), **overrides}, extras)
+                            plant_cfg, path, {**read_overrides(folder), **overrides}, extras,
+                            mismatch)
