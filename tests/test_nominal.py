@@ -29,7 +29,7 @@ def test_the_default_model_is_the_one_before_bit_for_bit():
 
 
 def test_the_controller_node_builds_the_same_model():
-    from scara_control import controller_node
+    from scara_cell import controller_node
 
     flat = node_params(PARAMS_DIR, "controller", {"robot.b": 0.35})
     _, _, nominal, _, _ = controller_node.declare(FlatParameters("controller", flat))
@@ -101,7 +101,7 @@ def test_a_cell_run_folder_gives_the_controller_and_the_summary_the_same_model(t
     """The launcher's params folder (overrides.yaml routed to each node): the controller
     node reads robot.* too, and the coordinator's summary block (scenario_dict of the
     experiment it loads from that folder) lists the mismatch the controller runs with."""
-    from scara_control import controller_node
+    from scara_cell import controller_node
     from scara_control.engine import scenario_dict
     from scara_control.overrides import param_files, write_run_params
 
