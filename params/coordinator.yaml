@@ -1,7 +1,8 @@
 # Iteration coordinator (scara_control coordinator_node). SI units.
-# iterations, out_dir, params_dir and mode belong to the launcher (--iterations, --out,
-# --params, --realtime; a node started by hand: -p NAME:=VALUE, defaults 15, runs/ros_<date>_
-# <time>, the installed params, lockstep): refused in this file and in --set.
+# iterations, out_dir, params_dir, mode and external_controller belong to the launcher
+# (--iterations, --out, --params, --realtime, --controller external; a node started by hand:
+# -p NAME:=VALUE, defaults 15, runs/ros_<date>_<time>, the installed params, lockstep, false:
+# the project's controller node): refused in this file and in --set.
 coordinator:
   ros__parameters:
     startup_timeout: 60.0   # wait for plant, trajectory, controller at start [s]

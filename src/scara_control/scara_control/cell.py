@@ -37,6 +37,9 @@ from scara_control.processes import (CellLaunchError, Launcher, NodeProcess, Sto
                                      node_env, stop_groups)
 
 
+EXTERNAL = "external"  # --controller external: the user's node answers the plant
+
+
 def log(tag: str, text: str) -> None:
     print(f"[{tag}] {text}", file=sys.stderr, flush=True)
 
@@ -57,7 +60,9 @@ def parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", prog="scripts/run_experiment.sh",
                          help="one experiment over the four-node graph")
     run.add_argument("--controller", metavar="NAME", help="fuzzy_adaptive_ilc (default), "
-                     "d_ilc, pd_ilc, ocl_pd_ilc, noilc, feedforward_pd")
+                     "d_ilc, pd_ilc, ocl_pd_ilc, noilc, feedforward_pd; 'external': no "
+                     "controller node is started, a node you start answers the plant "
+                     "(docs/protocol.md)")
     run.add_argument("--iterations", type=int, default=15, metavar="N")
     run.add_argument("--out", metavar="DIR", help="run folder (default runs/ros_<date>_"
                      "<time>_<pid>); refused when it exists and is not empty")
@@ -95,7 +100,7 @@ def _sets(args: argparse.Namespace) -> dict[str, Any]:
     from scara_control.overrides import parse_sets, route
 
     sets = parse_sets(args.set)
-    if getattr(args, "controller", None):
+    if getattr(args, "controller", None) and args.controller != EXTERNAL:
         sets["controller.name"] = check_controller_name(args.controller)
     for flag, name in (("periodic", "disturbance.periodic.enabled"),
                        ("non_periodic", "disturbance.non_periodic.enabled"),
@@ -171,6 +176,12 @@ def cmd_run(args: argparse.Namespace, env: dict[str, str]) -> int:
     if args.single_process and args.realtime:
         raise CellLaunchError("--single-process runs lockstep only: a free-running plant "
                               "would hold the one thread the whole cell shares")
+    if args.controller == EXTERNAL:
+        for flag, given in (("--single-process", args.single_process),
+                            ("--batch", args.batch), ("--memory", args.memory)):
+            if given:
+                raise CellLaunchError(f"--controller external cannot take {flag}: it is "
+                                      "about the project's own controller node")
     domain = domain_id(env)
     sets = _sets(args)
     source = Path(args.params).absolute() if args.params else params_dir()
@@ -206,7 +217,8 @@ def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[
                 "--params", str(params), "--iterations", str(args.iterations),
                 "--out", str(out)], out / "logs" / "cell.log", tee=True)
         else:
-            coord = _start_graph(launcher, params, out, mode, args.iterations, domain)
+            coord = _start_graph(launcher, params, out, mode, args.iterations, domain,
+                                 args.controller == EXTERNAL)
         dead = _wait_up(launcher, lambda: coord.poll() is not None)
         if dead is not None:
             started = any("cell up" in ln for ln in coord.lines)
@@ -248,20 +260,24 @@ def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[
 
 
 def _start_graph(launcher: Launcher, params: Path, out: Path, mode: str, iterations: int,
-                 domain: int) -> NodeProcess:
-    """The four-process graph (and the viewer); returns the coordinator."""
+                 domain: int, external: bool = False) -> NodeProcess:
+    """The four-process graph (and the viewer); returns the coordinator. `external`: no
+    controller node (the user's answers the plant)."""
     launcher.start("plant", [*ros_args(params, "plant"), "-p", f"mode:={mode}"],
                    out / "logs" / "plant.log")
     launcher.start("trajectory", ros_args(params, "trajectory"),
                    out / "logs" / "trajectory.log")
-    launcher.start("controller", ros_args(params, "controller"),
-                   out / "logs" / "controller.log")
+    if not external:
+        launcher.start("controller", ros_args(params, "controller"),
+                       out / "logs" / "controller.log")
     launcher.start("viewer", ros_args(params, "viewer"), out / "logs" / "viewer.log")
-    log(launcher.tag, f"ROS_DOMAIN_ID={domain}, {iterations} iterations -> {out}")
+    log(launcher.tag, f"ROS_DOMAIN_ID={domain}, {iterations} iterations -> {out}"
+        + (" (external controller: start your node, docs/protocol.md)" if external else ""))
+    extra = ["-p", "external_controller:=true"] if external else []
     return launcher.start("coordinator", [
         *ros_args(params, "coordinator"), "-p", f"iterations:={iterations}",
-        "-p", f"out_dir:={out}", "-p", f"mode:={mode}", "-p", f"params_dir:={params}"],
-        out / "logs" / "coordinator.log", tee=True)
+        "-p", f"out_dir:={out}", "-p", f"mode:={mode}", "-p", f"params_dir:={params}",
+        *extra], out / "logs" / "coordinator.log", tee=True)
 
 
 def _compare_batch(out: Path, params: Path, iterations: int, mode: str) -> int:

@@ -208,6 +208,9 @@ class CoordinatorConfig:
     record: bool = param(True, "write one bag per iteration")
     mode: str = param("lockstep", "the plant's mode, for the report",
                       choices=("lockstep", "realtime"))
+    external_controller: bool = param(
+        False, "no project controller node: a node of the user's answers the plant "
+        "(docs/protocol.md; the launcher's --controller external)")
     session: str = param("", "prefix of the run ids '<session>-<k>' ('' = 8 random hex "
                          "digits; fix it to compare two cells' bags byte for byte)")
 

@@ -13,6 +13,11 @@ until the last iteration), print one progress line. (Over 350 lines: the graph c
 iteration protocol and the results share one lifecycle and its state; the ROS-free parts
 live in recording, bag and metrics.)
 
+With `external_controller` (the launcher's --controller external) no project controller
+node is expected: any one node publishing /joint_torque_cmd answers the plant under the
+protocol of docs/protocol.md; the coordinator then calls none of the controller's services
+and sets none of its parameters (it learns at its run's last sample, by itself).
+
 Exit codes: 0 done; 1 the cell failed (the reason in summary.json's `failed`); 2 a
 parameter error; 128 + signal number when stopped by SIGINT / SIGTERM (`interrupted`).
 """
@@ -33,7 +38,7 @@ import numpy as np
 from nav_msgs.msg import Path as PathMsg
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
+from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -71,6 +76,8 @@ NODES = ("plant", "trajectory", "controller")
 OPTIONAL = ("viewer",)  # at most one; the bags get /robot_markers with or without it
 BATCH_PERIOD = 0.02  # [s] the recorder's wake-up period during a run
 UNKNOWN = "_NODE_NAME_UNKNOWN_"  # rmw's name of a publisher whose node is not known yet
+EXTERNAL = "external"  # summary.json's controller name with external_controller
+DECLARED = "law"  # an external controller's optional self-description (docs/protocol.md)
 
 
 def _qos_info(q: Any) -> QosInfo:
@@ -113,12 +120,19 @@ class Coordinator:
         self.run_timeout = cfg.run_timeout
         self.record = cfg.record
         self.mode = cfg.mode
+        self.external = cfg.external_controller
+        self.external_info: dict[str, Any] = {}
+        self.required = ("plant", "trajectory") if self.external else NODES
         folder = None if str(self.params_dir) in ("", ".") else self.params_dir
         self.experiment = load_experiment(None, self.iterations, params_dir=folder)
-        # the batch engine's stability check (UnstableLoopError: exit 2, as the engine's)
-        setup, self.stability, warning = stability_report(self.experiment)
-        if warning:
-            print(f"[coordinator] warning: {warning}", file=sys.stderr, flush=True)
+        if self.external:  # the law is not known here: no stability check of it
+            from scara_control.engine import build_setup
+            setup, self.stability = build_setup(self.experiment), None
+        else:
+            # the batch engine's stability check (UnstableLoopError: exit 2, as the engine's)
+            setup, self.stability, warning = stability_report(self.experiment)
+            if warning:
+                print(f"[coordinator] warning: {warning}", file=sys.stderr, flush=True)
         self.expected_q = setup.reference.q  # the path of the run's params
         # the path between the samples, for the continuous error (the engine's own grid)
         self.dense_points = setup.simulator.dense_points
@@ -142,9 +156,11 @@ class Coordinator:
                "traj_reset": "trajectory/reset", "ctrl_reset": "controller/reset_iteration",
                "ctrl_learn": "controller/learn", "plant_report": "plant/run_report",
                "ctrl_timing": "controller/timing"}
+        if self.external:
+            srv = {k: v for k, v in srv.items() if not k.startswith("ctrl_")}
         self.clients = {k: node.create_client(Trigger, v) for k, v in srv.items()}
         self.set_params = {n: node.create_client(SetParameters, f"{n}/set_parameters")
-                           for n in ("plant", "controller")}
+                           for n in self.required if n != "trajectory"}
         self.errors: list[Any] = []
         self.first: Any = None
         self.last: Any = None
@@ -188,7 +204,7 @@ class Coordinator:
 
     def _missing_nodes(self) -> list[str]:
         names = {self._fq(n) for n in self._node_list()}
-        return [n for n in NODES if self._fq(n) not in names]
+        return [n for n in self.required if self._fq(n) not in names]
 
     def _node_list(self) -> list[str]:
         return [n for n, ns in self.node.get_node_names_and_namespaces()
@@ -210,6 +226,11 @@ class Coordinator:
                   **{t: "trajectory" for t in LATCHED}}
         for topic, owner in owners.items():
             pubs = publisher_names(self.node, topic[1:])
+            if self.external and owner == "controller":  # any one node
+                if len(pubs) > 1:
+                    problems.append(f"{topic} published by {', '.join(pubs)} (an external "
+                                    "controller must be the one publisher)")
+                continue
             if any(p != self._fq(owner) and UNKNOWN not in p for p in pubs) or len(pubs) > 1:
                 problems.append(f"{topic} published by {', '.join(pubs)}")
         pubs = publisher_names(self.node, MARKERS_TOPIC[0][1:])  # the viewer's two (robot, path)
@@ -268,6 +289,10 @@ class Coordinator:
                 break
             self.loop.spin_once(timeout_ns=20_000_000)
         else:
+            if self.external and self.stream_subs[3].get_publisher_count() == 0:
+                raise CellError(f"no external controller after {self.startup_timeout:g} s: "
+                                "nothing publishes /joint_torque_cmd (start your node, "
+                                "docs/protocol.md)")
             raise CellError(f"cell not up after {self.startup_timeout:g} s (missing nodes: "
                             f"{', '.join(self._missing_nodes()) or 'none'}; planned path "
                             f"{'received' if self.latched else 'not received'})")
@@ -288,7 +313,11 @@ class Coordinator:
         # first calls carry the services' discovery delay: make them here, not in a run;
         # plant and controller answer once they too have the planned path
         self._set("plant", iteration=1)
+        if self.external:
+            self._declared()
         for key in ("ctrl_reset", "traj_reset", "plant_reset", "plant_report", "ctrl_timing"):
+            if key not in self.clients:
+                continue
             while True:
                 try:
                     self._trigger(key)
@@ -298,6 +327,29 @@ class Coordinator:
                         raise
                     self.loop.spin_once(timeout_ns=50_000_000)
 
+    def _declared(self) -> None:
+        """The external controller's node name, and its `law` parameter when it declares
+        one (optional: a node without it, or without parameter services, is run as well)."""
+        pubs = publisher_names(self.node, "joint_torque_cmd")
+        self.external_info = {"node": pubs[0] if pubs else ""}
+        if not pubs or UNKNOWN in pubs[0]:
+            return
+        client = self.node.create_client(GetParameters, f"{pubs[0]}/get_parameters")
+        try:
+            end = time.monotonic() + min(self.service_timeout, 2.0)
+            while not client.service_is_ready() and time.monotonic() < end:
+                self.loop.spin_once(timeout_ns=20_000_000)
+            if not client.service_is_ready():
+                return
+            fut = client.call_async(GetParameters.Request(names=[DECLARED]))
+            while not fut.done() and time.monotonic() < end + 1.0:
+                self.loop.spin_once(timeout_ns=20_000_000)
+            values = fut.result().values if fut.done() else []
+            if values and values[0].type == ParameterType.PARAMETER_STRING:
+                self.external_info[DECLARED] = values[0].string_value
+        finally:
+            self.node.destroy_client(client)
+
     # -- one iteration ------------------------------------------------------------------
     def run_iteration(self, k: int) -> Any:
         n_s = self.reference.n_samples
@@ -305,14 +357,17 @@ class Coordinator:
         self.check_graph()
         run_id = f"{self.session}-{k}"
         self._set("plant", iteration=k, run_id=run_id)
-        self._set("controller", run_id=run_id)
-        armed = self._trigger("ctrl_reset")
+        if not self.external:
+            self._set("controller", run_id=run_id)
+            armed = self._trigger("ctrl_reset")
         self._trigger("traj_reset")
         reset = json.loads(self._trigger("plant_reset"))
         # the values the nodes took are the coordinator's: nothing set them meanwhile
-        got = {"plant": {"iteration": reset.get("iteration"), "run_id": reset.get("run_id")},
-               "controller": {"run_id": run_id if f"run '{run_id}'" in armed else armed}}
-        want = {"plant": {"iteration": k, "run_id": run_id}, "controller": {"run_id": run_id}}
+        got = {"plant": {"iteration": reset.get("iteration"), "run_id": reset.get("run_id")}}
+        want: dict[str, Any] = {"plant": {"iteration": k, "run_id": run_id}}
+        if not self.external:
+            got["controller"] = {"run_id": run_id if f"run '{run_id}'" in armed else armed}
+            want["controller"] = {"run_id": run_id}
         if got != want:
             raise CellError(f"iteration {k}: the nodes took {got}, not the coordinator's "
                             f"{want}: a live parameter was changed from outside "
@@ -342,10 +397,15 @@ class Coordinator:
                     self._check_stopped(k)
                 if now - last > self.run_timeout:
                     missing = self._missing_nodes()
+                    hint = ""
+                    if self.external and not run.messages["/joint_torque_cmd"]:
+                        pubs = publisher_names(self.node, "joint_torque_cmd")
+                        hint = ("; the external controller (" + (", ".join(pubs) or "gone")
+                                + ") answered no sample (docs/protocol.md)")
                     raise CellError(
                         f"iteration {k}: run stalled for {self.run_timeout:g} s "
                         f"({run.counts()})" + (f"; node gone: {', '.join(missing)}"
-                                               if missing else ""))
+                                               if missing else "") + hint)
         except ForeignMessageError as exc:
             pubs = {t: publisher_names(self.node, t[1:]) for t in STREAMS}
             raise CellError(f"iteration {k}: refused {exc}; publishers: " + "; ".join(
@@ -354,10 +414,11 @@ class Coordinator:
             self.run = None
         self._check_stopped(k)  # the reports of the finished run, kept for its timing
         self._check_path(k)
-        self._trigger("ctrl_learn")
+        if not self.external:
+            self._trigger("ctrl_learn")
         truth = self._reports[0].pop("truth", None)
-        self.timing.append({"plant": self._reports[0],
-                            "controller": json.loads(self._trigger("ctrl_timing"))})
+        self.timing.append({"plant": self._reports[0], "controller": {} if self.external
+                            else json.loads(self._trigger("ctrl_timing"))})
         states = [joint_state_arrays(b) for _, b in run.messages["/joint_states"]]
         q = np.array([m[0] for m in states])
         dq = np.array([m[1] for m in states])
@@ -382,7 +443,7 @@ class Coordinator:
 
     def _check_stopped(self, k: int) -> None:
         plant = json.loads(self._trigger("plant_report"))
-        ctrl = json.loads(self._trigger("ctrl_timing"))
+        ctrl = {} if self.external else json.loads(self._trigger("ctrl_timing"))
         for who, rep in (("plant", plant), ("controller", ctrl)):
             if rep.get("path_refused"):
                 raise CellError(f"iteration {k}: the {who} refused "
@@ -448,11 +509,14 @@ class Coordinator:
             "seconds_per_iteration": wall / done if done else None, "timing": self.timing,
             "learning_events": [e for t in self.timing
                                 for e in t["controller"].get("learning_events", [])],
-            "stability": self.stability.as_dict(),  # the batch engine's report
+            "stability": None if self.stability is None else self.stability.as_dict(),
             "session": self.session, "live_parameters": self.live}
+        if self.external:  # stability None: the law is not known here
+            extra["external_controller"] = self.external_info
         if status in ("interrupted", "failed"):
             extra[status] = reason
-        write_summary(self.out, self.experiment.controller.name, "ros", self.reference.dt,
+        name = EXTERNAL if self.external else self.experiment.controller.name
+        write_summary(self.out, name, "ros", self.reference.dt,
                       self.reference.n_samples, scenario_dict(self.experiment), self.errors,
                       extra)
         if self.first is not None:
@@ -493,9 +557,10 @@ class Coordinator:
     def _timing_note(self) -> str:
         t = self.timing[-1]
         c = t["controller"]
-        note = (f"  law p50 {c['compute_us']['p50']:.0f} us, period p50/p99/max "
-                f"{c['period_us']['p50']:.0f}/{c['period_us']['p99']:.0f}/"
-                f"{c['period_us']['max']:.0f} us")
+        note = "  external controller" if self.external else (
+            f"  law p50 {c['compute_us']['p50']:.0f} us, period p50/p99/max "
+            f"{c['period_us']['p50']:.0f}/{c['period_us']['p99']:.0f}/"
+            f"{c['period_us']['max']:.0f} us")
         if t["plant"].get("mode") == "realtime":
             note += f", late steps {t['plant']['late_steps']}"
         return note

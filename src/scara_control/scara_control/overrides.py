@@ -58,6 +58,7 @@ LAUNCHER_OWNED = {
     "iterations": "--iterations N",
     "out_dir": "--out DIR",
     "params_dir": "--params DIR",
+    "external_controller": "--controller external",
     "iteration": "none: the coordinator sets it before each run",
     "run_id": "none: the coordinator sets it before each run",
 }
