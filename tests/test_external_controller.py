@@ -120,6 +120,43 @@ def test_silent_external_node_fails_with_one_line(tmp_path):
     assert doc["status"] == "failed" and doc["controller"] == "external"
 
 
+def test_answer_with_another_run_id_fails_with_one_line(tmp_path):
+    """A node that answers sample 0 with another run id in header.frame_id: the plant (or
+    the coordinator's recorder, whichever sees it first) refuses it, one line, exit 1."""
+    from sensor_msgs.msg import JointState
+
+    from scara_common.ros_io import STREAM_QOS
+
+    domain = new_domain()
+    probe = Probe(domain, "liar")
+    pub = probe.node.create_publisher(JointState, "/joint_torque_cmd", STREAM_QOS)
+
+    def answer(msg):
+        if msg.header.frame_id:
+            cmd = JointState(effort=[0.0] * 4)
+            cmd.header.stamp, cmd.header.frame_id = msg.header.stamp, "bogus"
+            pub.publish(cmd)
+    probe.node.create_subscription(JointState, "/joint_states", answer, STREAM_QOS)
+    try:
+        p = subprocess.Popen([str(REPO / "scripts" / "run_experiment.sh"), "--controller",
+                              "external", "--iterations", "2", "--out", str(tmp_path / "run")],
+                             env=ros_env(domain), stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+        end = time.monotonic() + 120
+        while p.poll() is None and time.monotonic() < end:
+            probe.spin(0.05)
+        if p.poll() is None:
+            p.kill()
+        stdout, stderr = p.communicate(timeout=10)
+    finally:
+        probe.close()
+    assert p.returncode == 1, stdout + stderr
+    lines = [ln for ln in (stdout + stderr).splitlines() if "[coordinator] error" in ln]
+    assert len(lines) == 1 and lines[0].startswith("[coordinator] error: iteration 1: "), \
+        stdout + stderr
+    assert "of run 'bogus'" in lines[0], lines
+
+
 @pytest.mark.parametrize("argv,message", [
     (["--single-process"], "--controller external cannot take --single-process: it is about "
      "the project's own controller node"),
