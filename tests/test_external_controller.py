@@ -185,3 +185,17 @@ def test_external_refuses_what_concerns_the_project_node(argv, message, capsys, 
     err = capsys.readouterr().err
     assert rc == 2 and re.search(re.escape(message), err), err
     assert not (tmp_path / "o").exists()
+
+
+def test_example_imports_nothing_of_the_project():
+    """Written against docs/protocol.md only: rclpy, numpy, messages and the standard
+    library."""
+    import ast
+
+    tree = ast.parse(EXAMPLE.read_text())
+    names = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import)
+             for a in n.names}
+    names |= {n.module.split(".")[0] for n in ast.walk(tree)
+              if isinstance(n, ast.ImportFrom) and n.module}
+    assert names == {"__future__", "sys", "numpy", "rclpy", "sensor_msgs",
+                     "trajectory_msgs"}, names
