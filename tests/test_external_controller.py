@@ -7,6 +7,8 @@ law; the four-process cell equals it, test_ros_cell.py)."""
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -42,7 +44,9 @@ def _run(tmp_path, node_cmd: list[str], *extra: str, ros2: bool = False):
                               *extra], env=env, capture_output=True, text=True, timeout=150)
     finally:
         log = node.text() if node else ""
-        if node:
+        if node:  # its process group: `ros2 run` forwards no signal to the node
+            if node.p.poll() is None:
+                os.killpg(node.p.pid, signal.SIGINT)
             node.stop()
     return res, out, log
 
@@ -166,9 +170,7 @@ def test_answer_with_another_run_id_fails_with_one_line(tmp_path):
      "launcher, not by --set: use --controller external"),
 ])
 def test_external_refuses_what_concerns_the_project_node(argv, message, capsys, tmp_path):
-    import os
     import re
-    import signal
 
     from scara_control import cell
 
