@@ -77,20 +77,20 @@ ISSUE18_GOAL, ISSUE18_STRETCH = 2.0, 1.3  # adaptive over rk4, fuzzy law batch i
 def integrator_cost(ref, repeat: int = 9) -> dict:  # noqa: ANN001
     """The default fuzzy law's batch iteration on the adaptive plant and on the RK4 plant (1
     sub-step), timed alternately, iterations 1..repeat of each (the law learns, both alike);
-    Plant.work over those iterations: evaluations per interval (average, worst)."""
+    PlantData.work over those iterations: evaluations per interval (average, worst)."""
     setups = {scheme: engine.build_setup(load_experiment(iterations=1, overrides={
         "integrator.scheme": scheme, "integrator.substeps": 1}), ref)
         for scheme in ("adaptive", "rk4")}
     best = {k: float("inf") for k in setups}
     for s in setups.values():
-        s.plant.reset_work()
+        s.simulator.data.reset_work()
     for k in range(repeat):
         for scheme, s in setups.items():
             t0 = time.perf_counter()
             engine.run_iteration(s.controller, s.simulator, ref, k + 1)
             best[scheme] = min(best[scheme], time.perf_counter() - t0)
     ratio = best["adaptive"] / best["rk4"]
-    w = setups["adaptive"].plant.work
+    w = setups["adaptive"].simulator.data.work
     return {"ms": {k: 1e3 * v for k, v in best.items()},
             "implementation": setups["adaptive"].plant.implementation,
             "adaptive_over_rk4": ratio, "goal": ISSUE18_GOAL, "stretch": ISSUE18_STRETCH,
@@ -99,7 +99,8 @@ def integrator_cost(ref, repeat: int = 9) -> dict:  # noqa: ANN001
             "worst_evaluations_in_an_interval": w.worst,
             "steps_per_interval": w.accepted / w.intervals,
             "rejected_per_interval": w.rejected / w.intervals,
-            "rk4_evaluations_per_interval": setups["rk4"].plant.work.evaluations_per_interval}
+            "rk4_evaluations_per_interval":
+                setups["rk4"].simulator.data.work.evaluations_per_interval}
 
 
 def main() -> None:

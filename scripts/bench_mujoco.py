@@ -50,9 +50,10 @@ def main() -> int:
 
     def stepping(plant):  # noqa: ANN001, ANN202
         state = {"x": np.concatenate([th, DTH])}
+        data = plant.new_data()
 
         def run() -> None:
-            state["x"] = plant.step(state["x"], tau, 1e-3)
+            state["x"] = plant.step(data, state["x"], tau, 1e-3)
         return run
     fns = {k: stepping(p) for k, p in plants.items()}
     fns["aba"] = lambda: pin.aba(stepper.model, stepper.data, q, v, tau_tree)
@@ -66,11 +67,9 @@ def main() -> int:
     x0 = np.concatenate([ref.q[0], ref.dq[0]])
     torques = feedforward_torques(pinp.model, cfg, ref.q, ref.dq, ref.ddq)
     torques = torques + np.random.default_rng(7).normal(0.0, 2.0, torques.shape)
-    pinp.reset()
-    xp = replay(pinp, x0, torques, ref.dt)
+    xp = replay(pinp, x0, torques, ref.dt)  # (on a fresh data)
     dev = {}
     for k in SETTINGS:
-        plants[k].reset()
         xm = replay(plants[k], x0, torques, ref.dt)
         dev[k] = float(np.degrees(np.abs(xm[:, :4] - xp[:, :4]).max()))
 

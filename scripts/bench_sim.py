@@ -107,10 +107,10 @@ def main() -> int:
                                      stabilization=cfg.integrator.stabilization,
                                      implementation=impl, scheme=scheme))
                 plant = Plant(config=pc, params=params)
-                state = {"x": np.concatenate([th, DTH])}
+                state = {"x": np.concatenate([th, DTH]), "data": plant.new_data()}
 
                 def run(plant: Plant = plant, state: dict = state) -> None:
-                    state["x"] = plant.step(state["x"], tau, 1e-3)
+                    state["x"] = plant.step(state["data"], state["x"], tau, 1e-3)
                 t = best_us(run, 200, 5)
                 key = impl if scheme == "adaptive" else f"{impl}_rk4"
                 steps[key] = min(steps.get(key, t), t)
@@ -124,10 +124,10 @@ def main() -> int:
                                                      stabilization=cfg.integrator.stabilization))
         plant = Plant(config=pc, params=params)
         plants[method] = plant
-        state = {"x": np.concatenate([th, DTH])}
+        state = {"x": np.concatenate([th, DTH]), "data": plant.new_data()}
 
         def run(plant: Plant = plant, state: dict = state) -> None:
-            state["x"] = plant.step(state["x"], tau, 1e-3)
+            state["x"] = plant.step(state["data"], state["x"], tau, 1e-3)
         times[f"plant_step_{method}"] = best_us(run, 100 if method == "tree" else 20, 5)
     drift = {}  # the energy check needs a conservative plant: friction off
     for method in plants:

@@ -93,8 +93,9 @@ def _dev(a: np.ndarray, b: np.ndarray) -> float:
 def held_tanh(plant: Any, x0: np.ndarray, tau: np.ndarray, fric: FrictionConfig
               ) -> np.ndarray:
     """mj_step (RK4) with the tanh friction of the step's start held over it."""
-    plant.set_state(x0)
-    m, d, it = plant.mj_model, plant.mj_data, plant._i_theta
+    data = plant.new_data()
+    plant.set_state(data, x0)
+    m, d, it = plant.mj_model, data.mj_data, plant.i_theta
     xs = [x0]
     for t in tau:
         d.qfrc_applied[it] = t - friction_torque(d.qvel[it], fric)

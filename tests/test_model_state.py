@@ -15,7 +15,7 @@ from scara_control.fuzzy import (FuzzyConfig, FuzzyScheduler, MamdaniInference,
 from scara_sim.dynamics import ClosedChainDynamics
 from scara_sim.lumped import LumpedDynamics
 from scara_sim.params import load_robot_params
-from scara_sim.plant import Plant, load_plant_config
+from scara_sim.plant import Plant, PlantData, load_plant_config
 
 
 @pytest.fixture(scope="module")
@@ -68,24 +68,35 @@ def test_cached_surface_table_is_a_fresh_build() -> None:
         cached.planes[0, 0] = 1.0
 
 
-def test_plant_step_depends_only_on_its_own_trajectory(params) -> None:  # noqa: ANN001
+def test_plant_step_depends_only_on_its_data(params) -> None:  # noqa: ANN001
+    """The plant keeps no state: a used plant with a fresh data steps as a fresh plant, two
+    datas interleaved on one plant as two plants, and data.forget() rebuilds from x."""
     cfg = load_plant_config()
     kin = ClosedChainDynamics(params).kin
     x0 = np.concatenate([kin.inverse(np.array([0.05, 0.02, -0.55, 0.3])), np.zeros(4)])
     tau = np.array([5.0, -3.0, 2.0, 1.0])
     used = Plant(None, cfg, params)
-    x = x0
+    x, d = x0, used.new_data()
     for _ in range(50):  # elsewhere, with a different torque
-        x = used.step(x, -tau, 1e-3)
+        x = used.step(d, x, -tau, 1e-3)
     fresh = Plant(None, cfg, params)
-    assert np.array_equal(fresh.step(x0, tau, 1e-3), used.step(x0, tau, 1e-3))  # rebuilt
-    a, b = Plant(None, cfg, params), Plant(None, cfg, params)
-    xa = xb = x0
-    for _ in range(30):  # same steps, same continuation of the tree state
-        xa, xb = a.step(xa, tau, 1e-3), b.step(xb, tau, 1e-3)
-    assert np.array_equal(xa, xb)
-    b.reset()  # forgets the tree state: the step from xb is then rebuilt from x
-    assert np.array_equal(b.step(xb, tau, 1e-3), Plant(None, cfg, params).step(xb, tau, 1e-3))
+    assert np.array_equal(fresh.step(fresh.new_data(), x0, tau, 1e-3),
+                          used.step(used.new_data(), x0, tau, 1e-3))
+    assert np.array_equal(fresh.step(fresh.new_data(), x0, tau, 1e-3),
+                          used.step(d, x0, tau, 1e-3))  # d's x is not x0: rebuilt
+    one, two = Plant(None, cfg, params), Plant(None, cfg, params)
+    a, b = one.new_data(), one.new_data()  # interleaved on one plant
+    c = two.new_data()
+    xa = xb = xc = x0
+    for k in range(30):  # same steps, same continuation of the tree state
+        xa = one.step(a, xa, tau, 1e-3)
+        xb = one.step(b, xb, (1 + k) * tau, 1e-3)  # (b elsewhere)
+        xc = two.step(c, xc, tau, 1e-3)
+    assert np.array_equal(xa, xc) and not np.array_equal(xa, xb)
+    c.forget()  # forgets the tree state: the step from xc is then rebuilt from x
+    assert np.array_equal(two.step(c, xc, tau, 1e-3),
+                          Plant(None, cfg, params).step(PlantData(), xc, tau, 1e-3))
+    assert not np.array_equal(two.step(c, xc, tau, 1e-3), one.step(a, xa, tau, 1e-3))
 
 
 def test_surface_table_disk_cache_is_a_fresh_build(tmp_path, monkeypatch) -> None:

@@ -109,13 +109,14 @@ def test_the_honest_engine_is_mj_step_with_mujocos_friction(closed_loop) -> None
     assert 'damping="0.05" frictionloss="0.25"' in plant.xml
     m = mujoco.MjModel.from_xml_string(plant.xml)
     d = mujoco.MjData(m)
-    plant.set_state(x0)
-    d.qpos[:], d.qvel[:] = plant.mj_data.qpos, plant.mj_data.qvel
+    data = plant.new_data()
+    plant.set_state(data, x0)
+    d.qpos[:], d.qvel[:] = data.mj_data.qpos, data.mj_data.qvel
     m.opt.timestep = dt / 2
     it = [m.joint(f"theta_{i + 1}").dofadr[0] for i in range(4)]
     x = x0
     for k in range(60):
-        x = plant.step(x, tau[k], dt)
+        x = plant.step(data, x, tau[k], dt)
         d.qfrc_applied[it] = tau[k]
         mujoco.mj_step(m, d)
         mujoco.mj_step(m, d)
@@ -127,9 +128,9 @@ def test_the_honest_engine_is_mj_step_with_mujocos_friction(closed_loop) -> None
     load = plant.model.gravity(th) + 0.15
     speed = {}
     for name, p in (("mj_step", plant), ("tanh", legacy)):
-        x = np.concatenate([th, np.zeros(4)])
+        x, data = np.concatenate([th, np.zeros(4)]), p.new_data()
         for _ in range(200):
-            x = p.step(x, load, dt)
+            x = p.step(data, x, load, dt)
         speed[name] = np.abs(x[4:]).max()
     assert speed["mj_step"] < 2e-6 and speed["tanh"] > 3e-3  # measured 5.5e-7, 6.9e-3
 
@@ -144,33 +145,34 @@ def test_step_dense(closed_loop) -> None:  # noqa: ANN001
         plain = make_plant(_with(cfg.plant, "mujoco", 4, integrator=integ), cfg.robot)
         fine = make_plant(_with(cfg.plant, "mujoco", 1, integrator=integ), cfg.robot)
         xd = xp = xf = x0
+        dd, dp, df = dense.new_data(), plain.new_data(), fine.new_data()
         for k in range(40):
-            xd, X = dense.step_dense(xd, tau[k], dt, 4)
-            xp = plain.step(xp, tau[k], dt)
+            xd, X = dense.step_dense(dd, xd, tau[k], dt, 4)
+            xp = plain.step(dp, xp, tau[k], dt)
             assert np.array_equal(xd, xp) and X.shape == (3, 8)
             for j in range(3):
-                xf = fine.step(xf, tau[k], dt / 4)
+                xf = fine.step(df, xf, tau[k], dt / 4)
                 assert np.array_equal(X[j], xf)
-            xf = fine.step(xf, tau[k], dt / 4)
-        x1, X1 = dense.step_dense(xd, tau[40], dt, 1)
-        assert X1.shape == (0, 8) and np.array_equal(x1, plain.step(xp, tau[40], dt))
+            xf = fine.step(df, xf, tau[k], dt / 4)
+        x1, X1 = dense.step_dense(dd, xd, tau[40], dt, 1)
+        assert X1.shape == (0, 8) and np.array_equal(x1, plain.step(dp, xp, tau[40], dt))
     off = FrictionConfig()  # (stick-slip events would dominate both gaps)
     herm = make_plant(_with(cfg.plant, "mujoco", 4, off), cfg.robot)
     ref = make_plant(_with(cfg.plant, "mujoco", 12, off), cfg.robot)
-    x = x0
+    x, dh, dr = x0, herm.new_data(), ref.new_data()
     gap = np.zeros(4)  # interpolated theta, dtheta; x_next theta, dtheta (h = dt/4 vs dt/12)
     for k in range(250):
-        xh, X = herm.step_dense(x, tau[k], dt, 3)
-        x, R = ref.step_dense(x, tau[k], dt, 3)  # herm restarts from ref's x: one interval
+        xh, X = herm.step_dense(dh, x, tau[k], dt, 3)
+        x, R = ref.step_dense(dr, x, tau[k], dt, 3)  # herm restarts from ref's x: one interval
         gap = np.maximum(gap, [np.abs(X - R)[:, :4].max(), np.abs(X - R)[:, 4:].max(),
                                np.abs(xh - x)[:4].max(), np.abs(xh - x)[4:].max()])
     # measured 5.1e-9 rad, 1.4e-5 rad/s: no more than sampled states differ by (1.0e-8,
     # 1.7e-5) between the two sub-step sizes
     assert gap[0] < 8e-9 and gap[1] < 2e-5 and gap[0] < gap[2] and gap[1] < gap[3], gap
     with pytest.raises(StateError, match=r"^m must be an int >= 1, got 0$"):
-        herm.step_dense(xh, tau[0], dt, 0)
+        herm.step_dense(dh, xh, tau[0], dt, 0)
     with pytest.raises(StateError, match=r"^m must be an int >= 1, got 2.0$"):
-        herm.step_dense(xh, tau[0], dt, 2.0)
+        herm.step_dense(dh, xh, tau[0], dt, 2.0)
 
 
 def _changed(robot):  # noqa: ANN001, ANN202
@@ -185,7 +187,8 @@ def test_mjcf_follows_robot_params(robot, which: str, screw: str) -> None:  # no
     cfg = PlantConfig(engine="mujoco")
     plant = MujocoPlant(dataclasses.replace(cfg, mujoco=dataclasses.replace(
         cfg.mujoco, screw=screw)), p)
-    m, d = plant.mj_model, plant.mj_data
+    data = plant.new_data()
+    m, d = plant.mj_model, data.mj_data
     rows = {"armature": 12, "equality": 13}[screw]
     assert (m.nv, m.neq) == ({"armature": 16, "equality": 17}[screw], rows // 3 + rows % 3)
     for i in range(4):
@@ -197,7 +200,7 @@ def test_mjcf_follows_robot_params(robot, which: str, screw: str) -> None:  # no
     # points of Kinematics (A_i, b, l, r, gap all enter)
     kin = Kinematics(p)
     theta = kin.inverse(POSE)
-    plant.set_state(np.concatenate([theta, np.zeros(4)]))
+    plant.set_state(data, np.concatenate([theta, np.zeros(4)]))
     mujoco.mj_kinematics(m, d)
     c = kin.attachment_points(POSE)
     for i in range(4):
@@ -211,7 +214,7 @@ def test_mjcf_follows_robot_params(robot, which: str, screw: str) -> None:  # no
     s[plant._i_upper] = -plant.model.kin.screw * ts.s[plant._i_phi]
     mujoco.mj_forward(m, d)
     assert d.nefc == rows and np.abs(d.efc_pos).max() < 1e-13  # loops (and screw) closed
-    assert np.abs(plant.pose() - POSE).max() < 1e-11  # FK round trip: 2e-13
+    assert np.abs(plant.pose(data) - POSE).max() < 1e-11  # FK round trip: 2e-13
     full = np.zeros((m.nv, m.nv))
     mujoco.mj_fullM(m, d, full)
     m_ref = plant.model.mass_matrix(theta)
@@ -242,7 +245,7 @@ def test_engine_selection_and_refusal(robot) -> None:  # noqa: ANN001
 def test_mujoco_plant_refuses_bad_input(robot) -> None:  # noqa: ANN001
     plant = MujocoPlant(PlantConfig(engine="mujoco"), robot)
     with pytest.raises(StateError, match=r"^x must be a finite array of shape \(8,\)"):
-        plant.step(np.zeros(7), np.zeros(4), 1e-3)
+        plant.step(plant.new_data(), np.zeros(7), np.zeros(4), 1e-3)
     with pytest.raises(TypeError, match=r"^robot must be a RobotParams, got NoneType$"):
         MujocoPlant(PlantConfig(engine="mujoco"), None)
 
@@ -254,8 +257,9 @@ def test_both_engines_refuse_the_upper_assembly_mode_at_the_same_step(robot):  #
     for engine in ("pinocchio", "mujoco"):
         plant = make_plant(PlantConfig(engine=engine), robot)
         x = np.concatenate([Kinematics(robot).inverse(POSE), np.zeros(4)])
+        data = plant.new_data()
         with pytest.raises(ForwardKinematicsError, match="gives the upper assembly mode$"):
             for k in range(300):
-                x = plant.step(x, np.full(4, -60.0), 1e-3)
+                x = plant.step(data, x, np.full(4, -60.0), 1e-3)
         steps.append(k)
     assert steps[0] == steps[1] and steps[0] > 50

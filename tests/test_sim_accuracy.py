@@ -79,7 +79,7 @@ def test_every_sample_is_within_the_target_of_the_oracle(name, records, oracle) 
     assert eq < 2e-10 and edq < 1e-9
     # and at its cost: measured 8.11 to 8.18 evaluations per interval, 143 to 148 at worst
     # (a broken stage coefficient the error control makes up for shows here)
-    w = setup.plant.work  # (the engine's dense output adds one evaluation per interval)
+    w = setup.simulator.data.work  # (the engine's dense output adds one evaluation per interval)
     extra = w.intervals if setup.simulator.dense_points > 1 else 0
     assert w.intervals == 250 and (w.evaluations - extra) / w.intervals < 8.6
     assert w.worst < 170
@@ -101,17 +101,18 @@ def test_old_rk4_at_one_millisecond_fails_the_check() -> None:
     # measured 7.5e-8 rad, 3.7e-5 rad/s (the whole iteration: 1.0e-5 rad, 1.9e-4 rad/s)
     assert eq > 30 * TARGET_Q and edq > 1e3 * TARGET_DQ
     # 4 per interval, and 1 more for the dense output's end acceleration (dense_points > 1)
-    assert setup.plant.work.evaluations == 5 * setup.plant.work.intervals
+    w = setup.simulator.data.work
+    assert w.evaluations == 5 * w.intervals
 
 
 def test_dense_output_against_the_oracle(records, local_fuzzy) -> None:  # noqa: ANN001
     """step_dense along the fuzzy law's record, from the record's own states: x_next equals
     the record bit for bit, and the interior states agree with the oracle's."""
     setup, rec = records["fuzzy_adaptive_ilc"]
-    plant = type(setup.plant)(setup.plant.model, setup.plant.config)
+    plant, data = setup.plant, setup.plant.new_data()  # the same plant, a data of its own
     dense = []
     for n in range(len(rec.tau_applied)):
-        x_next, xs = plant.step_dense(rec.x[n], rec.tau_applied[n], DT, M)
+        x_next, xs = plant.step_dense(data, rec.x[n], rec.tau_applied[n], DT, M)
         assert np.array_equal(x_next, rec.x[n + 1])
         dense.append(xs)
     eq, edq = _max_errors(np.array(dense), local_fuzzy[:, 1:-1])

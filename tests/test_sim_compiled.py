@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from scara_common.config import ParameterError
-from scara_sim import plant as plant_mod
+from scara_sim import tree_step as plant_mod  # the compiled step's loader
 from scara_sim.kinematics import ForwardKinematicsError, SingularConfigurationError
 from scara_sim.params import load_robot_params
-from scara_sim.plant import IntegratorConfig, Plant, PlantConfig, compiled_extension
+from scara_sim.plant import IntegratorConfig, Plant, PlantConfig, PlantData, compiled_extension
 
 POSE = np.array([0.02, -0.03, -0.55, 0.3])
 _EXT, _WHY = compiled_extension()
@@ -34,9 +34,10 @@ def _plant(params, impl: str, scheme: str = "adaptive") -> Plant:  # noqa: ANN00
 def _refusal(plant: Plant, x: np.ndarray, tau: np.ndarray, steps: int
              ) -> tuple[int, type, str] | None:
     """(step index, error type, message) of the first refused step, None if none."""
+    data = plant.new_data()
     for k in range(steps):
         try:
-            x = plant.step(x, tau, 1e-3)
+            x = plant.step(data, x, tau, 1e-3)
         except ValueError as e:
             return k, type(e), str(e)
     return None
@@ -71,20 +72,20 @@ def test_compiled_step_refuses_as_the_fast_step(params) -> None:  # noqa: ANN001
     for limb in range(4):  # cos q2 -> 0: the serial measure (SingularConfigurationError)
         for eps in (1e-3, 1e-4):
             q = q0.copy()
-            q[st._q2_list[limb]] = np.pi / 2 - eps
+            q[st.q2_list[limb]] = np.pi / 2 - eps
             cases.append(q)
     for scale in (0.6, 1.0, 2.0):  # random bends: the upper assembly mode, or pass
         for _ in range(8):
             q = q0.copy()
-            q[st._q2_list] += scale * rng.normal(size=4)
+            q[st.q2_list] += scale * rng.normal(size=4)
             cases.append(q)
     kinds = set()
     for q in cases:
         res = []
         for plant in (fast, comp):
-            plant._cache = (x.tolist(), q.copy(), v0.copy())  # step from this tree state
+            data = PlantData(x.tolist(), q.copy(), v0.copy())  # step from this tree state
             try:
-                res.append(plant.step(x, tau, 1e-3))
+                res.append(plant.step(data, x, tau, 1e-3))
             except (SingularConfigurationError, ForwardKinematicsError) as e:
                 res.append((type(e), str(e)))
         if isinstance(res[0], tuple):
@@ -108,7 +109,7 @@ def test_compiled_check_decides_as_the_reference_check(params, monkeypatch) -> N
     outcomes = set()
     for max_cond in (1e3, 3.0, 1.6):
         monkeypatch.setattr(st.primary, "max_cond", max_cond)
-        ts = plant_mod._compiled_step(st, comp.config)  # reads max_cond
+        ts = plant_mod.compiled_step(st, comp.config)  # reads max_cond
         for _ in range(50):
             pose = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3),
                              rng.uniform(-0.75, -0.35), rng.uniform(-1.0, 1.0)])
@@ -118,7 +119,7 @@ def test_compiled_check_decides_as_the_reference_check(params, monkeypatch) -> N
                 continue
             for scale in (0.0, 0.3, 1.0, 2.0):
                 qq = q.copy()
-                qq[st._q2_list] += scale * rng.normal(size=4)
+                qq[st.q2_list] += scale * rng.normal(size=4)
                 try:
                     st.check(qq)
                     ok = "pass"
@@ -141,10 +142,11 @@ def test_auto_runs_the_compiled_step(params, monkeypatch, caplog) -> None:  # no
         plant = _plant(params, "auto")
         assert plant.implementation == "compiled"
         assert _plant(params, "auto").implementation == "compiled"
-    monkeypatch.setattr(plant, "_step_tree_fast", None)  # not called: the compiled step runs
+    monkeypatch.setattr(plant.tree_step, "step_fast", None)  # not called: the compiled runs
     x = np.concatenate([plant.model.kin.inverse(POSE), np.zeros(4)])
+    data = plant.new_data()
     for _ in range(3):  # rebuilt from x, then from the kept tree state
-        x = plant.step(x, np.ones(4), 1e-3)
+        x = plant.step(data, x, np.ones(4), 1e-3)
     assert [r.getMessage() for r in caplog.records] == [
         "plant: integrator.implementation 'auto' runs the compiled step "
         f"(scara_step, pinocchio {plant_mod.pin.__version__})"]

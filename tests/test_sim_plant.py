@@ -57,8 +57,9 @@ def test_tree_friction_matches_reduced(params, viscous, coulomb) -> None:  # noq
             method=method)), params=params)
         th = plant.model.kin.inverse(POSE)
         x, tau = np.concatenate([th, DTH0]), plant.model.gravity(th)
+        data = plant.new_data()
         for _ in range(100):
-            x = plant.step(x, tau, 1e-3)
+            x = plant.step(data, x, tau, 1e-3)
         out.append(x)
     assert np.max(np.abs(out[0] - out[1])) < 1e-9
 
@@ -68,11 +69,12 @@ def test_rk4_is_fourth_order(params) -> None:  # noqa: ANN001
     th = plant.model.kin.inverse(POSE)
     x0, tau = np.concatenate([th, 3 * DTH0]), np.array([3.0, -2.0, 1.0, 0.5])
     fine = Plant(plant.model, PlantConfig(integrator=IntegratorConfig(
-        method="reduced", scheme="rk4", substeps=16))).step(x0, tau, 0.02)
-    e1 = np.max(np.abs(plant.step(x0, tau, 0.02) - fine))
+        method="reduced", scheme="rk4", substeps=16)))
+    fine = fine.step(fine.new_data(), x0, tau, 0.02)
+    e1 = np.max(np.abs(plant.step(plant.new_data(), x0, tau, 0.02) - fine))
     two = Plant(plant.model, PlantConfig(integrator=IntegratorConfig(method="reduced",
                                                                      scheme="rk4", substeps=2)))
-    e2 = np.max(np.abs(two.step(x0, tau, 0.02) - fine))
+    e2 = np.max(np.abs(two.step(two.new_data(), x0, tau, 0.02) - fine))
     assert 10.0 < e1 / e2 < 22.0
 
 
@@ -84,9 +86,9 @@ def test_friction_dissipates(params) -> None:  # noqa: ANN001
     th = model.kin.inverse(POSE)
     tau0 = model.gravity(th)
     x = np.concatenate([th, DTH0])
-    energies = []
+    energies, data = [], plant.new_data()
     for _ in range(200):
-        x = plant.step(x, tau0, 1e-3)
+        x = plant.step(data, x, tau0, 1e-3)
         energies.append(model.energy(x[:4], x[4:]).total - float(tau0 @ x[:4]))
     assert np.all(np.diff(energies) < 0.0)
 
@@ -104,9 +106,8 @@ def test_torque_limit_clips(params) -> None:  # noqa: ANN001
                        [5.0, -5.0, 1.0, -5.0])
     th = plant.model.kin.inverse(POSE)
     x = np.concatenate([th, np.zeros(4)])
-    a = plant.step(x, np.array([50.0, -50.0, 1.0, 2.0]), 1e-3)
-    plant.reset()
-    b = plant.step(x, np.array([5.0, -5.0, 1.0, 2.0]), 1e-3)
+    a = plant.step(plant.new_data(), x, np.array([50.0, -50.0, 1.0, 2.0]), 1e-3)
+    b = plant.step(plant.new_data(), x, np.array([5.0, -5.0, 1.0, 2.0]), 1e-3)
     assert np.array_equal(a, b)
 
 
@@ -115,8 +116,10 @@ def test_step_from_another_state_rebuilds_the_tree(params) -> None:  # noqa: ANN
     th = plant.model.kin.inverse(POSE)
     x = np.concatenate([th, DTH0])
     tau = plant.model.gravity(th)
-    plant.step(plant.step(x, tau, 1e-3), tau, 1e-3)
-    assert np.array_equal(plant.step(x, tau, 1e-3), fresh.step(x, tau, 1e-3))
+    data = plant.new_data()
+    plant.step(data, plant.step(data, x, tau, 1e-3), tau, 1e-3)
+    assert np.array_equal(plant.step(data, x, tau, 1e-3),
+                          fresh.step(fresh.new_data(), x, tau, 1e-3))
 
 
 def test_python_control_style_dynamics_and_other_models(params) -> None:  # noqa: ANN001
@@ -129,15 +132,15 @@ def test_python_control_style_dynamics_and_other_models(params) -> None:  # noqa
     xdot = dynamics(0.0, x, u, plant.params)
     assert np.allclose(xdot[:4], DTH0)
     assert np.allclose(xdot[4:], lumped.forward(th, DTH0, u))
-    assert np.all(np.isfinite(plant.step(x, u, 1e-3)))
+    assert np.all(np.isfinite(plant.step(plant.new_data(), x, u, 1e-3)))
 
 
 def test_bad_input_is_refused(params) -> None:  # noqa: ANN001
     plant = _plant(params)
     with pytest.raises(StateError, match=r"x must be a finite array of shape \(8,\)"):
-        plant.step(np.zeros(4), np.zeros(4), 1e-3)
+        plant.step(plant.new_data(), np.zeros(4), np.zeros(4), 1e-3)
     with pytest.raises(StateError, match="dt must be positive and finite, got 0.0"):
-        plant.step(np.zeros(8), np.zeros(4), 0.0)
+        plant.step(plant.new_data(), np.zeros(8), np.zeros(4), 0.0)
     with pytest.raises(TypeError, match="config must be a PlantConfig, got dict"):
         Plant(config={}, params=params)  # type: ignore[arg-type]
     with pytest.raises(TypeError, match="Plant needs a model or RobotParams"):
@@ -151,10 +154,10 @@ def test_bad_input_is_refused(params) -> None:  # noqa: ANN001
 def test_leaving_the_workspace_raises(params) -> None:  # noqa: ANN001
     plant = Plant(ClosedChainDynamics(params, ModelConfig()), PlantConfig())
     th = plant.model.kin.inverse(POSE)
-    x = np.concatenate([th, np.zeros(4)])
+    x, data = np.concatenate([th, np.zeros(4)]), plant.new_data()
     with pytest.raises(ValueError, match="singularity|assembly mode|forward kinematics"):
         for _ in range(2000):
-            x = plant.step(x, np.array([-60.0, -60.0, -60.0, -60.0]), 1e-3)
+            x = plant.step(data, x, np.array([-60.0, -60.0, -60.0, -60.0]), 1e-3)
 
 
 def test_published_torque_is_the_clipped_one(params) -> None:  # noqa: ANN001
@@ -218,14 +221,14 @@ def _dense_along(impl: str, changes: dict, m: int) -> tuple[np.ndarray, object]:
     cfg = load_experiment(iterations=1, overrides={"integrator.implementation": impl,
                                                    **changes})
     plant = make_plant(cfg.plant, cfg.robot)
-    out, x = [], rec.x[0]
+    out, x, data = [], rec.x[0], plant.new_data()
     for n in range(len(rec.tau_applied)):
-        x, xs = plant.step_dense(x, rec.tau_applied[n], 1e-3, m)
+        x, xs = plant.step_dense(data, x, rec.tau_applied[n], 1e-3, m)
         if impl == "fast":
             assert np.array_equal(x, rec.x[n + 1])
         out.append(xs)
     assert np.max(np.abs(x - rec.x[-1])) < 1e-12
-    return np.array(out), plant
+    return np.array(out), data
 
 
 @pytest.mark.parametrize("impl", _IMPLS)
@@ -237,7 +240,7 @@ def test_dense_output_of_the_implementations_agrees(changes, impl) -> None:  # n
     other, po = _dense_along(impl, changes, 5)
     assert fast.shape == (250, 4, 8)
     assert np.max(np.abs(other - fast)) < 1e-11
-    assert po.work == pf.work  # the same steps, rejections and evaluations
+    assert po.work == pf.work  # (their data's) the same steps, rejections and evaluations
 
 
 def test_scalar_check_decides_as_the_reference_check(params) -> None:  # noqa: ANN001
@@ -259,7 +262,7 @@ def test_scalar_check_decides_as_the_reference_check(params) -> None:  # noqa: A
             continue
         for scale in (0.0, 0.3, 1.0, 2.0):  # bend the elbows towards / past singular
             qq = q.copy()
-            qq[st._q2_list] += scale * rng.normal(size=4)
+            qq[st.q2_list] += scale * rng.normal(size=4)
             try:
                 st.check(qq)
                 ok = True
@@ -305,45 +308,48 @@ def _near_reversal(plant: Plant) -> tuple[np.ndarray, np.ndarray]:
 def test_step_dense_leaves_the_plant_as_step(params) -> None:  # noqa: ANN001
     """x_next and the kept tree state bit for bit as step's, over steps with and without
     sub-steps; X starts and ends next to x and x_next; m = 1 gives no interior point."""
-    a, b = _fric_plant(params), _fric_plant(params)
-    x, tau = _near_reversal(a)
+    plant = _fric_plant(params)  # one plant, two datas: the state is the data's
+    a, b = plant.new_data(), plant.new_data()
+    x, tau = _near_reversal(plant)
     xa = xb = x
     for k in range(20):
-        xa = a.step(xa, tau, 1e-3)
-        xb, xs = b.step_dense(xb, tau, 1e-3, 1 if k % 2 else 6)
+        xa = plant.step(a, xa, tau, 1e-3)
+        xb, xs = plant.step_dense(b, xb, tau, 1e-3, 1 if k % 2 else 6)
         assert np.array_equal(xa, xb)
-        assert a._cache[0] == b._cache[0]
-        assert np.array_equal(a._cache[1], b._cache[1])
-        assert np.array_equal(a._cache[2], b._cache[2])
+        assert a.x == b.x == xa.tolist()
+        assert np.array_equal(a.q, b.q)
+        assert np.array_equal(a.v, b.v)
         assert xs.shape == ((0, 8) if k % 2 else (5, 8))
     assert a.work.rejected > 0 and a.work.worst > 6  # it did sub-step
     with pytest.raises(StateError, match=r"^m must be an int >= 1, got 0$"):
-        b.step_dense(xb, tau, 1e-3, 0)
+        plant.step_dense(b, xb, tau, 1e-3, 0)
     with pytest.raises(StateError, match=r"^m must be an int >= 1, got 2.0$"):
-        b.step_dense(xb, tau, 1e-3, 2.0)  # type: ignore[arg-type]
+        plant.step_dense(b, xb, tau, 1e-3, 2.0)  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("method", ["tree", "reduced"])
 def test_work_counters(params, method) -> None:  # noqa: ANN001
     """RK4: 4 evaluations per sub-step. Cash-Karp: 6 per accepted step (5 stages and the
     next step's first), 5 per rejected one, one more per dense interval."""
-    rk4 = _fric_plant(params, method, scheme="rk4", substeps=2)
-    x, tau = _near_reversal(rk4)
+    plant = _fric_plant(params, method, scheme="rk4", substeps=2)
+    rk4 = plant.new_data()
+    x, tau = _near_reversal(plant)
     for _ in range(3):
-        x = rk4.step(x, tau, 1e-3)
+        x = plant.step(rk4, x, tau, 1e-3)
     assert (rk4.work.intervals, rk4.work.accepted, rk4.work.rejected, rk4.work.evaluations,
             rk4.work.worst) == (3, 6, 0, 24, 8)
     rk4.reset_work()
     assert rk4.work.intervals == rk4.work.evaluations == rk4.work.worst == 0
-    ad = _fric_plant(params, method)
-    x, tau = _near_reversal(ad)
+    plant = _fric_plant(params, method)
+    ad = plant.new_data()
+    x, tau = _near_reversal(plant)
     for _ in range(4):
-        x = ad.step(x, tau, 1e-3)
+        x = plant.step(ad, x, tau, 1e-3)
     w = ad.work
     assert w.intervals == 4 and w.accepted > 4 and w.rejected > 0
     assert w.evaluations == 6 * w.accepted + 5 * w.rejected
     assert w.evaluations_per_interval == w.evaluations / 4
-    ad.step_dense(x, tau, 1e-3, 3)
+    plant.step_dense(ad, x, tau, 1e-3, 3)
     assert ad.work.intervals == 5 and ad.work.evaluations == (
         6 * ad.work.accepted + 5 * ad.work.rejected + 1)
 
@@ -358,4 +364,4 @@ def test_adaptive_step_too_small_raises(params, monkeypatch) -> None:  # noqa: A
     with pytest.raises(integrator.StepSizeError, match=(
             r"^integrator: the adaptive step fell below 0.5 of the 0.001 s interval "
             r"\(integrator.tolerance too tight\?\)$")):
-        plant.step(x, tau, 1e-3)
+        plant.step(plant.new_data(), x, tau, 1e-3)

@@ -53,10 +53,10 @@ def point_plant(plant: Any, points: int, per_ms: int | None = None) -> Any:
 def interval(plant: Any, x: Array, tau: Array, dt: float, points: int) -> tuple[Array, Array]:
     """(positions (points, 4) at t + j dt / points, state at t + dt) from x under tau."""
     h = dt / points
-    plant.reset()
+    data = plant.new_data()  # the interval starts from x, not from a kept tree state
     q = np.empty((points, 4))
     for j in range(points):
-        x = plant.step(x, tau, h)
+        x = plant.step(data, x, tau, h)
         q[j] = x[:4]
     return q, x
 

@@ -110,7 +110,8 @@ def check_params(params: Path, iterations: int, mode: str = "lockstep",
         ctrl.reset_iteration()
         x0 = np.concatenate([reference.q[0], reference.dq[0]])
         try:
-            x1 = plant.step(x0, ctrl.command(0, x0[:4], x0[4:]), reference.dt)
+            x1 = plant.step(plant.new_data(), x0, ctrl.command(0, x0[:4], x0[4:]),
+                            reference.dt)
             why = "" if np.all(np.isfinite(x1)) else "not finite"
         except ValueError as exc:
             why = str(exc)

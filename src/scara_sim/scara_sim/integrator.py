@@ -19,11 +19,14 @@ operation for operation; tests hold them equal.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
 from scara_sim.model_api import Array, StateError
+
+if TYPE_CHECKING:
+    from scara_sim.plant_config import FrictionConfig, IntegratorConfig
 
 # Cash-Karp 5(4) (Cash & Karp 1990): stage coefficients, 5th-order weights B (the solution
 # advanced), E = B - B_hat (the 4th-order weights' difference: the error estimate)
@@ -55,7 +58,7 @@ def step_size_message(dt: float) -> str:
 
 @dataclass
 class IntegratorWork:
-    """Work counters of a plant (`Plant.work`; `Plant.reset_work()` zeroes them).
+    """Work counters of a plant's steps (`PlantData.work`; `PlantData.reset_work()`).
 
     intervals: hold intervals integrated (step and step_dense calls); accepted, rejected:
     steps of the scheme (RK4: its sub-steps, never rejected); evaluations: calls of the
@@ -209,3 +212,35 @@ def hermite(segs: list[Segment], a_end: Array, dt: float, m: int) -> Array:
         out[j - 1, :k] = q0 + p3 * dq + h * (p1 * v0 + p4 * v1) + (h * h) * (p2 * a0 + p5 * a1)
         out[j - 1, k:] = d3 * dq / h + (d1 * v0 + d4 * v1) + h * (d2 * a0 + d5 * a1)
     return out
+
+
+def friction_band(friction: FrictionConfig) -> tuple[float, float]:
+    """(band, band_step) of the adaptive scheme's band test [rad/s]: it acts with Coulomb
+    friction only ((0, 1) turns it off)."""
+    if friction.coulomb > 0.0:
+        return (FRICTION_BAND * friction.smoothing_velocity,
+                BAND_STEP * friction.smoothing_velocity)
+    return (0.0, 1.0)
+
+
+def hold_interval(f: Any, q: Array, v: Array, dt: float, m: int, it: Any,
+                  integ: IntegratorConfig, band: tuple[float, float], work: IntegratorWork
+                  ) -> tuple[Array, Array, Array | None]:
+    """The scheme of `integ` over one hold interval on (q, v) with vdot = f(v, q): (q, v,
+    X or None); X the dense output at j dt / m on the entries `it` (m = 0: none). Counts
+    the work in `work`."""
+    n = integ.substeps
+    segs: list | None = [] if m > 0 else None
+    if integ.scheme == "adaptive":
+        q, v, acc, rej, ev = ck45_second_order(
+            f, q, v, dt, dt / n, integ.tolerance, integ.velocity_tolerance, it,
+            band[0], band[1], segs)
+    else:
+        q, v = rk4_second_order(f, q, v, dt / n, n, segs, it)
+        acc, rej, ev = n, 0, 4 * n
+    dense = None
+    if segs is not None:
+        dense = hermite(segs, f(v, q)[it], dt, m)
+        ev += 1
+    work.add(acc, rej, ev)
+    return q, v, dense

@@ -12,22 +12,29 @@ end-effector is massless and only turns about z), 16 DoF, 12 constraint rows; 'e
 adds the end-effector hinge and the joint equality z_upper = -(h/2pi) phi (polycoef),
 17 DoF, 13 rows, whose softness shows under step-to-step torque jumps (README).
 
-`MujocoPlant(config, robot)` has Plant's interface (`step`, `step_dense`, `applied_torque`,
-`reset`, `config`, `model`): the motor torques enter as qfrc_applied on the theta dofs, held
-over each sub-step h = dt / integrator.substeps (mjOption.timestep = h). `mujoco.integrator`:
+`MujocoPlant(config, robot)` has Plant's interface (`new_data`, `step`, `step_dense`,
+`applied_torque`, `config`, `model`); its MujocoData (the caller's, as Plant's PlantData)
+holds MuJoCo's MjData, the state carried between steps. The motor torques enter as
+qfrc_applied on the theta dofs, held over each sub-step h = dt / integrator.substeps
+(mjOption.timestep = h). `mujoco.integrator`:
 - 'RK4' (default), 'implicitfast', 'Euler': MuJoCo stepping, `mj_step` with mjINT_RK4,
   mjINT_IMPLICITFAST or mjINT_EULER, and MuJoCo's own friction: friction.viscous as joint
   `damping`, friction.coulomb as joint `frictionloss` (dry friction, one constraint row per
   theta hinge, solreffriction / solimpfriction from mujoco.friction_*) on the four actuated
   hinges; friction.smoothing_velocity is not used.
 - 'project_rk4_on_mj_forward': NOT MuJoCo stepping. The project's classical RK4
-  (plant.rk4_second_order) on qacc from `mj_forward`, the project's tanh friction
-  (plant.friction_torque) at every stage: the same ODE as Plant, MuJoCo's dynamics only.
+  (integrator.rk4_second_order) on qacc from `mj_forward`, the project's tanh friction
+  (friction.friction_torque) at every stage: the same ODE as Plant, MuJoCo's dynamics only.
 Solver (all variants): Newton, mujoco.solver_iterations, mujoco.solver_tolerance, dense
 Jacobian; contacts disabled (so the cone is moot); MuJoCo's refsafe floor (timeconst >= 2 h).
+
+Size: over 350 lines as one module on purpose: the MJCF generator and MujocoPlant share the
+joint names and the index maps between the two engines' coordinates.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -36,8 +43,9 @@ from scara_sim.dynamics import ClosedChainDynamics, ModelConfig
 from scara_sim.kinematics import UPPER, Kinematics
 from scara_sim.model_api import Array, StateError, check_vector
 from scara_sim.params import RobotParams
-from scara_sim.plant import (PROJECT_RK4, FrictionConfig, MujocoConfig, PlantConfig,
-                             friction_torque, rk4_second_order, saturate)
+from scara_sim.friction import friction_torque, saturate
+from scara_sim.integrator import rk4_second_order
+from scara_sim.plant_config import PROJECT_RK4, FrictionConfig, MujocoConfig, PlantConfig
 from scara_sim.stepper import ConstraintStepper
 
 # MuJoCo refuses moving bodies with zero mass or inertia; Pinocchio's zero entries (a rod's
@@ -147,12 +155,26 @@ def mjcf(robot: RobotParams, model: ModelConfig | None = None,
     return "\n".join(out) + "\n"
 
 
+@dataclass
+class MujocoData:
+    """What a MujocoPlant carries between steps (`MujocoPlant.new_data()`): MuJoCo's state
+    `mj_data`, and `x`, the x last returned (a step from another x rebuilds mj_data)."""
+
+    mj_data: mujoco.MjData
+    x: list[float] | None = None
+
+    def forget(self) -> None:
+        """The next step rebuilds mj_data from its x."""
+        self.x = None
+
+
 class MujocoPlant:
-    """Plant's interface on MuJoCo: `step(x, tau, dt) -> x`, `applied_torque`, `reset`.
+    """Plant's interface on MuJoCo: `step(data, x, tau, dt) -> x`, `applied_torque`.
 
     `model` is the Pinocchio ClosedChainDynamics (mass_matrix for the stability check, the
-    consistent tree state of an x); `mj_model`, `mj_data` are MuJoCo's. The MuJoCo state is
-    kept between calls while the x passed in is the x last returned (else rebuilt from x).
+    consistent tree state of an x); `mj_model` is MuJoCo's, and each caller's MujocoData
+    holds an MjData. The MuJoCo state is kept between calls while the x passed in is the x
+    last returned with that data (else rebuilt from x).
     """
 
     def __init__(self, config: PlantConfig | None = None, robot: RobotParams | None = None
@@ -169,7 +191,6 @@ class MujocoPlant:
         self.xml = mjcf(robot, self.config.model, self.config.mujoco,
                         friction=self.config.friction)
         self.mj_model = mujoco.MjModel.from_xml_string(self.xml)
-        self.mj_data = mujoco.MjData(self.mj_model)
         self.hinge = self.config.mujoco.screw == "equality"
         m, pm = self.mj_model, self.model.model
         # Pinocchio primary q/v index -> MuJoCo qpos/qvel index (nq = nv for both here)
@@ -188,7 +209,7 @@ class MujocoPlant:
         self._src, self._dst = np.array(src), np.array(dst)
         i_theta = [int(m.jnt_dofadr[m.joint(n).id]) for n in names]
         step = i_theta[1] - i_theta[0]  # a strided slice (0, 3, 6, 9) indexes faster
-        self._i_theta: slice | Array = (
+        self.i_theta: slice | Array = (
             slice(i_theta[0], i_theta[0] + 4 * step, step)
             if i_theta == list(range(i_theta[0], i_theta[0] + 4 * step, step)) and step > 0
             else np.array(i_theta))
@@ -199,33 +220,32 @@ class MujocoPlant:
         self._i_upper = int(m.jnt_qposadr[m.joint("upper").id])
         self._screw = self.model.kin.screw
         self._i_phi = pm.idx_qs[pm.getJointId("end_effector")]
-        self._pose = np.zeros(4)
-        self._last: list[float] | None = None
 
-    def reset(self) -> None:
-        """Forget the MuJoCo state kept between steps."""
-        self._last = None
+    def new_data(self) -> MujocoData:
+        """A fresh MujocoData (a new MjData) for this plant."""
+        return MujocoData(mujoco.MjData(self.mj_model))
 
     def applied_torque(self, tau: Array) -> Array:
         """The motor torque that acts (after clipping)  [N m]."""
         return saturate(check_vector(tau, "tau"), self.config.limits)
 
-    def set_state(self, x: Array) -> None:
-        """MuJoCo qpos, qvel realising x = [theta, dtheta] (Pinocchio's FK and S)."""
+    def set_state(self, data: MujocoData, x: Array) -> None:
+        """data's qpos, qvel realising x = [theta, dtheta] (Pinocchio's FK and S)."""
         ts = self.model.tree_state(x[:4], x[4:])
-        d = self.mj_data
+        d = data.mj_data
         mujoco.mj_resetData(self.mj_model, d)
         d.qpos[self._dst] = ts.q[self._src]
         d.qvel[self._dst] = ts.v[self._src]
         d.qpos[self._i_upper] = -self._screw * ts.q[self._i_phi]
         d.qvel[self._i_upper] = -self._screw * ts.v[self._i_phi]
 
-    def step(self, x: Array, tau: Array, dt: float) -> Array:
+    def step(self, data: MujocoData, x: Array, tau: Array, dt: float) -> Array:
         """x(t + dt) from x(t) under constant tau, in integrator.substeps steps."""
-        return self._advance(x, tau, dt, None)
+        return self._advance(data, x, tau, dt, None)
 
-    def step_dense(self, x: Array, tau: Array, dt: float, m: int) -> tuple[Array, Array]:
-        """(x(t + dt), X): `step`'s x_next (the plant left as `step` leaves it) and X, the
+    def step_dense(self, data: MujocoData, x: Array, tau: Array, dt: float, m: int
+                   ) -> tuple[Array, Array]:
+        """(x(t + dt), X): `step`'s x_next (data left as `step` leaves it) and X, the
         (m - 1, 8) states [theta, dtheta] at t + j dt/m, j = 1..m-1. Where j dt/m is a
         sub-step boundary (m divides integrator.substeps) X holds that sub-step's state;
         otherwise a cubic Hermite on theta between the bracketing sub-step states (with
@@ -233,7 +253,7 @@ class MujocoPlant:
         if type(m) is not int or m < 1:  # noqa: E721 (bool is no count)
             raise StateError(f"m must be an int >= 1, got {m!r}")
         subs: list[Array] = []
-        x_next = self._advance(x, tau, dt, subs)
+        x_next = self._advance(data, x, tau, dt, subs)
         n = len(subs) - 1
         out = np.empty((m - 1, 8))
         for j in range(1, m):
@@ -252,7 +272,8 @@ class MujocoPlant:
             out[j - 1, 4:] = (d00 * a[:4] + d01 * b[:4]) / h + d10 * a[4:] + d11 * b[4:]
         return x_next, out
 
-    def _advance(self, x: Array, tau: Array, dt: float, subs: list[Array] | None) -> Array:
+    def _advance(self, data: MujocoData, x: Array, tau: Array, dt: float,
+                 subs: list[Array] | None) -> Array:
         """`step`; with `subs` a list, the [theta, dtheta] at every sub-step boundary
         (0..n) is appended to it."""
         x = np.asarray(x, dtype=float)
@@ -261,9 +282,9 @@ class MujocoPlant:
         tau = saturate(check_vector(tau, "tau"), self.config.limits)
         if not (dt > 0.0 and np.isfinite(dt)):
             raise StateError(f"dt must be positive and finite, got {dt!r}")
-        if self._last is None or self._last != x.tolist():
-            self.set_state(x)
-        m, d, it = self.mj_model, self.mj_data, self._i_theta
+        if data.x is None or data.x != x.tolist():
+            self.set_state(data, x)
+        m, d, it = self.mj_model, data.mj_data, self.i_theta
         n = self.config.integrator.substeps
         h = dt / n
         m.opt.timestep = h  # MuJoCo's solref floor (2 timesteps) follows it
@@ -277,7 +298,7 @@ class MujocoPlant:
             # qpos integrates like a vector; tanh friction at every stage, as Plant
             q, v = d.qpos.copy(), d.qvel.copy()
             for _ in range(n):  # one sub-step per call: the same operations as n at once
-                q, v = rk4_second_order(lambda vv, qq: self._acc(qq, vv, tau), q, v, h, 1)
+                q, v = rk4_second_order(lambda vv, qq: self._acc(d, qq, vv, tau), q, v, h, 1)
                 d.qpos[:], d.qvel[:] = q, v
                 record()
         else:  # MuJoCo stepping: its integrator, its damping and frictionloss
@@ -289,19 +310,19 @@ class MujocoPlant:
         qp[self._src] = d.qpos[self._dst]  # (the guard reads theta and the elbow angles)
         self._guard.check(self._guard.from_primary(qp))
         out = np.concatenate([d.qpos[it], d.qvel[it]])
-        self._last = out.tolist()
+        data.x = out.tolist()
         return out
 
-    def pose(self) -> Array:
-        """(x, y, z, phi) of the MuJoCo state (phi from the slide with 'armature')."""
-        q, pose = self.mj_data.qpos, self._pose
+    def pose(self, data: MujocoData) -> Array:
+        """(x, y, z, phi) of data's MuJoCo state (phi from the slide with 'armature')."""
+        q, pose = data.mj_data.qpos, np.zeros(4)
         pose[:3] = q[self._i_xyz]
         pose[3] = q[self._i_ee] if self.hinge else -q[self._i_upper] / self._screw
-        return pose.copy()
+        return pose
 
-    def _acc(self, q: Array, v: Array, tau: Array) -> Array:
-        """qacc from mj_forward at (q, v), friction at this v (a new array)."""
-        d, it = self.mj_data, self._i_theta
+    def _acc(self, d: mujoco.MjData, q: Array, v: Array, tau: Array) -> Array:
+        """qacc from mj_forward at (q, v) in d, friction at this v (a new array)."""
+        it = self.i_theta
         d.qpos[:] = q
         d.qvel[:] = v
         d.qfrc_applied[it] = tau - friction_torque(v[it], self.config.friction)
@@ -318,10 +339,11 @@ def feedforward_torques(model: ClosedChainDynamics, config: PlantConfig, q: Arra
 
 
 def replay(plant: object, x0: Array, torques: Array, dt: float) -> Array:
-    """States x_0..x_N of `plant` (Plant or MujocoPlant) under the torques, open loop."""
-    xs = [np.asarray(x0, dtype=float)]
+    """States x_0..x_N of `plant` (Plant or MujocoPlant) under the torques, open loop, on
+    a fresh data of its own."""
+    xs, data = [np.asarray(x0, dtype=float)], plant.new_data()  # type: ignore[attr-defined]
     for tau in torques:
-        xs.append(plant.step(xs[-1], tau, dt))  # type: ignore[attr-defined]
+        xs.append(plant.step(data, xs[-1], tau, dt))  # type: ignore[attr-defined]
     return np.array(xs)
 
 
@@ -331,7 +353,7 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
 
     from scara_sim.params import load_robot_params
-    from scara_sim.plant import load_plant_config
+    from scara_sim.plant_config import load_plant_config
 
     ap = argparse.ArgumentParser(prog="python -m scara_sim.mujoco_plant",
                                  description=main.__doc__)

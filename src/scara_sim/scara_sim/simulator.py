@@ -7,6 +7,8 @@
 command plus the disturbance of sample n over [t_n, t_n+1] and advances n. `truth()` gives
 the true states of the iteration so far, at the samples and, with `dense_points` m > 1, at
 t_n + j dt / m between them (the plant's `step_dense`): the continuous error's input.
+The simulator holds the plant's data (`plant.new_data()`, the state the plant carries from
+step to step) for its life; the plant itself keeps none.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ class PlantSimulator:
             raise SimulatorError(f"dense_points must be an integer >= 1, got {dense_points!r}")
         self.plant, self.disturbance, self.sensor, self.dt = plant, disturbance, sensor, dt
         self.dense_points = dense_points
+        self.data = plant.new_data()  # the plant's state between steps (PlantData, ...)
         self.state = np.zeros(8)
         self.n = 0
         self.iteration = 0
@@ -69,9 +72,9 @@ class PlantSimulator:
             tau = tau + self.disturbance.torque(self.n, self.iteration)
         m = self.dense_points
         if m > 1:
-            x, inside = self.plant.step_dense(self.state, tau, self.dt, m)
+            x, inside = self.plant.step_dense(self.data, self.state, tau, self.dt, m)
         else:
-            x = self.plant.step(self.state, tau, self.dt)
+            x = self.plant.step(self.data, self.state, tau, self.dt)
         if not all(map(math.isfinite, x.tolist())):
             raise SimulatorError(f"sample {self.n}: plant state is not finite")
         self.state, self.last_torque = x, self.plant.applied_torque(tau)

@@ -113,14 +113,17 @@ class ConstraintStepper:
         self.i_nut = m.idx_vs[ids["nut"]]  # type: ignore
         self.i_up = m.idx_vs[ids["upper"]]  # type: ignore
         self.screw = self.primary.kin.screw
-        # scalar copies for passes_check
+        # the check's tables as python scalars, per limb (passes_check, the compiled step):
+        # v indices of theta_i and the elbow angles q1_i, q2_i; ((u_x, u_y), (w_x, w_y)) of
+        # limb i's frame; sigma_i = dz/dphi / (h/2pi) (-1 upper, 0 lower). Read only.
         idx = np.arange(m.nv)
-        self._it_list = idx[self.i_theta].tolist()
-        self._q1_list, self._q2_list = self._i_q1.tolist(), self._i_q2.tolist()
+        self.it_list: list[int] = idx[self.i_theta].tolist()
+        self.q1_list: list[int] = self._i_q1.tolist()
+        self.q2_list: list[int] = self._i_q2.tolist()
         kin = self.primary.kin
-        self._uw = [((float(kin.u[i, 0]), float(kin.u[i, 1])),
-                     (float(kin.w[i, 0]), float(kin.w[i, 1]))) for i in range(4)]
-        self._sigma_list = np.broadcast_to(self._sigma, (4,)).astype(float).tolist()
+        self.uw = [((float(kin.u[i, 0]), float(kin.u[i, 1])),
+                    (float(kin.w[i, 0]), float(kin.w[i, 1]))) for i in range(4)]
+        self.sigma_list: list[float] = np.broadcast_to(self._sigma, (4,)).astype(float).tolist()
 
     def from_primary(self, x: Array) -> Array:
         """A primary q or v (or a) -> the oracle's (nut psi = -phi, slider dz = -(h/2pi) phi)."""
@@ -170,15 +173,15 @@ class ConstraintStepper:
         cos, sin = math.cos, math.sin
         rows, serial = [], []
         for i in range(4):
-            th, q1, q2 = qq[self._it_list[i]], qq[self._q1_list[i]], qq[self._q2_list[i]]
+            th, q1, q2 = qq[self.it_list[i]], qq[self.q1_list[i]], qq[self.q2_list[i]]
             psi = th + q1
             c2 = cos(q2)
             dz = c2 * sin(psi)
             if dz > 0.0:
                 return False
             cp, s2 = c2 * cos(psi), sin(q2)
-            (ux, uy), (wx, wy) = self._uw[i]
-            rows.append((cp * ux + s2 * wx, cp * uy + s2 * wy, dz, dz * self._sigma_list[i]))
+            (ux, uy), (wx, wy) = self.uw[i]
+            rows.append((cp * ux + s2 * wx, cp * uy + s2 * wy, dz, dz * self.sigma_list[i]))
             serial.append(abs(sin(q1) * c2))
         limit = 1.0 / self.primary.max_cond
         if not min(serial) > limit:
