@@ -122,7 +122,9 @@ def _coerce(name: str, value: Any, typ: Any) -> Any:
     raise TypeError(f"unsupported parameter type {typ!r} for '{name}'")
 
 
-def _check_range(name: str, value: Any, meta: Mapping[str, Any]) -> None:
+def check_range(name: str, value: Any, meta: Mapping[str, Any]) -> None:
+    """ParameterError unless value (or each entry) is within the descriptor's low/high
+    and among its choices (`meta`: a param(...) field's metadata)."""
     low, high, choices = meta.get("low"), meta.get("high"), meta.get("choices")
     values = value if isinstance(value, (list, tuple)) else [value]
     for v in values:
@@ -159,7 +161,7 @@ def build(cls: type[T], params: Mapping[str, Any], prefix: str = "",
             raise ParameterError(f"missing required parameter '{name}'")
         else:
             continue
-        _check_range(name, value, f.metadata)
+        check_range(name, value, f.metadata)
         kwargs[f.name] = value
     if strict and prefix:
         known = {prefix + n for n in field_names(cls)}
@@ -169,7 +171,7 @@ def build(cls: type[T], params: Mapping[str, Any], prefix: str = "",
     obj = cls(**kwargs)
     for f in dataclasses.fields(cls):
         if not dataclasses.is_dataclass(hints[f.name]):
-            _check_range(prefix + f.name, getattr(obj, f.name), f.metadata)
+            check_range(prefix + f.name, getattr(obj, f.name), f.metadata)
     return obj
 
 
@@ -205,4 +207,4 @@ def to_dict(obj: Any) -> dict[str, Any]:
 def check_fields(obj: Any, prefix: str = "") -> None:
     """Range/choice checks of every leaf field (for `__post_init__` of direct construction)."""
     for name, value, meta in leaf_fields(obj, prefix):
-        _check_range(name, value, meta)
+        check_range(name, value, meta)

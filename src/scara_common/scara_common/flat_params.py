@@ -15,7 +15,7 @@ import dataclasses
 import typing
 from typing import Any, Mapping, TypeVar
 
-from scara_common.config import ParameterError, _check_range, build
+from scara_common.config import ParameterError, check_range, build
 
 T = TypeVar("T")
 MISSING = dataclasses.MISSING
@@ -141,5 +141,5 @@ class FlatParameters(ParameterSource):
         if not ok:
             raise ParameterError(f"parameter '{name}' has the wrong type: {v!r} is "
                                  f"{_kind(v)}, expected {want}")
-        _check_range(name, v, meta)  # the descriptor's range (build's words)
+        check_range(name, v, meta)  # the descriptor's range (build's words)
         return v

@@ -517,7 +517,8 @@ class Coordinator:
                   flush=True)
 
 
-def _spin(coord: Coordinator) -> int:
+def spin(coord: Coordinator) -> int:
+    """Run every iteration; a failure ends in summary.json (status failed)."""
     try:
         return coord.run_all()
     except CellError as exc:
@@ -531,7 +532,8 @@ def _spin(coord: Coordinator) -> int:
         return coord.finish_failed(f"cannot write the run folder: {exc}")
 
 
-def _interrupted(coord: Coordinator, signum: int) -> int:
+def interrupted(coord: Coordinator, signum: int) -> int:
+    """SIGINT/SIGTERM: save the partial run, exit 128 + signum."""
     name = signal.Signals(signum).name
     where = f" during iteration {coord.k}" if coord.k else " before the first iteration"
     print(f"[coordinator] {name}{where}: stopping", file=sys.stderr, flush=True)
@@ -539,12 +541,12 @@ def _interrupted(coord: Coordinator, signum: int) -> int:
     return 128 + signum
 
 
-def _orphaned(coord: Coordinator, why: str) -> int:
+def orphaned(coord: Coordinator, why: str) -> int:
     """The launcher died: summary.json says so (status failed), exit 1."""
     where = f" during iteration {coord.k}" if coord.k else " before the first iteration"
     return coord.finish_failed(f"{why}{where}")
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node("coordinator", args, Coordinator, _spin, on_interrupt=_interrupted,
-                    on_orphaned=_orphaned)
+    return run_node("coordinator", args, Coordinator, spin, on_interrupt=interrupted,
+                    on_orphaned=orphaned)

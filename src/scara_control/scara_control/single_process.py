@@ -82,7 +82,7 @@ class SingleProcessCell:
 
 
 def main(args: list[str] | None = None) -> int:
-    from scara_control.coordinator_node import _interrupted, _orphaned, _spin
+    from scara_control.coordinator_node import interrupted, orphaned, spin
 
     argv = list(sys.argv if args is None else args)
     opts = parser().parse_args(remove_ros_args(argv)[1:])
@@ -94,9 +94,9 @@ def main(args: list[str] | None = None) -> int:
     return run_node("single_process_cell", argv,
                     lambda ctx: SingleProcessCell(ctx, params, opts.iterations, opts.out,
                                                   not opts.no_viewer),
-                    lambda cell: _spin(cell.coordinator),
-                    on_interrupt=lambda cell, signum: _interrupted(cell.coordinator, signum),
-                    on_orphaned=lambda cell, why: _orphaned(cell.coordinator, why))
+                    lambda cell: spin(cell.coordinator),
+                    on_interrupt=lambda cell, signum: interrupted(cell.coordinator, signum),
+                    on_orphaned=lambda cell, why: orphaned(cell.coordinator, why))
 
 
 if __name__ == "__main__":
