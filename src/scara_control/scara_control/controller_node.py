@@ -99,7 +99,6 @@ class ControllerNode:
         self.ignored = 0
         self.run_id = ""
         self.next_ns = -1
-        self.diverged = ""
         self.reference: Any = None
         self.path_refused: list[str] = []  # later /planned_path messages (never applied)
         node.add_on_set_parameters_callback(self._on_set)
@@ -159,7 +158,7 @@ class ControllerNode:
         self.run_id = str(self.node.get_parameter("run_id").value)
         self.next_ns = -1
         self.n, self.armed, self.complete = 0, True, False
-        self.diverged, self.timing = "", {}
+        self.timing = {}
         self.arrivals, self.computes = [], []
         res.success, res.message = True, f"armed for {self.samples} samples of run " \
             f"'{self.run_id}'"
@@ -204,7 +203,6 @@ class ControllerNode:
 
     def _stop(self, why: str) -> None:
         self.armed = False
-        self.diverged = why
         self.timing = {"diverged": why}
         self.node.get_logger().error(f"run stopped: {why}")  # once per run
 

@@ -24,8 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from scara_common.config import ParameterError, check_fields, param
-from scara_sim.kinematics import (UPPER, ForwardKinematicsError, Kinematics,
-                                  check_singularity, solve_closure)
+from scara_sim.kinematics import UPPER, Kinematics, check_singularity, solve_closure
 from scara_sim.model_api import Array, Energy, check_vector
 from scara_sim.params import RobotParams
 
@@ -241,21 +240,6 @@ class ClosedChainDynamics:
         a0 = np.concatenate([self._zero4, np.column_stack([q1dd, q2dd]).ravel(),
                              xdd0])[self._perm]
         return TreeState(pose, q, smat @ dtheta, a0, smat)
-
-    def check_configuration(self, theta: Array, pose: Array) -> None:
-        """Raise when (theta, pose) is in the upper assembly mode or near a singularity."""
-        p, kin = self.params, self.kin
-        xa = np.cos(theta)[:, None] * kin.u + np.sin(theta)[:, None] * K_HAT
-        c = self._c0 + pose[:3]
-        c[:, 2] += kin.dz_dphi * pose[3]
-        d = c - kin.A_pts - p.b * xa
-        if np.any(d[:, 2] > 0.0):
-            raise ForwardKinematicsError(
-                f"theta {np.round(theta, 6).tolist()} gives the upper assembly mode")
-        tang = p.b * (np.cos(theta)[:, None] * K_HAT - np.sin(theta)[:, None] * kin.u)
-        a_h = np.column_stack([d, d[:, 2] * kin.dz_dphi / kin.screw])
-        check_singularity(theta, a_h, np.einsum("ij,ij->i", d, tang) / (p.b * p.l),
-                          self.max_cond)
 
     # -- DynamicsModel -----------------------------------------------------------------------
     def mass_matrix(self, theta: Array) -> Array:

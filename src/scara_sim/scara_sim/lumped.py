@@ -134,11 +134,6 @@ class LumpedDynamics:
         return LumpedTerms(pose, (j1, j2), (self._s[0] @ xdd0, self._s[1] @ xdd0), jac[3],
                            float(xdd0[3]))
 
-    def platform_jacobians(self, theta: Array) -> tuple[Array, Array]:
-        """(J_1, J_2) of Eq. (3d)/(3e), each padded to 4x4 (zero last row)."""
-        t = self._terms(check_vector(theta, "theta"), None)
-        return tuple(np.vstack([j, np.zeros((1, 4))]) for j in t.jac)  # type: ignore
-
     def platform_masses(self) -> tuple[Array, Array]:
         """(M_1, M_2) of Eq. (3a), 4x4."""
         d = np.diag([1.0, 1.0, 1.0, 0.0])

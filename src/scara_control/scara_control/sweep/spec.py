@@ -64,11 +64,6 @@ class Distribution:
                                                                                   self.b)
         return float(x * scale)
 
-    def describe(self) -> str:
-        what = f"U({self.a:g}, {self.b:g})" if self.kind == "uniform" else \
-            f"N({self.a:g}, {self.b:g}^2)"
-        return f"{what} x {self.times}" if self.times else what
-
 
 @dataclass(frozen=True)
 class Spec:
