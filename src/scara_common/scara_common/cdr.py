@@ -22,6 +22,8 @@ from typing import Sequence
 
 import numpy as np
 
+from scara_common.stamps import join_ns, split_ns
+
 _LE = b"\x00\x01\x00\x00"  # encapsulation CDR_LE, options 0
 
 
@@ -31,21 +33,21 @@ def cdr_header(data: bytes) -> tuple[int, str]:
     order = "<" if data[1] == 1 else ">"
     sec, nsec, n = struct.unpack_from(order + "iII", data, 4)
     frame = bytes(data[16:16 + max(n - 1, 0)]).decode()
-    return sec * 1_000_000_000 + nsec, frame
+    return join_ns(sec, nsec), frame
 
 
 def cdr_time(data: bytes) -> int:
     """Nanoseconds of a CDR message whose first field is a Time (Clock)."""
     order = "<" if data[1] == 1 else ">"
     sec, nsec = struct.unpack_from(order + "iI", data, 4)
-    return sec * 1_000_000_000 + nsec
+    return join_ns(sec, nsec)
 
 
 def with_stamp(data: bytes, stamp_ns: int) -> bytes:
     """A CDR message whose first field is a Header (or a Time), restamped: the same bytes
     but for the stamp's eight."""
     order = "<" if data[1] == 1 else ">"
-    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    sec, nsec = split_ns(stamp_ns)
     return bytes(data[:4]) + struct.pack(order + "iI", sec, nsec) + bytes(data[12:])
 
 
@@ -140,7 +142,7 @@ class CdrWriter:
 
     def time(self, ns: int) -> None:
         self.align(4)
-        self.put(struct.pack("<iI", *divmod(int(ns), 1_000_000_000)))
+        self.put(struct.pack("<iI", *split_ns(ns)))
 
     def string(self, text: str) -> None:
         raw = text.encode() + b"\x00"
@@ -179,7 +181,7 @@ def joint_state_cdr(stamp_ns: int, frame_id: str, names: Sequence[str],
     """A sensor_msgs/JointState in CDR (little endian), padding zeroed."""
     head, numbers = _js_writer(frame_id, tuple(names), len(position), len(velocity),
                                len(effort))
-    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    sec, nsec = split_ns(stamp_ns)
     return _LE + struct.pack("<iI", sec, nsec) + head + numbers.pack(
         len(position), *position, len(velocity), *velocity, len(effort), *effort)
 
@@ -217,5 +219,5 @@ def trajectory_point_cdr(stamp_ns: int, frame_id: str, names: Sequence[str],
 
 def clock_cdr(stamp_ns: int) -> bytes:
     """A rosgraph_msgs/Clock in CDR (little endian)."""
-    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    sec, nsec = split_ns(stamp_ns)
     return _LE + struct.pack("<iI", sec, nsec)

@@ -9,6 +9,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from scara_common.stamps import stamp_ns
+
 Array = NDArray[np.float64]
 
 
@@ -31,10 +33,6 @@ class PlannedPath:
         return int(self.t.shape[0])
 
 
-def duration_ns(d: Any) -> int:
-    return int(d.sec) * 1_000_000_000 + int(d.nanosec)
-
-
 def parse_planned_path(msg: Any) -> PlannedPath:
     """PlannedPath of a JointTrajectory; ConvertError naming what is wrong."""
     pts = msg.points
@@ -50,10 +48,10 @@ def parse_planned_path(msg: Any) -> PlannedPath:
         if not np.all(np.isfinite(a)):
             raise ConvertError(f"planned path {name} must be finite, 4 per point")
         arrays.append(a)
-    dt_ns = duration_ns(pts[1].time_from_start) - duration_ns(pts[0].time_from_start)
+    dt_ns = stamp_ns(pts[1].time_from_start) - stamp_ns(pts[0].time_from_start)
     if not dt_ns > 0:
         raise ConvertError("planned path points must be increasing in time")
-    stamps = np.array([duration_ns(p.time_from_start) for p in pts])
+    stamps = np.array([stamp_ns(p.time_from_start) for p in pts])
     if np.any(np.diff(stamps) != dt_ns):
         raise ConvertError("planned path points must be evenly spaced in time")
     t = np.arange(n) * (dt_ns / 1e9)

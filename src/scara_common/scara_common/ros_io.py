@@ -42,11 +42,6 @@ EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def stamp_ns(t: Any) -> int:
-    """builtin_interfaces Time (or Duration) -> integer nanoseconds."""
-    return int(t.sec) * 1_000_000_000 + int(t.nanosec)
-
-
 def publisher_names(node: Node, topic: str) -> list[str]:
     """Fully qualified names of the nodes publishing `topic` (one entry per publisher)."""
     out = []

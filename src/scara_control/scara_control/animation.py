@@ -24,6 +24,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from scara_control.bag import typestore
+from scara_common.stamps import stamp_ns
 
 MARKERS = "/robot_markers"
 PATH_NS = "planned_path"
@@ -69,7 +70,7 @@ def read_run(bag: str | Path) -> RecordedRun:
                     elif msg.markers:
                         frames.append((t_ns, msg))
                 else:
-                    stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+                    stamp = stamp_ns(msg.header.stamp)
                     if conn.topic == "/joint_states":
                         q[stamp] = np.asarray(msg.position, dtype=float)
                     else:

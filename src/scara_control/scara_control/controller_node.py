@@ -34,6 +34,7 @@ from scara_common.config import ParameterError, field_names
 from scara_common.flat_params import ParameterSource
 from scara_common.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, node_loop, run_node
 from scara_common.ros_params import make_node
+from scara_common.stamps import seconds_ns
 from scara_sim.params import RobotParams
 
 JOINTS = ["joint1", "joint2", "joint3", "joint4"]
@@ -219,7 +220,7 @@ class ControllerNode:
             self._stop(f"sample {self.n}: /joint_states stamped {stamp} ns, expected "
                        f"{self.next_ns} ns (a duplicate or a lost sample)")
             return
-        self.next_ns = stamp + int(round(self.dt * 1e9))
+        self.next_ns = stamp + seconds_ns(self.dt)
         q, dq, _ = joint_state_arrays(data)
         t0 = time.perf_counter()
         self.arrivals.append(t0)

@@ -47,6 +47,7 @@ from scara_common.flat_params import ParameterSource
 from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop,
                                  check_interrupted, node_loop, publisher_names, run_node)
 from scara_common.ros_params import make_node
+from scara_common.stamps import stamp_ns
 from scara_control.bag import BagWriter, QosInfo
 from scara_control.bag import prepare as prepare_types
 from scara_control.bag_markers import MARKERS_TOPIC, bag_markers
@@ -429,7 +430,7 @@ class Coordinator:
         if self._path_markers is None or self._path_markers[0] is not raw:
             cart = deserialize_message(raw, PathMsg)
             planned = path_poses(cart)
-            stamp = cart.header.stamp.sec * 1_000_000_000 + cart.header.stamp.nanosec
+            stamp = stamp_ns(cart.header.stamp)
             self._path_markers = (raw, planned,
                                   marker_array_cdr([path_spec(planned[:, :3])], stamp))
         return self._path_markers[1], self._path_markers[2]

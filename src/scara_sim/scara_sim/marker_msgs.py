@@ -24,6 +24,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from scara_common.cdr import CdrWriter
+from scara_common.stamps import split_ns
 from scara_sim.kinematics import Kinematics
 from scara_sim.markers import MarkerConfig, RobotGeometry, marker_due, robot_geometry
 from scara_sim.model_api import Array
@@ -37,7 +38,8 @@ PATH_NS = "planned_path"
 
 
 def _time(ns: int) -> Time:
-    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+    sec, nanosec = split_ns(ns)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 @lru_cache(maxsize=64)

@@ -38,6 +38,7 @@ from scara_common.path_msg import ConvertError, parse_planned_path
 from scara_common.ros_io import (LATCHED_QOS, STREAM_QOS, LeanLoop, node_loop,
                                  publisher_names, run_node)
 from scara_common.ros_params import make_node
+from scara_common.stamps import seconds_ns, split_ns
 from scara_sim.disturbance import Disturbance, ScenarioConfig, Sensor
 from scara_sim.params import RobotParams
 from scara_sim.plant import PlantConfig, make_plant
@@ -159,7 +160,7 @@ class PlantNode:
         sensor = Sensor(scen.sensor, scen.seed, ref.n_samples) if scen.sensor.any_enabled \
             else None
         self.sim = PlantSimulator(self.plant, dist, sensor, ref.dt, scen.dense_points)
-        self.dt_ns = int(round(ref.dt * 1e9))
+        self.dt_ns = seconds_ns(ref.dt)
         self._reset()
         self.armed = False
         self.node.get_logger().info(f"planned path received: {ref.n_samples} samples")
@@ -235,7 +236,7 @@ class PlantNode:
         if self.sim is None:
             return
         js = JointState(name=list(JOINTS))
-        js.header.stamp.sec, js.header.stamp.nanosec = divmod(self.clock_ns, 1_000_000_000)
+        js.header.stamp.sec, js.header.stamp.nanosec = split_ns(self.clock_ns)
         js.position = self.sim.state[:4].tolist()
         js.velocity = self.sim.state[4:].tolist()
         js.effort = [0.0] * 4

@@ -26,7 +26,7 @@ from visualization_msgs.msg import MarkerArray
 
 from scara_common.cdr import cdr_header
 from scara_common.ros_io import LATCHED_QOS, LeanLoop, node_loop, run_node
-from scara_common.ros_io import stamp_ns as time_ns
+from scara_common.stamps import stamp_ns as time_ns
 from scara_common.flat_params import ParameterSource
 from scara_common.ros_params import make_node
 from scara_sim.kinematics import Kinematics

@@ -15,6 +15,7 @@ from nav_msgs.msg import Path
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from scara_common.path_msg import ConvertError, parse_planned_path
+from scara_common.stamps import seconds_ns, split_ns
 from scara_traj.path import JointReference
 
 __all__ = ["ConvertError", "reference_from_msg", "planned_path", "sample_msg",
@@ -25,15 +26,11 @@ FRAME = "base"
 
 
 def ns_to_time(ns: int) -> Time:
-    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+    sec, nanosec = split_ns(ns)
+    return Time(sec=sec, nanosec=nanosec)
 
 
-def time_to_ns(t: Time | Duration) -> int:
-    return int(t.sec) * 1_000_000_000 + int(t.nanosec)
-
-
-def dt_ns(dt: float) -> int:
-    return int(round(dt * 1e9))
+dt_ns = seconds_ns  # the sample time in integer nanoseconds
 
 
 def point(ref: JointReference, n: int) -> JointTrajectoryPoint:
@@ -44,7 +41,8 @@ def point(ref: JointReference, n: int) -> JointTrajectoryPoint:
 
 
 def _duration(ns: int) -> Duration:
-    return Duration(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+    sec, nanosec = split_ns(ns)
+    return Duration(sec=sec, nanosec=nanosec)
 
 
 def planned_path(ref: JointReference, stamp_ns: int = 0) -> JointTrajectory:
