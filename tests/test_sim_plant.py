@@ -99,6 +99,23 @@ def test_friction_torque_formula() -> None:
     assert np.allclose(friction_torque(dth, cfg), 0.2 * dth + 0.5 * np.tanh(dth / 0.1))
 
 
+def test_one_friction_law_for_arrays_and_scalars() -> None:
+    """friction_law on python floats (math.tanh, the fast step's) and on arrays (np.tanh)
+    against the formula; coulomb 0 gives viscous w exactly, the sign of zero included."""
+    import math
+
+    from scara_sim.friction import friction_law
+
+    w = [-1.0, -1e-3, 0.0, 2e-3, 3.0]
+    ref = [0.05 * x + 0.25 * math.tanh(x / 0.01) for x in w]
+    assert [friction_law(x, 0.05, 0.25, 0.01, math.tanh) for x in w] == ref
+    np.testing.assert_allclose(friction_law(np.array(w), 0.05, 0.25, 0.01), ref,
+                               rtol=1e-15, atol=0)
+    for x in (-0.0, 0.0, -2.0):
+        assert math.copysign(1, friction_law(x, 0.05, 0.0, 0.01, math.tanh)) == math.copysign(
+            1, 0.05 * x + 0.0 * math.tanh(x / 0.01))
+
+
 def test_torque_limit_clips(params) -> None:  # noqa: ANN001
     cfg = PlantConfig(limits=LimitsConfig(torque=5.0))
     plant = Plant(config=cfg, params=params)
