@@ -172,7 +172,7 @@ def test_answer_with_another_run_id_fails_with_one_line(tmp_path):
 def test_external_refuses_what_concerns_the_project_node(argv, message, capsys, tmp_path):
     import re
 
-    from scara_control import cell
+    from scara_cell import cell
 
     old = dict(os.environ)
     try:

@@ -36,6 +36,7 @@ from scara_common.config import ParameterError, field_names
 from scara_common.flat_params import ParameterSource
 from scara_common.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, node_loop, run_node
 from scara_common.ros_params import make_node
+from scara_common.stamps import seconds_ns
 from scara_sim.params import RobotParams
 
 JOINTS = ["joint1", "joint2", "joint3", "joint4"]
@@ -106,7 +107,6 @@ class ControllerNode:
         self.ignored = 0
         self.run_id = ""
         self.next_ns = -1
-        self.diverged = ""
         self.reference: Any = None
         self.path_refused: list[str] = []  # later /planned_path messages (never applied)
         node.add_on_set_parameters_callback(self._on_set)
@@ -166,7 +166,7 @@ class ControllerNode:
         self.run_id = str(self.node.get_parameter("run_id").value)
         self.next_ns = -1
         self.n, self.armed, self.complete = 0, True, False
-        self.diverged, self.timing = "", {}
+        self.timing = {}
         self.arrivals, self.computes = [], []
         res.success, res.message = True, f"armed for {self.samples} samples of run " \
             f"'{self.run_id}'"
@@ -211,7 +211,6 @@ class ControllerNode:
 
     def _stop(self, why: str) -> None:
         self.armed = False
-        self.diverged = why
         self.timing = {"diverged": why}
         self.node.get_logger().error(f"run stopped: {why}")  # once per run
 
@@ -228,7 +227,7 @@ class ControllerNode:
             self._stop(f"sample {self.n}: /joint_states stamped {stamp} ns, expected "
                        f"{self.next_ns} ns (a duplicate or a lost sample)")
             return
-        self.next_ns = stamp + int(round(self.dt * 1e9))
+        self.next_ns = stamp + seconds_ns(self.dt)
         q, dq, _ = joint_state_arrays(data)
         t0 = time.perf_counter()
         self.arrivals.append(t0)

@@ -52,6 +52,7 @@ from scara_common.flat_params import ParameterSource
 from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop,
                                  check_interrupted, node_loop, publisher_names, run_node)
 from scara_common.ros_params import make_node
+from scara_common.stamps import stamp_ns
 from scara_cell.bag import BagWriter, QosInfo
 from scara_cell.bag import prepare as prepare_types
 from scara_cell.bag_markers import MARKERS_TOPIC, bag_markers
@@ -491,7 +492,7 @@ class Coordinator:
         if self._path_markers is None or self._path_markers[0] is not raw:
             cart = deserialize_message(raw, PathMsg)
             planned = path_poses(cart)
-            stamp = cart.header.stamp.sec * 1_000_000_000 + cart.header.stamp.nanosec
+            stamp = stamp_ns(cart.header.stamp)
             self._path_markers = (raw, planned,
                                   marker_array_cdr([path_spec(planned[:, :3])], stamp))
         return self._path_markers[1], self._path_markers[2]
@@ -584,7 +585,8 @@ class Coordinator:
                   flush=True)
 
 
-def _spin(coord: Coordinator) -> int:
+def spin(coord: Coordinator) -> int:
+    """Run every iteration; a failure ends in summary.json (status failed)."""
     try:
         return coord.run_all()
     except CellError as exc:
@@ -598,7 +600,8 @@ def _spin(coord: Coordinator) -> int:
         return coord.finish_failed(f"cannot write the run folder: {exc}")
 
 
-def _interrupted(coord: Coordinator, signum: int) -> int:
+def interrupted(coord: Coordinator, signum: int) -> int:
+    """SIGINT/SIGTERM: save the partial run, exit 128 + signum."""
     name = signal.Signals(signum).name
     where = f" during iteration {coord.k}" if coord.k else " before the first iteration"
     print(f"[coordinator] {name}{where}: stopping", file=sys.stderr, flush=True)
@@ -606,12 +609,12 @@ def _interrupted(coord: Coordinator, signum: int) -> int:
     return 128 + signum
 
 
-def _orphaned(coord: Coordinator, why: str) -> int:
+def orphaned(coord: Coordinator, why: str) -> int:
     """The launcher died: summary.json says so (status failed), exit 1."""
     where = f" during iteration {coord.k}" if coord.k else " before the first iteration"
     return coord.finish_failed(f"{why}{where}")
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node("coordinator", args, Coordinator, _spin, on_interrupt=_interrupted,
-                    on_orphaned=_orphaned)
+    return run_node("coordinator", args, Coordinator, spin, on_interrupt=interrupted,
+                    on_orphaned=orphaned)
