@@ -5,8 +5,7 @@
   module-private functions); no `from other import _name`;
 - no module over MAX_LINES lines unless its opening docstring has a line starting with
   "Size:" that says why (LONG_TODO: the modules still to split or explain);
-- no import cycle between modules (lazy imports inside functions count; imports only for
-  type checking do not).
+(the import graph's rules, layers and no cycle, are tests/test_import_graph.py's.)
 """
 
 from __future__ import annotations
@@ -22,11 +21,6 @@ MAX_LINES = 350
 NAMEDTUPLE_API = {"_replace", "_asdict", "_fields", "_make", "_field_defaults"}
 # TODO(lead, issue 20): split these or give them a "Size:" line; keyed by the path inside
 # the package, so the list survives moving a module to another package
-# TODO(lead, issue 20): the cycles still to remove, as sets of module names without their
-# package (so the list survives moving a module to another package)
-KNOWN_CYCLES = [{"domains", "cell"},
-                {"config", "preflight", "coordinator_node", "hold_floor", "controllers",
-                 "gain_design", "engine", "controller_node"}]
 LONG_TODO = {"controllers.py", "coordinator_node.py", "cell.py", "ros_io.py", "study.py",
              "diagnosis.py", "sweep/report.py", "path.py"}
 
@@ -114,75 +108,3 @@ def test_the_long_module_todo_list_is_current() -> None:
     """Every LONG_TODO entry is still a long module without a reason (else: drop it)."""
     stale = sorted(LONG_TODO - set(_long_without_reason()))
     assert stale == [], f"LONG_TODO entries no longer needed: {stale}"
-
-
-def _run_imports(tree: ast.AST) -> list[ast.AST]:
-    """Every node but those under `if TYPE_CHECKING:` (lazy imports in functions count)."""
-    skip = {id(m) for n in ast.walk(tree) if isinstance(n, ast.If)
-            and isinstance(n.test, ast.Name) and n.test.id == "TYPE_CHECKING"
-            for m in ast.walk(n)}
-    return [n for n in ast.walk(tree) if id(n) not in skip]
-
-
-def _import_graph() -> dict[str, set[str]]:
-    """{module: the project's modules it imports} over every package (dotted names)."""
-    names = {}
-    for _, f in MODULES:
-        parts = list(f.relative_to(SRC).with_suffix("").parts[1:])
-        if parts[-1] == "__init__":
-            parts = parts[:-1]
-        names[".".join(parts)] = f
-    graph: dict[str, set[str]] = {}
-    for mod, f in names.items():
-        out = set()
-        for n in _run_imports(ast.parse(f.read_text())):
-            if isinstance(n, ast.Import):
-                out |= {a.name for a in n.names}
-            elif isinstance(n, ast.ImportFrom) and n.level == 0 and n.module:
-                out.add(n.module)
-                out |= {f"{n.module}.{a.name}" for a in n.names}
-        graph[mod] = {m for m in out if m in names and m != mod}
-    return graph
-
-
-def import_cycles(graph: dict[str, set[str]]) -> list[set[str]]:
-    """The strongly connected components of more than one module (Tarjan)."""
-    index: dict[str, int] = {}
-    low: dict[str, int] = {}
-    stack: list[str] = []
-    out: list[set[str]] = []
-
-    def visit(v: str) -> None:
-        index[v] = low[v] = len(index)
-        stack.append(v)
-        for w in sorted(graph.get(v, ())):
-            if w not in index:
-                visit(w)
-                low[v] = min(low[v], low[w])
-            elif w in stack:
-                low[v] = min(low[v], index[w])
-        if low[v] == index[v]:
-            comp = set()
-            while True:
-                w = stack.pop()
-                comp.add(w)
-                if w == v:
-                    break
-            if len(comp) > 1:
-                out.append(comp)
-
-    for v in sorted(graph):
-        if v not in index:
-            visit(v)
-    return out
-
-
-def test_the_cycle_finder_finds_a_cycle() -> None:
-    assert import_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [{"a", "b", "c"}]
-    assert import_cycles({"a": {"b"}, "b": set()}) == []
-
-
-def test_no_import_cycle_between_modules() -> None:
-    cycles = [{m.split(".", 1)[1] for m in c} for c in import_cycles(_import_graph())]
-    assert [c for c in cycles if c not in KNOWN_CYCLES] == []
-    assert [c for c in KNOWN_CYCLES if c not in cycles] == []  # a removed one: drop it
