@@ -6,6 +6,7 @@ node(s) from one rcl wait set and takes their messages directly (what
 round trip; timers and the other subscriptions still go through a normal executor, given a
 turn when a wait finds nothing and at least every `others_period`. One LeanLoop may serve
 all the nodes of a single-process cell.
+Size: the wait set, its QoS profiles and the nodes' main() are one hot path, kept together.
 """
 
 from __future__ import annotations

@@ -6,6 +6,7 @@ Runs the batch engine on variations of the default scenario and computes, with t
 model (lifted.py), the fixed point each learning law converges to under the 1 ms ZOH.
 Writes every run's summary.json and one diagnosis.json; `section` renders the page's
 markdown from that file (nothing typed in). Runs that diverge are recorded as such.
+Size: the runs and the section that renders them change together (one page section).
 """
 
 from __future__ import annotations

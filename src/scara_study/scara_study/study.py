@@ -4,8 +4,8 @@
 
 Every number on the results page comes from the run folders written here (summary.json,
 errors.csv); the paper's numbers are quoted beside them for comparison only. The page's
-text is templates/results.md.in (package data); `page_fields` fills it. (Over 350 lines:
-the experiment list, the figures and the page's fields belong to one study.)
+text is templates/results.md.in (package data); `page_fields` fills it.
+Size: the experiment list, the figures and the page's fields belong to one study.
 """
 
 from __future__ import annotations

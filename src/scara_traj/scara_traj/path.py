@@ -17,6 +17,7 @@ the chain rule with exact B-spline derivatives (BSpline.derivative). Joint refer
 closed-form IK for q_d, the velocity map (A Xdot = B thdot) for dq_d and its time
 derivative for ddq_d, never finite differences. Grid: dt, N = round(T / dt) + 1 samples
 including both ends, t_n = n dt.
+Size: the spline, its time law and the joint references are one construction (Section 4).
 """
 
 from __future__ import annotations

@@ -6,6 +6,7 @@ DIR/report.md + DIR/figures/, `study_section` renders the results page's "Across
 mismatch draws" section. E_max and E_rms of an iteration are the largest over the four
 joints (deg); "final" is the point's last iteration. Failed points count as failures and
 as a lost draw, never in the percentiles.
+Size: the table, the figures and the two page sections read the same frame.
 """
 
 from __future__ import annotations
