@@ -24,5 +24,14 @@ setup(
             'replay = scara_control.replay_node:main',
             'single_process_cell = scara_control.single_process:main',
         ],
+        # the built-in control laws, found as any plug-in (scara_control/law_api.py)
+        "scara.laws": [
+            "feedforward_pd = scara_control.laws.feedforward_pd:SPEC",
+            "d_ilc = scara_control.laws.d_ilc:SPEC",
+            "pd_ilc = scara_control.laws.pd_ilc:SPEC",
+            "ocl_pd_ilc = scara_control.laws.ocl_pd_ilc:SPEC",
+            "noilc = scara_control.laws.noilc:SPEC",
+            "fuzzy_adaptive_ilc = scara_control.laws.fuzzy_adaptive_ilc:SPEC",
+        ],
     },
 )

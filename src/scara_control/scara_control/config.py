@@ -2,7 +2,8 @@
 
 One place builds everything from the params files, so the batch engine and the ROS nodes
 (controller, coordinator) get identical objects:
-  params/controller.yaml  node 'controller': controller.*, fuzzy.*, nominal.*
+  params/controller.yaml  node 'controller': controller.* (shared), each law's own section
+                          (<law>.*, fuzzy.*; scara_control.laws), nominal.*
   params/scenario.yaml    '/**': disturbance.*, sensor.*, seed
   params/plant.yaml, params/robot.yaml, params/trajectory.yaml (the other packages').
 """
@@ -17,101 +18,25 @@ from scara_common.config import ParameterError, build, param
 from scara_sim.disturbance import ScenarioConfig
 from scara_sim.params import PARAMS_DIR, RobotParams
 
-CONTROLLER_NAMES = ("fuzzy_adaptive_ilc", "d_ilc", "pd_ilc", "ocl_pd_ilc", "noilc",
-                    "feedforward_pd")
-
-
 class UnknownControllerError(ParameterError):
-    """controller.name is not one of CONTROLLER_NAMES."""
+    """controller.name is not an installed law (scara_control.laws)."""
+
+
+def controller_names() -> tuple[str, ...]:
+    """The installed laws' names (entry points of group scara.laws)."""
+    from scara_control.laws import law_names
+    return law_names()
 
 
 def check_controller_name(name: str) -> str:
-    if name not in CONTROLLER_NAMES:
-        raise UnknownControllerError(
-            f"unknown controller '{name}'; valid names: {', '.join(CONTROLLER_NAMES)}")
-    return name
-
-
-@dataclass(frozen=True)
-class AdaptiveConfig:
-    """Adaptive ILC of Eq. 9-10 (reading in src/scara_control/README.md)."""
-
-    enabled: bool = param(True, "adaptive term zeta gamma_k (Eq. 9-10) on/off")
-    alpha: list[float] = param([82.0] * 5, "learning gain diag(alpha), 5 entries (Eq. 27)",
-                               "", 0.0)
-    lam: float = param(340.0, "Lambda of the generalised error y = de + Lambda e (Eq. 27)",
-                       "1/s", 0.0)
-    regressor: str = param("full", "Phi: 'bias' = Y(q, dq, 0) (Property 3) or 'full' = "
-                           "Y(q, dq, ddq_d)", "", choices=("bias", "full"))
-    regressor_at: str = param("reference", "evaluate Phi at the 'reference' (q_d, dq_d) or "
-                              "the 'measured' state (slow)", "",
-                              choices=("reference", "measured"))
-    normalize: bool = param(True, "scale Phi's columns to unit peak norm along the path, "
-                            "then Phi so that max lambda_max(Phi Phi^T) = 1")
-    current_iteration: bool = param(
-        False, "use gamma_k(t) = gamma_k-1(t) + alpha zeta^T y_k(t) in the same step (Eq. 9-10 "
-        "literally); false: use gamma_k-1 and update at the iteration end")
-
-
-@dataclass(frozen=True)
-class RobustConfig:
-    enabled: bool = param(True, "robust term D sat(y) (Eq. 9) on/off")
-    d: list[float] = param([2.0] * 4, "D per joint", "N m", 0.0)
-    sat_width: float = param(1.0, "boundary layer of sat(y) = clip(y / width, -1, 1)", "rad/s",
-                             1e-9)
-
-
-@dataclass(frozen=True)
-class IlcConfig:
-    """Baseline ILC laws (d_ilc, pd_ilc, ocl_pd_ilc)."""
-
-    shift: int = param(1, "learn u_k+1(n) from errors at sample n + shift (causal ZOH)", "",
-                       0, 1)
-    d_gamma_d: list[float] = param([96.2] * 4, "D-type learning gain on de", "N m s/rad", 0.0)
-    pd_gamma_p: list[float] = param([6100.0] * 4, "PD-type learning gain on e", "N m/rad", 0.0)
-    pd_gamma_d: list[float] = param([30.5] * 4, "PD-type learning gain on de", "N m s/rad",
-                                    0.0)
-    ocl_alpha: float = param(0.2, "alpha of Eq. 7b: feedback (1 - alpha) Kp", "", 0.0, 1.0)
-    ocl_beta: float = param(0.2, "beta of Eq. 7b: feedback (1 - beta) Kd", "", 0.0, 1.0)
-    ocl_gain: float = param(0.034, "scale c of Eq. 7a's learning gains: tau_fore = c (Kp e_k + "
-                            "Kd de_k)", "", 0.0)
-    backbone: bool = param(True, "fuzzy adaptive ILC also learns u_k+1 = u_k + c (Kp e_k + "
-                           "Kd de_k) (Eq. 6-7a) with the fuzzy-tuned Kp, Kd of Eq. 8")
-    q_cutoff: float = param(26.6, "zero-phase Butterworth Q filter on the learned torques "
-                            "(order 2, forward-backward); 0 = off", "Hz", 0.0)
-    backbone_gain: float = param(0.2541, "scale c of the backbone's learning gains", "", 0.0)
-
-
-@dataclass(frozen=True)
-class NoilcConfig:
-    """Norm-optimal ILC (`noilc`): u_k+1 = u_k + L e_k, L = (G^T W G + w I)^-1 G^T W on the
-    nominal model's lifted closed loop (src/scara_control/README.md, 'Norm-optimal ILC')."""
-
-    weights: list[float] = param([1.0] * 4, "W: weight of each joint's position error", "",
-                                 0.0)
-    w_rel: float = param(1.0e-4, "input weight w = w_rel * ||W^1/2 G||_2^2 (the rule for w)",
-                         "", 1e-12, 1e6)
-    subsamples: int = param(
-        1, "m: the cost weights the nominal model's positions at t_n + j dt / m, j = 1..m "
-        "(1 = the sampled-only law)", "", 1, 32)
-    sample_weight: float = param(
-        4.0, "weight of the sample rows (j = m) relative to the between-sample rows", "",
-        1e-6, 1e6)
-    supervisor: bool = param(True, "watch the run: roll back, raise w, stop learning")
-    rise_factor: float = param(
-        1.1, "supervisor: an iteration whose error score exceeds rise_factor x the best so "
-        "far rolls the memory back to the best iteration's", "", 1.0, 100.0)
-    w_raise: float = param(10.0, "supervisor: factor on w_rel at each rollback", "", 1.0,
-                           1e6)
-    max_raises: int = param(3, "supervisor: raises of w before learning stops", "", 0, 20)
-    averaging: bool = param(
-        True, "once the error score stops falling, learn with gain 1 / (j + 1) at the j-th "
-        "iteration since: u becomes the iteration-domain mean of the one-shot updates, which "
-        "averages out measurement noise")
-    stall_ratio: float = param(
-        0.99, "averaging starts at the first iteration whose error score exceeds "
-        "stall_ratio x the previous iteration's", "", 0.0, 10.0)
-    min_gain: float = param(0.05, "averaging: the learning gain's floor", "", 0.0, 1.0)
+    """`name` if a law of that name is installed; UnknownControllerError (listing the
+    installed names) otherwise."""
+    from scara_control.laws import check_law_name
+    from scara_control.law_api import UnknownLawError
+    try:
+        return check_law_name(name)
+    except UnknownLawError as exc:
+        raise UnknownControllerError(str(exc)) from None
 
 
 @dataclass(frozen=True)
@@ -125,40 +50,45 @@ class StabilityConfig:
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """params/controller.yaml, 'controller.*'."""
+    """params/controller.yaml, 'controller.*': what every law shares (each law's own
+    parameters are under its namespace, scara_control.laws)."""
 
-    name: str = param("fuzzy_adaptive_ilc", "control law", "", choices=CONTROLLER_NAMES)
+    name: str = param("fuzzy_adaptive_ilc", "control law (an installed law's name)")
     kp0: list[float] = param([2.4e4] * 4, "Kp0 (Eq. 26)", "N m/rad", 0.0)
     kd0: list[float] = param([120.0] * 4, "Kd0 (Eq. 26)", "N m s/rad", 0.0)
     feedforward: bool = param(True, "model torque feedforward of Figure 8 on/off")
     feedforward_sampling: str = param(
         "average", "torque feedforward held over [t_n, t_n+1]: the 'start' sample or the "
         "'average' of its two ends (trapezoid)", "", choices=("start", "average"))
-    fuzzy_enabled: bool = param(True, "fuzzy gain tuning Kp = Kp0 + dKp (Eq. 8) on/off")
-    adaptive: AdaptiveConfig = field(default_factory=AdaptiveConfig)
-    robust: RobustConfig = field(default_factory=RobustConfig)
-    ilc: IlcConfig = field(default_factory=IlcConfig)
-    noilc: NoilcConfig = field(default_factory=NoilcConfig)
     stability: StabilityConfig = field(default_factory=StabilityConfig)
 
     def __post_init__(self) -> None:
-        for name, v, n in (("kp0", self.kp0, 4), ("kd0", self.kd0, 4),
-                           ("adaptive.alpha", self.adaptive.alpha, 5),
-                           ("robust.d", self.robust.d, 4),
-                           ("ilc.d_gamma_d", self.ilc.d_gamma_d, 4),
-                           ("ilc.pd_gamma_p", self.ilc.pd_gamma_p, 4),
-                           ("ilc.pd_gamma_d", self.ilc.pd_gamma_d, 4),
-                           ("noilc.weights", self.noilc.weights, 4)):
+        for name, v, n in (("kp0", self.kp0, 4), ("kd0", self.kd0, 4)):
             if len(v) != n:
                 raise ParameterError(f"parameter 'controller.{name}' needs {n} entries, "
                                      f"got {len(v)}")
 
 
 def build_controller_config(flat: Mapping[str, Any]) -> ControllerConfig:
-    """ControllerConfig from flat params; an unknown name lists the valid ones."""
+    """ControllerConfig from flat params; an unknown name lists the installed ones."""
     if "controller.name" in flat:
         check_controller_name(str(flat["controller.name"]))
-    return build(ControllerConfig, flat, "controller.")
+    return build(ControllerConfig, {k: v for k, v in flat.items()
+                                    if k.startswith("controller.")}, "controller.")
+
+
+CONTROLLER_HEADS = {"controller", "nominal", "memory"}  # + each law's sections
+
+
+def build_law_configs(flat: Mapping[str, Any], name: str) -> tuple[Any, dict[str, Any]]:
+    """(law `name`'s own config, {section: config} of every installed law's sections)
+    from flat params; every section present is checked, the missing take the defaults."""
+    from scara_control.laws import get_law, law_sections
+
+    get_law(name)  # a broken plug-in fails here, with its name and distribution
+    sections = {prefix: build(cls, flat, prefix + ".")
+                for prefix, cls in law_sections().items()}
+    return sections[get_law(name).namespace], sections
 
 
 @dataclass(frozen=True)
@@ -217,7 +147,7 @@ class ExperimentConfig:
     """Everything a run needs except the plant model itself (built by the engine)."""
 
     controller: ControllerConfig
-    fuzzy: Any  # scara_control.fuzzy.FuzzyConfig
+    fuzzy: Any  # scara_control.fuzzy.FuzzyConfig ('fuzzy.*', the fuzzy law's scheduler)
     nominal: RobotParams  # the controller's (mismatched) robot model
     scenario: ScenarioConfig
     iterations: int = 15
@@ -227,6 +157,16 @@ class ExperimentConfig:
     path: Any = None  # scara_traj.path.PathConfig
     overrides: Mapping[str, Any] = field(default_factory=dict)
     nominal_extras: NominalExtras = field(default_factory=NominalExtras)
+    law: Any = None  # the chosen law's own config (its namespace; None: the defaults)
+    sections: Mapping[str, Any] = field(default_factory=dict)  # every law section, built
+
+    @property
+    def law_config(self) -> Any:
+        """The chosen law's config (its defaults when built by hand without one)."""
+        if self.law is not None:
+            return self.law
+        from scara_control.laws import get_law
+        return get_law(self.controller.name).config()
 
 
 def _only(flat: Mapping[str, Any], heads: set[str], where: str) -> dict[str, Any]:
@@ -261,9 +201,12 @@ def load_experiment(files: ParamFiles | None = None, iterations: int = 15,
         check_controller_name(str(ctrl["controller.name"]))
     plant = node_params(folder, "plant", overrides)
     traj = node_params(folder, "trajectory", overrides)
-    _only(ctrl, {"controller", "fuzzy", "nominal", "memory"}, "the controller")
+    from scara_control.laws import law_sections
+    _only(ctrl, CONTROLLER_HEADS | {p.split(".")[0] for p in law_sections()},
+          "the controller")
     controller = build_controller_config(ctrl)
-    fuzzy = build(FuzzyConfig, ctrl, "fuzzy.")
+    law, sections = build_law_configs(ctrl, controller.name)
+    fuzzy = sections.get("fuzzy") or build(FuzzyConfig, ctrl, "fuzzy.")
     nominal, extras = build_nominal(ctrl)
     scen_heads = {f.name for f in fields(ScenarioConfig)}
     plant_heads = {f.name for f in fields(PlantConfig)}
@@ -285,4 +228,5 @@ def load_experiment(files: ParamFiles | None = None, iterations: int = 15,
     _only(traj, {"robot", "path"}, "the trajectory")
     path = build(PathConfig, traj, "path.")
     return ExperimentConfig(controller, fuzzy, nominal, scenario, iterations, files, robot,
-                            plant_cfg, path, {**read_overrides(folder), **overrides}, extras)
+                            plant_cfg, path, {**read_overrides(folder), **overrides}, extras,
+                            law, sections)

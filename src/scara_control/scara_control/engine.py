@@ -21,10 +21,13 @@ from typing import Any, Callable, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from scara_control.config import CONTROLLER_NAMES, ExperimentConfig, load_experiment
-from scara_control.controllers import Controller, make_controller, nominal_model
+from scara_control.config import (ExperimentConfig, StabilityConfig, controller_names,
+                                  load_experiment)
+from scara_control.controllers import make_controller, nominal_model
+from scara_control.law_api import Law
 from scara_control.metrics import (IterationErrors, error_rows, iteration_errors,
                                    tracking_errors, true_errors, write_errors, write_summary)
+from scara_control.laws import get_law
 from scara_control.overrides import parse_sets
 from scara_control.stability import StabilityReport, check_controller, enforce
 from scara_common.config import to_dict
@@ -78,7 +81,7 @@ class Setup:
 
     config: ExperimentConfig
     reference: Any
-    controller: Controller
+    controller: Law
     simulator: PlantSimulator
     plant: Plant
     dense_q_d: Array | None = None  # the path at the dense grid (path.dense_reference)
@@ -104,7 +107,8 @@ def build_setup(config: ExperimentConfig, reference: Any = None, plant: Plant | 
         dense_q_d = _dense_path(reference, robot, m)
     sim = PlantSimulator(plant, dist, sensor, reference.dt, m if dense_q_d is not None else 1)
     nominal = nominal_model(config.controller.name, config.nominal, config.nominal_extras)
-    ctrl = make_controller(config.controller, reference, nominal, config.fuzzy)
+    ctrl = make_controller(config.controller, config.law_config, reference, nominal,
+                           {"fuzzy": config.fuzzy, **config.sections})
     return Setup(config, reference, ctrl, sim, plant, dense_q_d)
 
 
@@ -132,8 +136,9 @@ def check_stability(setup: Setup) -> StabilityReport:
     return rep
 
 
-def run_iteration(ctrl: Controller, sim: PlantSimulator, reference: Any, iteration: int,
-                  dense_q_d: Array | None = None) -> IterationRecord:
+def run_iteration(ctrl: Law, sim: PlantSimulator, reference: Any, iteration: int,
+                  dense_q_d: Array | None = None, limit: float | None = None
+                  ) -> IterationRecord:
     """One pass of the path: the loop every engine (batch or ROS) must reproduce. With the
     path on the simulator's dense grid (`dense_q_d`), the record has the sampled and
     continuous errors of the true motion too."""
@@ -142,7 +147,10 @@ def run_iteration(ctrl: Controller, sim: PlantSimulator, reference: Any, iterati
     taus, applied, x_true = np.empty((n_s - 1, 4)), np.empty((n_s - 1, 4)), np.empty((n_s, 8))
     sim.reset(np.concatenate([reference.q[0], reference.dq[0]]), iteration)
     ctrl.reset_iteration()
-    limit = ctrl.config.stability.divergence_limit
+    if limit is None:  # controller.stability.divergence_limit (the laws' shared config)
+        shared = getattr(ctrl, "shared", None)
+        limit = (shared.stability if shared is not None
+                 else StabilityConfig()).divergence_limit
     q_d = reference.q
     for n in range(n_s - 1):
         q, dq = sim.measure()
@@ -181,7 +189,8 @@ def run(setup: Setup, iterations: int | None = None,
     t0 = time.perf_counter()
     for k in range(1, n_it + 1):
         rec = run_iteration(setup.controller, setup.simulator, setup.reference, k,
-                            setup.dense_q_d)
+                            setup.dense_q_d,
+                            setup.config.controller.stability.divergence_limit)
         result.iterations.append(rec)
         if progress is not None:
             progress(rec.errors)
@@ -193,7 +202,9 @@ def scenario_dict(config: ExperimentConfig) -> dict[str, Any]:
     """The scenario block of summary.json (engine's, coordinator's, sweep points'): every
     resolved parameter of the run (disturbances, sensor, seed, controller, fuzzy, nominal
     model, robot, plant, path) plus the overrides and the params files."""
+    spec = get_law(config.controller.name)
     return {**to_dict(config.scenario), "controller_config": to_dict(config.controller),
+            "law_config": {spec.namespace: to_dict(config.law_config)},
             "fuzzy": to_dict(config.fuzzy),
             "nominal": {**to_dict(config.nominal), **to_dict(config.nominal_extras)},
             "robot": to_dict(config.robot), "plant": to_dict(config.plant),
@@ -250,7 +261,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m scara_control.engine", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--controller", choices=None, default=None,
-                    help=f"control law ({', '.join(CONTROLLER_NAMES)}); default from "
+                    help=f"control law ({', '.join(controller_names())}); default from "
                     "params/controller.yaml")
     ap.add_argument("--iterations", type=int, default=15)
     ap.add_argument("--out", type=Path, required=True, help="run folder to write")

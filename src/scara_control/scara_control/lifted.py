@@ -81,7 +81,7 @@ def norm_optimal_gain(g_pos: Array, weights: Array, w_rel: float) -> NormOptimal
     if contraction > 1.0 + MONOTONE_TOL:
         raise NonMonotoneError(
             f"noilc: the nominal lifted loop is not monotone: ||I - G L||_2 = "
-            f"{contraction:.4f} > 1 (controller.noilc.weights {wts.tolist()}, w = {w:.4g})")
+            f"{contraction:.4f} > 1 (noilc.weights {wts.tolist()}, w = {w:.4g})")
     return NormOptimalGain(learning, w, contraction, float(np.mean(sv2 > w)),
                            float(np.sqrt(sv2[-1])), float(np.sqrt(sv2[0])),
                            time.perf_counter() - t0)

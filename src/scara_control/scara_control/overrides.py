@@ -38,6 +38,8 @@ def _heads(cls: type) -> set[str]:
 def node_heads() -> dict[str, set[str]]:
     """The first name segment of each node's parameters (from the config dataclasses the
     nodes declare; the nodes themselves refuse an unknown full name at start)."""
+    from scara_control.config import CONTROLLER_HEADS
+    from scara_control.laws import law_sections
     from scara_sim.disturbance import ScenarioConfig
     from scara_sim.plant import PlantConfig
 
@@ -45,7 +47,7 @@ def node_heads() -> dict[str, set[str]]:
         "plant": {"robot", "mode", "idle_rate", "reset_state"} | _heads(PlantConfig)
         | _heads(ScenarioConfig),
         "trajectory": {"robot", "path"},
-        "controller": {"controller", "fuzzy", "nominal", "memory"},
+        "controller": CONTROLLER_HEADS | {p.split(".")[0] for p in law_sections()},
         "coordinator": {"iterations", "startup_timeout", "service_timeout", "run_timeout",
                         "record", "session"},
         "viewer": {"robot", "markers"},
