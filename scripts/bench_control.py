@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from scara_control import engine
-from scara_control.config import CONTROLLER_NAMES, load_experiment
+from scara_control.config import controller_names, load_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
 GOAL_MS = 15.0  # issue 11 (issue 5 asked 20 ms)
@@ -118,11 +118,11 @@ def main() -> None:
 
     t_plant = best_of(plant_only, 7)
     rows = {}
-    for name in CONTROLLER_NAMES:
+    for name in controller_names():
         variants = [(name, {"controller.name": name})]
         if name == "fuzzy_adaptive_ilc":
             variants.append((name + "/exact_fuzzy", {"fuzzy.evaluation": "exact"}))
-            variants.append((name + "/no_fuzzy", {"controller.fuzzy_enabled": False}))
+            variants.append((name + "/no_fuzzy", {"fuzzy_adaptive_ilc.fuzzy_enabled": False}))
             variants.append((name + "/general_law", {}))  # the law unfused (reference)
         for label, over in variants:
             s = engine.build_setup(load_experiment(iterations=1, overrides=over), ref, plant)

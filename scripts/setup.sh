@@ -19,6 +19,16 @@ fi
 site="$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
 printf '%s\n' "$root/src/scara_common" "$root/src/scara_sim" "$root/src/scara_traj" "$root/src/scara_control" \
   > "$site/scara_src.pth"
+# scara_control's distribution metadata (its entry points: the control laws, group
+# 'scara.laws', docs/laws.md): an editable install, so the code stays the src/ tree's.
+# Re-run when its setup files change (a new entry point); a no-op otherwise.
+laws_stamp=.venv/.scara_control.sha
+laws_want="$(cat src/scara_control/setup.py src/scara_control/setup.cfg | sha256sum | cut -d' ' -f1) $root"
+if [ "$(cat "$laws_stamp" 2>/dev/null)" != "$laws_want" ]; then
+  echo "[setup] registering scara_control's entry points (pip install -e src/scara_control)" >&2
+  .venv/bin/python -m pip install -q --no-deps --no-build-isolation -e src/scara_control
+  echo "$laws_want" > "$laws_stamp"
+fi
 # The compiled plant step (src/scara_step: C++17 against the pin wheel's headers; optional:
 # without it integrator.implementation 'auto' runs the Python step). Built once per source
 # and requirements state; a missing compiler or a failed build is one log line, not a failure.

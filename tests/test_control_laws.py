@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from _sim_helpers import short_reference
 
-from scara_control.config import (CONTROLLER_NAMES, UnknownControllerError,
-                                  build_controller_config, load_experiment)
-from scara_control.controllers import CONTROLLERS, ControllerError, make_controller
+from scara_control.config import (UnknownControllerError, build_controller_config,
+                                  build_law_configs, controller_names, load_experiment)
+from scara_control.controllers import ControllerError, make_controller
 from scara_common.config import ParameterError
 from scara_sim.disturbance import (Disturbance, DisturbanceConfig, NonPeriodicConfig,
                                    PeriodicConfig, RandomPhaseConfig, Sensor, SensorConfig)
@@ -33,24 +33,40 @@ def nominal(exp):
     return LumpedDynamics(exp.nominal)
 
 
+SHARED = {f.name for f in dataclasses.fields(build_controller_config({}))}
+
+
 def ctrl_of(exp, ref, nominal, **changes):
-    cfg = dataclasses.replace(exp.controller, **changes)
-    return make_controller(cfg, ref, nominal, exp.fuzzy)
+    """The law controller.name (with `changes`: shared fields to ControllerConfig, the
+    rest to the law's own config)."""
+    cfg = dataclasses.replace(exp.controller, **{k: v for k, v in changes.items()
+                                                 if k in SHARED})
+    law = dataclasses.replace(exp.sections[cfg.name], **{k: v for k, v in changes.items()
+                                                         if k not in SHARED})
+    return make_controller(cfg, law, ref, nominal, exp.sections)
 
 
-def test_unknown_controller_lists_valid_names(exp):
+def fa(exp):
+    return exp.sections["fuzzy_adaptive_ilc"]
+
+
+def test_unknown_controller_lists_installed_names(exp):
+    names = ", ".join(controller_names())
+    assert {"fuzzy_adaptive_ilc", "d_ilc", "pd_ilc", "ocl_pd_ilc", "noilc",
+            "feedforward_pd"} <= set(controller_names())
     with pytest.raises(UnknownControllerError,
-                       match="unknown controller 'p_ilc'; valid names: fuzzy_adaptive_ilc, "
-                       "d_ilc, pd_ilc, ocl_pd_ilc, noilc, feedforward_pd"):
-        build_controller_config({"controller.name": "p_ilc"})
+                       match=f"^unknown controller 'no_such_law'; installed laws: {names}$"):
+        build_controller_config({"controller.name": "no_such_law"})
     with pytest.raises(UnknownControllerError, match="unknown controller 'x'"):
         load_experiment(overrides={"controller.name": "x"})
-    assert set(CONTROLLERS) == set(CONTROLLER_NAMES)
 
 
 def test_config_messages():
-    with pytest.raises(ParameterError, match=r"'controller.adaptive.alpha' needs 5 entries"):
-        build_controller_config({"controller.adaptive.alpha": [82.0] * 4})
+    with pytest.raises(ParameterError,
+                       match=r"'fuzzy_adaptive_ilc.adaptive.alpha' needs 5 entries"):
+        build_law_configs({"fuzzy_adaptive_ilc.adaptive.alpha": [82.0] * 4}, "d_ilc")
+    with pytest.raises(ParameterError, match=r"^unknown parameter 'pd_ilc.gamma'$"):
+        load_experiment(overrides={"pd_ilc.gamma": [1.0] * 4})
     with pytest.raises(ParameterError, match="unknown parameter 'controller.gain'"):
         build_controller_config({"controller.gain": 1.0})
     with pytest.raises(ParameterError, match=r"unknown parameter 'plant.x' \(no node of the "
@@ -93,13 +109,13 @@ def test_ilc_updates_use_shifted_errors(exp, ref, nominal, name):
     rng = np.random.default_rng(1)
     e, de = rng.normal(size=(N, 4)) * 1e-4, rng.normal(size=(N, 4)) * 1e-3
     _feed(c, ref, e, de)
-    ilc = exp.controller.ilc
+    law = exp.sections[name]
     if name == "d_ilc":
-        expect = np.array(ilc.d_gamma_d) * de[1:]
+        expect = np.array(law.gamma_d) * de[1:]
     elif name == "pd_ilc":
-        expect = np.array(ilc.pd_gamma_p) * e[1:] + np.array(ilc.pd_gamma_d) * de[1:]
+        expect = np.array(law.gamma_p) * e[1:] + np.array(law.gamma_d) * de[1:]
     else:  # Eq. 7a: tau_fore = Kp e_k + Kd de_k
-        expect = ilc.ocl_gain * (np.array(exp.controller.kp0) * e[1:]
+        expect = law.gain * (np.array(exp.controller.kp0) * e[1:]
                                  + np.array(exp.controller.kd0) * de[1:])
     u = c.memory.get("u")
     np.testing.assert_allclose(u[:-1], expect, rtol=1e-8, atol=1e-9)
@@ -115,9 +131,9 @@ def test_ilc_updates_use_shifted_errors(exp, ref, nominal, name):
 
 def test_fuzzy_adaptive_eq10_current_iteration(exp, ref, nominal):
     c = ctrl_of(exp, ref, nominal, fuzzy_enabled=False,
-                adaptive=dataclasses.replace(exp.controller.adaptive, current_iteration=True),
-                ilc=dataclasses.replace(exp.controller.ilc, backbone=False))
-    ad, rb = exp.controller.adaptive, exp.controller.robust
+                adaptive=dataclasses.replace(fa(exp).adaptive, current_iteration=True),
+                backbone=False)
+    ad, rb = fa(exp).adaptive, fa(exp).robust
     rng = np.random.default_rng(2)
     e, de = rng.normal(size=(N, 4)) * 1e-4, rng.normal(size=(N, 4)) * 1e-3
     c.reset_iteration()
@@ -153,10 +169,10 @@ def test_normalised_regressor_from_the_raw_regressor(exp, ref, nominal):
 def test_fuzzy_adaptive_eq10_deferred(exp, ref, nominal):
     """current_iteration false (default): gamma_k(n) = gamma_k-1(n) + alpha zeta(n)^T
     y(n + 1) applied at the iteration's end; the commands of iteration k use gamma_k-1."""
-    ad, rb = exp.controller.adaptive, exp.controller.robust
-    assert not ad.current_iteration and exp.controller.ilc.shift == 1
+    ad, rb = fa(exp).adaptive, fa(exp).robust
+    assert not ad.current_iteration and fa(exp).shift == 1
     c = ctrl_of(exp, ref, nominal, fuzzy_enabled=False,
-                ilc=dataclasses.replace(exp.controller.ilc, backbone=False))
+                backbone=False)
     rng = np.random.default_rng(7)
     e, de = rng.normal(size=(N, 4)) * 1e-4, rng.normal(size=(N, 4)) * 1e-3
     kp0, kd0, alpha = (np.array(v) for v in (exp.controller.kp0, exp.controller.kd0, ad.alpha))
@@ -187,8 +203,8 @@ def test_fuzzy_adaptive_eq10_deferred(exp, ref, nominal):
 
 def test_switches_remove_terms(exp, ref, nominal):
     off = ctrl_of(exp, ref, nominal, fuzzy_enabled=False, feedforward=False,
-                  adaptive=dataclasses.replace(exp.controller.adaptive, enabled=False),
-                  robust=dataclasses.replace(exp.controller.robust, enabled=False))
+                  adaptive=dataclasses.replace(fa(exp).adaptive, enabled=False),
+                  robust=dataclasses.replace(fa(exp).robust, enabled=False))
     off.reset_iteration()
     e, de = np.full(4, 1e-4), np.full(4, -1e-3)
     tau = off.command(3, ref.q[3] - e, ref.dq[3] - de)
@@ -199,8 +215,8 @@ def test_switches_remove_terms(exp, ref, nominal):
 def test_fuzzy_gains_enter_the_law(exp, ref, nominal):
     from scara_control.fuzzy import FuzzyScheduler
     c = ctrl_of(exp, ref, nominal,
-                adaptive=dataclasses.replace(exp.controller.adaptive, enabled=False),
-                robust=dataclasses.replace(exp.controller.robust, enabled=False))
+                adaptive=dataclasses.replace(fa(exp).adaptive, enabled=False),
+                robust=dataclasses.replace(fa(exp).robust, enabled=False))
     c.reset_iteration()
     e, de = np.array([0.01, -0.002, 0.0, 0.004]), np.array([0.02, 0.0, -0.005, 0.01])
     tau = c.command(4, ref.q[4] - e, ref.dq[4] - de)
@@ -249,13 +265,13 @@ def test_sensor_noise_and_quantization():
 
 def test_backbone_learns_eq6_with_fuzzy_gains_and_q_filter(exp, ref, nominal):
     from scara_control.controllers import q_filter
-    off = dataclasses.replace(exp.controller.adaptive, enabled=False)
-    rob = dataclasses.replace(exp.controller.robust, enabled=False)
+    off = dataclasses.replace(fa(exp).adaptive, enabled=False)
+    rob = dataclasses.replace(fa(exp).robust, enabled=False)
     c = ctrl_of(exp, ref, nominal, adaptive=off, robust=rob)
     rng = np.random.default_rng(5)
     e, de = rng.normal(size=(N, 4)) * 1e-4, rng.normal(size=(N, 4)) * 1e-3
     _feed(c, ref, e, de)
-    ilc = exp.controller.ilc
+    ilc = fa(exp)
     raw = np.zeros((N, 4))  # Eq. 6-7a with the Eq. 8 gains recorded at each sample
     raw[:-1] = ilc.backbone_gain * (c.kp_used[1:] * e[1:] + c.kd_used[1:] * de[1:])
     np.testing.assert_allclose(c.memory.get("u"), q_filter(raw, ilc.q_cutoff, ref.dt),
@@ -311,11 +327,11 @@ def test_fused_law_is_the_general_law(exp, changes):
 
     over = {"disturbance.periodic.enabled": True, "disturbance.non_periodic.enabled": True}
     if changes.get("robust_off"):
-        over["controller.robust.enabled"] = False
+        over["fuzzy_adaptive_ilc.robust.enabled"] = False
     if changes.get("backbone_off"):
-        over["controller.ilc.backbone"] = False
+        over["fuzzy_adaptive_ilc.backbone"] = False
     if "fuzzy_enabled" in changes:
-        over["controller.fuzzy_enabled"] = False
+        over["fuzzy_adaptive_ilc.fuzzy_enabled"] = False
     if changes.get("exact_fuzzy"):
         over["fuzzy.evaluation"] = "exact"
     runs = []
@@ -332,7 +348,7 @@ def test_fused_law_is_the_general_law(exp, changes):
 
 
 def test_fused_law_needs_the_reference_regressor_and_deferred_update(exp, ref, nominal):
-    for ad in (dataclasses.replace(exp.controller.adaptive, current_iteration=True),
-               dataclasses.replace(exp.controller.adaptive, regressor_at="measured")):
+    for ad in (dataclasses.replace(fa(exp).adaptive, current_iteration=True),
+               dataclasses.replace(fa(exp).adaptive, regressor_at="measured")):
         assert not ctrl_of(exp, ref, nominal, adaptive=ad).fused
     assert ctrl_of(exp, ref, nominal).fused

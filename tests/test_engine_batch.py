@@ -39,7 +39,7 @@ def full_ref():
 
 
 def test_learning_lowers_rms_and_outputs(full_ref, plant, tmp_path):
-    s = setup_of(full_ref, plant, 3, **{"controller.fuzzy_enabled": False})
+    s = setup_of(full_ref, plant, 3, **{"fuzzy_adaptive_ilc.fuzzy_enabled": False})
     res = engine.run(s)
     rms = np.array([it.e_rms_deg for it in res.errors])
     assert np.all(rms[1] < rms[0]) and np.all(rms[2] < rms[1])
@@ -64,7 +64,7 @@ def test_feedforward_pd_repeats_and_ilc_differs(ref, plant):
 
 
 def test_resume_from_saved_memory_is_exact(ref, plant, tmp_path):
-    over = {"controller.fuzzy_enabled": False, "disturbance.random_phase.enabled": True,
+    over = {"fuzzy_adaptive_ilc.fuzzy_enabled": False, "disturbance.random_phase.enabled": True,
             "sensor.noise_enabled": True}
     straight = engine.run(setup_of(ref, plant, 3, **over)).errors
     s = setup_of(ref, plant, 2, **over)
@@ -78,9 +78,9 @@ def test_resume_from_saved_memory_is_exact(ref, plant, tmp_path):
 
 
 def test_unstable_configuration_is_refused(ref, plant):
-    s = setup_of(ref, plant, 1, **{"controller.fuzzy_enabled": False,
-                                   "controller.adaptive.normalize": False,
-                                   "controller.adaptive.current_iteration": True})
+    s = setup_of(ref, plant, 1, **{"fuzzy_adaptive_ilc.fuzzy_enabled": False,
+                                   "fuzzy_adaptive_ilc.adaptive.normalize": False,
+                                   "fuzzy_adaptive_ilc.adaptive.current_iteration": True})
     with pytest.raises(UnstableLoopError, match="discrete PD loop unstable: spectral radius"):
         engine.run(s)
 
@@ -92,7 +92,7 @@ def test_cli_unknown_controller(capsys, tmp_path):
 
 
 def test_divergence_is_a_clear_error(ref, plant):
-    s = setup_of(ref, plant, 1, **{"controller.fuzzy_enabled": False,
+    s = setup_of(ref, plant, 1, **{"fuzzy_adaptive_ilc.fuzzy_enabled": False,
                                    "controller.stability.divergence_limit": 1e-9})
     with pytest.raises(engine.DivergenceError, match=r"iteration 1, sample \d+: \|e\| = "):
         engine.run(s)

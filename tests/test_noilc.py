@@ -48,20 +48,20 @@ def test_noilc_refuses_a_non_monotone_nominal_loop():
     model the update then makes the error grow in the 2-norm."""
     exp = load_experiment(iterations=1)
     ref = short_reference(60)
-    sampled = dataclasses.replace(exp.controller.noilc, subsamples=1)
-    cfg = dataclasses.replace(exp.controller, name="noilc", noilc=dataclasses.replace(
-        sampled, weights=[1.0, 1.0, 1.0, 1e-6]))
+    sampled = dataclasses.replace(exp.sections["noilc"], subsamples=1)
+    cfg = dataclasses.replace(exp.controller, name="noilc")
+    uneven = dataclasses.replace(sampled, weights=[1.0, 1.0, 1.0, 1e-6])
     model = nominal_model("noilc", exp.nominal, exp.nominal_extras)
     with pytest.raises(NonMonotoneError, match=r"noilc: the nominal lifted loop is not "
-                       r"monotone: \|\|I - G L\|\|_2 = \d\.\d{4} > 1 \(controller\.noilc\."
+                       r"monotone: \|\|I - G L\|\|_2 = \d\.\d{4} > 1 \(noilc\."
                        r"weights \[1\.0, 1\.0, 1\.0, 1e-06\], w = "):
-        make_controller(cfg, ref, model)
-    ok = make_controller(dataclasses.replace(cfg, noilc=sampled), ref, model)
+        make_controller(cfg, uneven, ref, model)
+    ok = make_controller(cfg, sampled, ref, model)
     assert ok.gain.contraction <= 1.0
 
 
 def test_noilc_reaches_the_exact_model_limit_on_the_paper_plant():
-    setup = paper_plant_exact("noilc", 5, **{"controller.noilc.subsamples": 1})
+    setup = paper_plant_exact("noilc", 5, **{"noilc.subsamples": 1})
     errs = engine.run(setup).errors
     assert max(errs[-1].e_max_deg) <= 1e-8  # measured 2.3e-9 deg after 5 iterations
     assert max(errs[0].e_max_deg) > 5e-4  # 7.2e-4: the feedforward alone, exact model
@@ -87,14 +87,15 @@ def test_pd_run_lands_on_the_lifted_fixed_point():
     g = lifted_response(setup.plant.model, ref.q, ref.dq, ref.ddq, c.kp0, c.kd0, ref.dt)
     first = res.iterations[0]
     e0 = np.hstack([first.e[1:], first.de[1:]])
-    gamma = gain_direction(c.ilc.pd_gamma_p, c.ilc.pd_gamma_d, e0.shape[0])
+    pd = setup.config.sections["pd_ilc"]
+    gamma = gain_direction(pd.gamma_p, pd.gamma_d, e0.shape[0])
     floor = np.degrees(np.max(np.abs(learning_floor(g, e0, gamma)[:, :4]), axis=0))
     np.testing.assert_allclose(res.errors[-1].e_max_deg, floor, rtol=3e-3)
     assert np.all(floor > 4e-4)  # the floor is far from zero at 1 ms
     # at the fixed point the learning target is zero at the samples, the error is not
     last = res.iterations[-1]
-    target = np.array(c.ilc.pd_gamma_p) * last.e + np.array(c.ilc.pd_gamma_d) * last.de
-    ratio = np.max(np.abs(target[1:])) / np.max(np.abs(np.array(c.ilc.pd_gamma_p) * last.e))
+    target = np.array(pd.gamma_p) * last.e + np.array(pd.gamma_d) * last.de
+    ratio = np.max(np.abs(target[1:])) / np.max(np.abs(np.array(pd.gamma_p) * last.e))
     assert ratio < 0.03  # measured 0.012 after 40 iterations
 
 
@@ -178,11 +179,11 @@ def test_continuous_law_needs_the_path_config():
     exp, model, ref = _nominal_and_reference(8)
     bare = SimpleNamespace(**{k: getattr(ref, k) for k in ("t", "q", "dq", "ddq", "dt",
                                                             "n_samples")})
-    cfg = dataclasses.replace(exp.controller, name="noilc", noilc=dataclasses.replace(
-        exp.controller.noilc, subsamples=8))
+    cfg = dataclasses.replace(exp.controller, name="noilc")
+    dense = dataclasses.replace(exp.sections["noilc"], subsamples=8)
     with pytest.raises(ValueError, match=r"^noilc\.subsamples > 1 needs the reference's "
                        r"PathConfig \(reference\.config\)$"):
-        make_controller(cfg, bare, model)
+        make_controller(cfg, dense, bare, model)
 
 
 def test_hold_floor_against_scipy_least_squares():
@@ -238,7 +239,7 @@ def test_supervisor_keeps_a_diverging_run_bounded():
 
     ref = short_reference(100)
     base = {"controller.name": "noilc", "engine": "mujoco",
-            "mujoco.integrator": "implicitfast", "controller.noilc.subsamples": 1,
+            "mujoco.integrator": "implicitfast", "noilc.subsamples": 1,
             "controller.stability.divergence_limit": 10.0, "dense_points": 1}
     plant = None
 
@@ -250,8 +251,8 @@ def test_supervisor_keeps_a_diverging_run_bounded():
         res = engine.run(setup)
         return setup.controller, np.array([e.e_rms_deg for e in res.errors])
 
-    _, off = run(9, **{"controller.noilc.supervisor": False,
-                       "controller.noilc.averaging": False})
+    _, off = run(9, **{"noilc.supervisor": False,
+                       "noilc.averaging": False})
     assert off[-1].max() > 50.0 * off.min(axis=0).max()  # measured 9.8e-3 vs 1.2e-4 deg
     ctrl, on = run(40)
     assert np.all(on[-1] <= 1.1 * on.min(axis=0))
@@ -261,7 +262,7 @@ def test_supervisor_keeps_a_diverging_run_bounded():
     assert [e["action"] for e in sup] == ["rollback", "raise_w"]
     assert ctrl.learning and ctrl.w_rel == pytest.approx(1e-3)
     assert sup[1]["w"] == pytest.approx(10.0 * sup[0]["w"])
-    ctrl, stop = run(10, **{"controller.noilc.max_raises": 0, "controller.noilc.averaging": False})
+    ctrl, stop = run(10, **{"noilc.max_raises": 0, "noilc.averaging": False})
     assert [e["action"] for e in ctrl.events] == ["rollback", "stop_learning"]
     assert re.fullmatch(r"noilc: learning stopped at iteration 5: error score \S+ deg > "
                         r"1\.1 x the best \S+ deg \(iteration 3\) after 0 raises of w; "
@@ -280,7 +281,7 @@ def _noisy_short_run(iterations: int, **extra: object):  # noqa: ANN202
     cfg = load_experiment(iterations=iterations, overrides={
         "controller.name": "noilc", "sensor.noise_enabled": True, "sensor.noise_q": 1e-5,
         "sensor.quantization_enabled": True, "dense_points": 1,
-        "controller.noilc.supervisor": False, **extra})
+        "noilc.supervisor": False, **extra})
     setup = engine.build_setup(cfg, reference=ref, dense_q_d=ref.q)
     res = engine.run(setup)
     return setup.controller, np.array([np.sqrt(np.mean(r.e_true ** 2)) for r in
@@ -291,7 +292,7 @@ def test_averaging_removes_the_learned_copy_of_the_noise():
     """Without averaging the update copies each iteration's measured noise into the next
     input (true error ~ the noise); with 1 / (j + 1) the copy averages out. Oracle: the
     same run with averaging off, and the 1 / sqrt(j + 1) law of a mean of j + 1 draws."""
-    off_ctrl, off = _noisy_short_run(12, **{"controller.noilc.averaging": False})
+    off_ctrl, off = _noisy_short_run(12, **{"noilc.averaging": False})
     on_ctrl, on = _noisy_short_run(12)
     assert off_ctrl.events == [] and off_ctrl.learning_scale == 1.0
     (ev,) = on_ctrl.events
@@ -312,7 +313,7 @@ def test_averaging_leaves_a_falling_noise_free_run_unchanged():
     mem = []
     for avg in (True, False):
         cfg = load_experiment(iterations=6, overrides={
-            "controller.name": "noilc", "controller.noilc.averaging": avg,
+            "controller.name": "noilc", "noilc.averaging": avg,
             "dense_points": 1})
         setup = engine.build_setup(cfg, reference=ref, dense_q_d=ref.q)
         engine.run(setup)

@@ -13,11 +13,13 @@ import pytest
 
 from _sim_helpers import oracle_interval, oracle_replay
 from scara_control import engine
-from scara_control.config import CONTROLLER_NAMES, load_experiment
+from scara_control.config import load_experiment
 
 DT = 1e-3
 TARGET_Q, TARGET_DQ = 1e-9, 1e-8  # issue 18 [rad], [rad/s]
 M = 4  # dense output points per interval in the local check
+
+BUILT_IN = ("fuzzy_adaptive_ilc", "d_ilc", "pd_ilc", "ocl_pd_ilc", "noilc", "feedforward_pd")
 
 
 def _record(name: str, **over):  # noqa: ANN003, ANN202
@@ -29,7 +31,7 @@ def _record(name: str, **over):  # noqa: ANN003, ANN202
 def records() -> dict:
     """law -> (setup, record), the default (adaptive) plant; the first iterations of laws
     whose records are equal bit for bit share one oracle (an ILC's first pass is its PD)."""
-    return {name: _record(name) for name in CONTROLLER_NAMES}
+    return {name: _record(name) for name in BUILT_IN}
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +68,7 @@ def test_the_laws_records_differ_where_they_should(records) -> None:  # noqa: AN
         assert not np.array_equal(x[other], x["d_ilc"])
 
 
-@pytest.mark.parametrize("name", CONTROLLER_NAMES)
+@pytest.mark.parametrize("name", BUILT_IN)
 def test_every_sample_is_within_the_target_of_the_oracle(name, records, oracle) -> None:  # noqa: ANN001
     """Global: the plant's states against the oracle's replay of the same torques."""
     setup, rec = records[name]

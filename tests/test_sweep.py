@@ -33,7 +33,8 @@ def small(**extra):
     ({"law": ["pd_ilc"]}, "unknown key 'law' in sweep spec; valid keys: laws, iterations, "
      "set, grid, draws, params_dir"),
     ({"laws": []}, "laws: must be a non-empty list of controller names, got []"),
-    ({"laws": ["p_ilc"]}, "laws: unknown controller 'p_ilc'; valid names: fuzzy_adaptive_ilc"),
+    ({"laws": ["no_such_law"]}, "laws: unknown controller 'no_such_law'; installed laws: "
+     "d_ilc, "),
     ({"iterations": 0}, "iterations: must be an integer of at least 1, got 0"),
     ({"grid": {"path.dt": []}}, "grid.path.dt: an axis must be a non-empty list of values, "
      "got []"),
@@ -118,8 +119,8 @@ def test_draws_are_uniform_around_the_truth_and_paired():
 def test_point_hash_is_stable_across_orderings_and_processes():
     a = {"laws": ["pd_ilc", "d_ilc"], "iterations": 2,
          "set": {"friction.viscous": 0.06, "path.duration": 0.3},
-         "grid": {"controller.ilc.q_cutoff": [20.0, 30.0], "seed": [1]}}
-    b = {"grid": {"seed": [1], "controller.ilc.q_cutoff": [30.0, 20.0]},
+         "grid": {"fuzzy_adaptive_ilc.q_cutoff": [20.0, 30.0], "seed": [1]}}
+    b = {"grid": {"seed": [1], "fuzzy_adaptive_ilc.q_cutoff": [30.0, 20.0]},
          "set": {"path.duration": 0.3, "friction.viscous": 0.06},
          "iterations": 2, "laws": ["d_ilc", "pd_ilc"]}
     ka, kb = ([p.key for p in expand(parse_spec(d))] for d in (a, b))
@@ -237,6 +238,7 @@ def test_point_summary_records_every_resolved_parameter(tmp_path):
     leaves = {"iterations"} | {n for pre, obj in (
         ("controller.", cfg.controller), ("fuzzy.", cfg.fuzzy), ("nominal.", cfg.nominal),
         ("nominal.", cfg.nominal_extras),
+        *((k + ".", v) for k, v in cfg.sections.items() if k != "fuzzy"),
         ("robot.", cfg.robot), ("path.", cfg.path), ("", cfg.plant), ("", cfg.scenario))
         for n, _, _ in leaf_fields(obj, pre)}
     assert set(doc["resolved"]) == leaves and len(leaves) > 90

@@ -30,6 +30,7 @@ from typing import Any, Callable, Sequence
 from scara_common.config import ParameterError
 from scara_common.paths import params_dir
 from scara_control.domains import CELL_NODES, DomainClaim, domain_id, wait_for_nodes
+from scara_control.law_api import LawPluginError
 from scara_control.overrides import ros_args
 from scara_control.run_folder import check_params, prepare_run_dir, state_dir, write_params
 from scara_control.processes import (CellLaunchError, Launcher, NodeProcess, Stop, check_stop,
@@ -51,13 +52,15 @@ def _set_options(ap: argparse.ArgumentParser) -> None:
 
 
 def parser() -> argparse.ArgumentParser:
+    from scara_control.config import controller_names
+
     ap = argparse.ArgumentParser(prog="scara_control.cell", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", prog="scripts/run_experiment.sh",
                          help="one experiment over the four-node graph")
-    run.add_argument("--controller", metavar="NAME", help="fuzzy_adaptive_ilc (default), "
-                     "d_ilc, pd_ilc, ocl_pd_ilc, noilc, feedforward_pd")
+    run.add_argument("--controller", metavar="NAME", help="an installed law (default: "
+                     "controller.name of the params): " + ", ".join(controller_names()))
     run.add_argument("--iterations", type=int, default=15, metavar="N")
     run.add_argument("--out", metavar="DIR", help="run folder (default runs/ros_<date>_"
                      "<time>_<pid>); refused when it exists and is not empty")
@@ -392,7 +395,7 @@ def main(argv: Sequence[str] | None = None) -> int:
            "replay": "replay"}[args.command]
     try:
         return COMMANDS[args.command](args, env)
-    except (CellLaunchError, ParameterError) as exc:
+    except (CellLaunchError, ParameterError, LawPluginError) as exc:
         log(tag, f"error: {exc}")
         return 2
     except ValueError as exc:  # a refused bag, a bad path (ReplayError, PathError, ...)

@@ -27,7 +27,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from scara_control.config import ControllerConfig, NominalExtras, check_controller_name
 from scara_control.controllers import make_controller, nominal_model
-from scara_control.fuzzy import FuzzyConfig
+from scara_control.laws import get_law, law_sections
 from scara_control.memory import ILCMemory, check_memory_file
 from scara_common.cdr import cdr_header, joint_state_arrays, joint_state_cdr
 from scara_common.config import ParameterError, field_names
@@ -57,10 +57,12 @@ def timing_stats(arrivals: list[float], computes: list[float], dt: float) -> dic
             "late_periods": int(np.sum(period > 1.5 * dt * 1e6))}
 
 
-def declare(p: ParameterSource) -> tuple[ControllerConfig, FuzzyConfig, RobotParams,
+def declare(p: ParameterSource) -> tuple[ControllerConfig, Any, dict[str, Any], RobotParams,
                                           NominalExtras, str]:
-    """The controller's parameters (a live node's, or the launcher's ROS-free check): law,
-    fuzzy tuning, nominal model (+ extras), memory file (checked writable)."""
+    """The controller's parameters (a live node's, or the launcher's ROS-free check): the
+    shared 'controller.*', every installed law's sections ('<namespace>.*', with the
+    descriptors of its config dataclass), nominal model (+ extras), memory file (checked
+    writable). Returns (shared, the chosen law's config, {section: config}, ...)."""
     if p.value("controller.name") is not None:
         try:
             check_controller_name(str(p.value("controller.name")))
@@ -71,7 +73,9 @@ def declare(p: ParameterSource) -> tuple[ControllerConfig, FuzzyConfig, RobotPar
     if missing:
         raise ParameterError(f"missing required parameter '{missing[0]}'")
     config = p.declare_config(ControllerConfig, "controller.")
-    fuzzy = p.declare_config(FuzzyConfig, "fuzzy.")
+    spec = get_law(config.name)  # a broken plug-in: its name, distribution, exception
+    sections = {prefix: p.declare_config(cls, prefix + ".")
+                for prefix, cls in law_sections().items()}
     nominal = p.declare_config(RobotParams, "nominal.")
     extras = p.declare_config(NominalExtras, "nominal.")
     memory_file = p.declare_value("memory.file", "", "ILC memory file (.npz) loaded at start "
@@ -81,7 +85,7 @@ def declare(p: ParameterSource) -> tuple[ControllerConfig, FuzzyConfig, RobotPar
                     "coordinator sets it, between runs only)",
                     live="at the next ~/reset_iteration")
     p.check_unknown()
-    return config, fuzzy, nominal, extras, memory_file
+    return config, sections[spec.namespace], sections, nominal, extras, memory_file
 
 
 class ControllerNode:
@@ -90,8 +94,8 @@ class ControllerNode:
         """`args`: the node's own --ros-args; `loop`: a single-process cell's shared loop."""
         node, p = make_node("controller", context, args)
         self.node = node
-        self.config, self.fuzzy, self.nominal, self.nominal_extras, self.memory_file = \
-            declare(p)
+        (self.config, self.law_config, self.sections, self.nominal, self.nominal_extras,
+         self.memory_file) = declare(p)
         self.ctrl: Any = None
         self.n = 0
         self.armed = False
@@ -138,7 +142,7 @@ class ControllerNode:
             return
         ref = self.reference = reference_from_msg(msg)
         model = nominal_model(self.config.name, self.nominal, self.nominal_extras)
-        self.ctrl = make_controller(self.config, ref, model, self.fuzzy)
+        self.ctrl = make_controller(self.config, self.law_config, ref, model, self.sections)
         self.samples, self.dt = ref.n_samples, ref.dt
         self.limit = self.config.stability.divergence_limit
         log = self.node.get_logger()

@@ -88,7 +88,7 @@ def runs() -> list[Run]:
             ov = {**plant_overrides(ov[0]), **ov[1]}
         out.append(Run(f"reading_{key}", law, ov))
     for w in NOILC_W:
-        out.append(Run(f"noilc_w_{w:g}", "noilc", {"controller.noilc.w_rel": w}))
+        out.append(Run(f"noilc_w_{w:g}", "noilc", {"noilc.w_rel": w}))
     out.append(Run("noilc_paper_nominal", "noilc", {"nominal.ee_inertia": 0.0}))
     for law in ENGINE_LAWS:
         out.append(Run(f"engine_mujoco_{law}", law, {"engine": "mujoco"}))
@@ -104,11 +104,11 @@ MISMATCH_STEPS = ("default", "exact masses", "exact masses, plant ee_inertia 0",
 READINGS = (
     ("fuzzy_default", "fuzzy_adaptive_ilc", {}),
     ("fuzzy_eq10_same_iteration", "fuzzy_adaptive_ilc",
-     {"controller.adaptive.current_iteration": True}),
+     {"fuzzy_adaptive_ilc.adaptive.current_iteration": True}),
     ("fuzzy_mapping_linear", "fuzzy_adaptive_ilc", {"fuzzy.mapping": "linear"}),
-    ("fuzzy_no_backbone", "fuzzy_adaptive_ilc", {"controller.ilc.backbone": False}),
-    ("fuzzy_q_45hz", "fuzzy_adaptive_ilc", {"controller.ilc.q_cutoff": 45.0}),
-    ("fuzzy_q_off", "fuzzy_adaptive_ilc", {"controller.ilc.q_cutoff": 0.0}),
+    ("fuzzy_no_backbone", "fuzzy_adaptive_ilc", {"fuzzy_adaptive_ilc.backbone": False}),
+    ("fuzzy_q_45hz", "fuzzy_adaptive_ilc", {"fuzzy_adaptive_ilc.q_cutoff": 45.0}),
+    ("fuzzy_q_off", "fuzzy_adaptive_ilc", {"fuzzy_adaptive_ilc.q_cutoff": 0.0}),
     ("fuzzy_ff_start", "fuzzy_adaptive_ilc", {"controller.feedforward_sampling": "start"}),
     ("pd_default", "pd_ilc", {}),
     ("pd_ff_start", "pd_ilc", {"controller.feedforward_sampling": "start"}),
@@ -158,11 +158,12 @@ def floors(setup: Any, result: Any) -> dict[str, list[float]]:
     first = result.iterations[0]
     e0 = np.hstack([first.e[1:], first.de[1:]])
     s = e0.shape[0]
-    lam = c.adaptive.lam
+    sec = setup.config.sections  # each law's own config (its section)
+    lam = sec["fuzzy_adaptive_ilc"].adaptive.lam
     linear = dataclasses.replace(setup.config.fuzzy, mapping="linear")
     directions = {
-        "pd_ilc": gain_direction(c.ilc.pd_gamma_p, c.ilc.pd_gamma_d, s),
-        "d_ilc": gain_direction(0.0, c.ilc.d_gamma_d, s),
+        "pd_ilc": gain_direction(sec["pd_ilc"].gamma_p, sec["pd_ilc"].gamma_d, s),
+        "d_ilc": gain_direction(0.0, sec["d_ilc"].gamma_d, s),
         "fuzzy_gains": _backbone_direction(setup.config.fuzzy, c, s),
         "fuzzy_gains_linear": _backbone_direction(linear, c, s),
         "y_lambda": gain_direction(lam, 1.0, s)}

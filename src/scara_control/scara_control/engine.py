@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from scara_control.config import (ExperimentConfig, StabilityConfig, controller_names,
                                   load_experiment)
 from scara_control.controllers import make_controller, nominal_model
-from scara_control.law_api import Law
+from scara_control.law_api import Law, LawPluginError
 from scara_control.metrics import (IterationErrors, error_rows, iteration_errors,
                                    tracking_errors, true_errors, write_errors, write_summary)
 from scara_control.laws import get_law
@@ -277,7 +277,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         config = load_experiment(None, args.iterations, overrides, args.params_dir)
         setup = build_setup(config)
         result = run(setup, progress=lambda it: print(format_row(it), flush=True))
-    except ValueError as exc:
+    except (ValueError, LawPluginError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     path = write_run(args.out, setup, result)

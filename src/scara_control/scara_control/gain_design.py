@@ -207,8 +207,9 @@ def main() -> int:
     c = cfg.controller
     ref = make_reference(load_path_config(cfg.files.trajectory),
                          Kinematics(load_robot_params(cfg.files.robot)))
+    ocl = cfg.sections["ocl_pd_ilc"]  # the open-closed-loop law's alpha, beta (Eq. 7b)
     lg = compute_learning_gains(LumpedDynamics(cfg.nominal), ref, c.kp0, c.kd0,
-                                c.ilc.ocl_alpha, c.ilc.ocl_beta)
+                                ocl.alpha, ocl.beta)
     print(json.dumps(lg.as_dict(), indent=2))
     return 0
 

@@ -67,11 +67,12 @@ EXPERIMENTS = (
                {"controller.name": "pd_ilc", "controller.feedforward": False}),
     Experiment("feedforward_pd", "torque feedforward PD (Figure 8), no learning",
                {"controller.name": "feedforward_pd"}, 2),
-    Experiment("ablation_no_fuzzy", "ablation: fuzzy off", {"controller.fuzzy_enabled": False}),
+    Experiment("ablation_no_fuzzy", "ablation: fuzzy off",
+               {"fuzzy_adaptive_ilc.fuzzy_enabled": False}),
     Experiment("ablation_no_adaptive", "ablation: adaptive term off",
-               {"controller.adaptive.enabled": False}),
+               {"fuzzy_adaptive_ilc.adaptive.enabled": False}),
     Experiment("ablation_no_robust", "ablation: robust term off",
-               {"controller.robust.enabled": False}),
+               {"fuzzy_adaptive_ilc.robust.enabled": False}),
     Experiment("non_repeating", "fuzzy adaptive ILC, random phase + noise + quantisation",
                {"disturbance.random_phase.enabled": True, **NOISE}),
 )
@@ -277,12 +278,13 @@ def page_fields(runs_dir: Path, fig_rel: str, seconds: dict[str, float] | None,
                     _f(fa_last.e_ave_deg[j]), _f(PAPER_TABLE4["e_rms"][j]),
                     _f(fa_last.e_rms_deg[j]), _f(fa_last.e_cont_rms_deg[j])])
               for j in range(4)]
-    lg, ilc = facts["gains"], controller.ilc
-    used = {"d_ilc": f"Gd = {ilc.d_gamma_d[0]:g} ({ilc.d_gamma_d[0] / controller.kd0[0]:.4f}"
+    lg, sec = facts["gains"], facts["sections"]  # each law's own config (its section)
+    d, pd, ocl = sec["d_ilc"], sec["pd_ilc"], sec["ocl_pd_ilc"]
+    used = {"d_ilc": f"Gd = {d.gamma_d[0]:g} ({d.gamma_d[0] / controller.kd0[0]:.4f}"
                      " Kd0)",
-            "pd_ilc": f"Gp = {ilc.pd_gamma_p[0]:g}, Gd = {ilc.pd_gamma_d[0]:g}; backbone "
-                      f"c = {ilc.backbone_gain:g}",
-            "ocl_pd_ilc": f"c = {ilc.ocl_gain:g}"}
+            "pd_ilc": f"Gp = {pd.gamma_p[0]:g}, Gd = {pd.gamma_d[0]:g}; backbone "
+                      f"c = {sec['fuzzy_adaptive_ilc'].backbone_gain:g}",
+            "ocl_pd_ilc": f"c = {ocl.gain:g}"}
     gains = [_row([k, f"{r.gain:.4f}", f"{r.norm:.4f}", f"{r.radius:.4f}", used[k]])
              for k, r in lg.reports.items()]
     nan = float("nan")
@@ -407,10 +409,11 @@ def _model_facts(runs_dir: Path) -> dict[str, Any]:
     stab = read_summary(runs_dir / "fuzzy_adaptive").get("stability") or {}
     from scara_control.gain_design import compute_learning_gains
     lg = compute_learning_gains(LumpedDynamics(cfg.nominal), ref, cfg.controller.kp0,
-                                cfg.controller.kd0, cfg.controller.ilc.ocl_alpha,
-                                cfg.controller.ilc.ocl_beta)
+                                cfg.controller.kd0, cfg.sections["ocl_pd_ilc"].alpha,
+                                cfg.sections["ocl_pd_ilc"].beta)
     fr = load_plant_config(cfg.files.plant).friction
     return {"viscous": fr.viscous, "coulomb": fr.coulomb, "gains": lg,
+            "sections": cfg.sections,
             "reference": ref,
             "plant_eig": fmt(plant.model.mass_matrix(q)),
             "lumped_eig": fmt(LumpedDynamics(cfg.nominal).mass_matrix(q)),

@@ -36,7 +36,7 @@ import numpy as np
 import yaml
 
 from scara_common.config import ParameterError, flatten, to_dict
-from scara_control.config import CONTROLLER_NAMES, ExperimentConfig, load_experiment
+from scara_control.config import ExperimentConfig, controller_names, load_experiment
 from scara_control.overrides import route
 
 SPEC_KEYS = ("laws", "iterations", "set", "grid", "draws", "params_dir")
@@ -136,7 +136,7 @@ def parse_spec(doc: Any, base_dir: Path | None = None) -> Spec:
     if unknown:
         raise SweepSpecError(f"unknown key '{unknown[0]}' in sweep spec; valid keys: "
                              f"{', '.join(SPEC_KEYS)}")
-    laws = _laws(doc.get("laws", list(CONTROLLER_NAMES)))
+    laws = _laws(doc.get("laws", list(controller_names())))
     iterations = doc.get("iterations", 15)
     if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
         raise SweepSpecError(f"iterations: must be an integer of at least 1, got {iterations!r}")
@@ -166,9 +166,9 @@ def _laws(value: Any) -> tuple[str, ...]:
         raise SweepSpecError(f"laws: must be a non-empty list of controller names, got "
                              f"{value!r}")
     for law in value:
-        if law not in CONTROLLER_NAMES:
-            raise SweepSpecError(f"laws: unknown controller {law!r}; valid names: "
-                                 f"{', '.join(CONTROLLER_NAMES)}")
+        if law not in controller_names():
+            raise SweepSpecError(f"laws: unknown controller {law!r}; installed laws: "
+                                 f"{', '.join(controller_names())}")
     if len(set(value)) != len(value):
         raise SweepSpecError(f"laws: a law is listed twice in {value}")
     return tuple(value)
@@ -253,6 +253,7 @@ def resolved_params(config: ExperimentConfig) -> dict[str, Any]:
     """Every parameter of a run under its --set name (plain JSON values), plus iterations."""
     flat: dict[str, Any] = {"iterations": config.iterations}
     for prefix, obj in (("controller.", config.controller), ("fuzzy.", config.fuzzy),
+                        *((k + ".", v) for k, v in config.sections.items() if k != "fuzzy"),
                         ("nominal.", config.nominal), ("nominal.", config.nominal_extras),
                         ("robot.", config.robot),
                         ("path.", config.path), ("", config.plant), ("", config.scenario)):
