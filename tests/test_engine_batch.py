@@ -88,7 +88,7 @@ def test_unstable_configuration_is_refused(ref, plant):
 def test_cli_unknown_controller(capsys, tmp_path):
     assert engine.main(["--controller", "nope", "--iterations", "1", "--out",
                         str(tmp_path)]) == 2
-    assert "unknown controller 'nope'; valid names: fuzzy_adaptive_ilc" in capsys.readouterr().err
+    assert "unknown controller 'nope'; installed laws: d_ilc, " in capsys.readouterr().err
 
 
 def test_divergence_is_a_clear_error(ref, plant):

@@ -121,3 +121,10 @@ def test_broken_plug_in_is_named_with_its_distribution(tmp_path):
                          env=_with(site), capture_output=True, text=True, timeout=60)
     assert res.returncode != 0 and "law 'broken' (entry point 'broken_law:SPEC' of " \
         "distribution 'scara-broken-law') failed to load" in res.stderr, res.stderr
+
+
+def test_the_example_packages_own_tests_pass_installed(site):
+    """examples/p_ilc_law/tests against the installed package (its registration too)."""
+    out = _run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rs",
+                str(REPO / "examples" / "p_ilc_law" / "tests")], _with(site))
+    assert "4 passed" in out and "skipped" not in out, out

@@ -16,6 +16,10 @@ from scara_control.law_api import (ENTRY_POINT_GROUP, LawPluginError, LawSpec,
                                    UnknownLawError)
 
 
+NONE = ("none (no entry point of group 'scara.laws': scripts/setup.sh registers "
+        "scara_control's, docs/laws.md)")
+
+
 def _dist(ep: EntryPoint) -> str:
     d = getattr(ep, "dist", None)
     return d.metadata["Name"] if d is not None else "?"
@@ -48,7 +52,7 @@ def get_law(name: str) -> LawSpec:
     ep = eps.get(name)
     if ep is None:
         raise UnknownLawError(f"unknown controller '{name}'; installed laws: "
-                              f"{', '.join(sorted(eps)) or 'none'}")
+                              f"{', '.join(sorted(eps)) or NONE}")
     try:
         spec: Any = ep.load()
     except Exception as exc:  # a plug-in's own failure, reported with where it came from
