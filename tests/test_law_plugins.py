@@ -12,7 +12,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from ros_helpers import REPO, new_domain, ros_env
@@ -83,11 +82,9 @@ def test_p_ilc_by_name_in_engine_cells_and_sweep(site, tmp_path):
           "--workers", "0", "--no-progress"], _with(site))
     (point,) = (tmp_path / "sw" / "points").iterdir()
     runs["sweep"] = _errors(point / "summary.json")
-    assert runs["sweep"] == batch  # the same engine: bit for bit
-    assert runs["single"] == runs["cell"]  # the same lockstep graph: bit for bit
-    for it, b in zip(runs["cell"], batch):  # the cell against the engine (test_ros_cell)
-        for k in KEYS:
-            assert np.max(np.abs(np.array(it[k]) - b[k])) < 1e-9, k
+    # lockstep: the same plant steps from the same commands, so every error is bit for bit
+    # the batch engine's (measured: max difference 0.0 for each key and iteration)
+    assert runs["sweep"] == batch and runs["cell"] == batch and runs["single"] == batch
 
 
 def test_unknown_law_lists_the_installed_ones(site):
