@@ -125,3 +125,38 @@ def test_the_example_packages_own_tests_pass_installed(site):
     out = _run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rs",
                 str(REPO / "examples" / "p_ilc_law" / "tests")], _with(site))
     assert "4 passed" in out and "skipped" not in out, out
+
+
+def test_same_law_twice_is_one_two_targets_an_error(monkeypatch):
+    """The registry's view of entry points (importlib.metadata's EntryPoint objects): a
+    law seen twice with the same target (the venv's install and colcon's egg-info) is one;
+    the same name with two targets names both."""
+    from importlib.metadata import EntryPoint
+
+    from scara_control import laws
+    from scara_control.law_api import LawPluginError
+
+    group = "scara.laws"
+    pd = EntryPoint("pd_ilc", "scara_control.laws.pd_ilc:SPEC", group)
+    monkeypatch.setattr(laws, "entry_points", lambda group: [pd, pd])
+    laws.refresh()
+    try:
+        assert laws.law_names() == ("pd_ilc",)
+        assert laws.get_law("pd_ilc").name == "pd_ilc"
+        other = EntryPoint("pd_ilc", "elsewhere:SPEC", group)
+        monkeypatch.setattr(laws, "entry_points", lambda group: [pd, other])
+        laws.refresh()
+        with pytest.raises(LawPluginError, match=r"^law 'pd_ilc' is registered twice with "
+                           r"different targets: 'scara_control.laws.pd_ilc:SPEC' \("
+                           r"distribution '\?'\) and 'elsewhere:SPEC' \(distribution '\?'\)$"):
+            laws.law_names()
+        wrong = EntryPoint("p_x", "scara_control.laws.pd_ilc:SPEC", group)
+        monkeypatch.setattr(laws, "entry_points", lambda group: [wrong])
+        laws.refresh()
+        with pytest.raises(LawPluginError, match=r"^law 'p_x' \(entry point 'scara_control"
+                           r"\.laws\.pd_ilc:SPEC' of distribution '\?'\) is registered "
+                           r"under another name: its LawSpec says 'pd_ilc'$"):
+            laws.get_law("p_x")
+    finally:
+        monkeypatch.undo()
+        laws.refresh()

@@ -238,7 +238,7 @@ def test_point_summary_records_every_resolved_parameter(tmp_path):
     leaves = {"iterations"} | {n for pre, obj in (
         ("controller.", cfg.controller), ("fuzzy.", cfg.fuzzy), ("nominal.", cfg.nominal),
         ("nominal.", cfg.nominal_extras),
-        *((k + ".", v) for k, v in cfg.sections.items() if k != "fuzzy"),
+        ("pd_ilc.", cfg.sections["pd_ilc"]),  # the law's own section only
         ("robot.", cfg.robot), ("path.", cfg.path), ("", cfg.plant), ("", cfg.scenario))
         for n, _, _ in leaf_fields(obj, pre)}
     assert set(doc["resolved"]) == leaves and len(leaves) > 90

@@ -253,12 +253,23 @@ def resolved_params(config: ExperimentConfig) -> dict[str, Any]:
     """Every parameter of a run under its --set name (plain JSON values), plus iterations."""
     flat: dict[str, Any] = {"iterations": config.iterations}
     for prefix, obj in (("controller.", config.controller), ("fuzzy.", config.fuzzy),
-                        *((k + ".", v) for k, v in config.sections.items() if k != "fuzzy"),
+                        *((k + ".", v) for k, v in law_sections(config).items()),
                         ("nominal.", config.nominal), ("nominal.", config.nominal_extras),
                         ("robot.", config.robot),
                         ("path.", config.path), ("", config.plant), ("", config.scenario)):
         flat.update(flatten(to_dict(obj), prefix))
     return {k: _plain(v) for k, v in sorted(flat.items())}
+
+
+def law_sections(config: ExperimentConfig) -> dict[str, Any]:
+    """The chosen law's own section and the other sections it reads (not 'fuzzy', always
+    there): a point's key does not change when another law is installed."""
+    from scara_control.laws import get_law
+
+    spec = get_law(config.controller.name)
+    return {spec.namespace: config.law_config,
+            **{k: config.sections.get(k, cls()) for k, cls in spec.sections.items()
+               if k != "fuzzy"}}
 
 
 def point_key(config: ExperimentConfig) -> str:
