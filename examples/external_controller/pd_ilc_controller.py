@@ -33,8 +33,8 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 JOINTS = ["joint1", "joint2", "joint3", "joint4"]
 # the gains of the project's params/controller.yaml (same names, so that file can be given)
 GAINS = {"controller.kp0": [24000.0] * 4, "controller.kd0": [120.0] * 4,
-         "controller.ilc.pd_gamma_p": [6100.0] * 4,
-         "controller.ilc.pd_gamma_d": [30.5] * 4}
+         "pd_ilc.gamma_p": [6100.0] * 4,
+         "pd_ilc.gamma_d": [30.5] * 4}
 
 
 def ns(t) -> int:
@@ -47,8 +47,8 @@ class PdIlcController(Node):
         g = {k: np.array(self.declare_parameter(k, v).value, dtype=float)
              for k, v in GAINS.items()}
         self.kp, self.kd = g["controller.kp0"], g["controller.kd0"]
-        self.gp, self.gd = g["controller.ilc.pd_gamma_p"], g["controller.ilc.pd_gamma_d"]
-        self.shift = int(self.declare_parameter("controller.ilc.shift", 1).value)
+        self.gp, self.gd = g["pd_ilc.gamma_p"], g["pd_ilc.gamma_d"]
+        self.shift = int(self.declare_parameter("pd_ilc.shift", 1).value)
         # what summary.json records about this node (docs/protocol.md, "Declaring the law")
         self.declare_parameter("law", "pd_ilc, no feedforward (examples/external_controller"
                                f"); kp0 {self.kp.tolist()}, kd0 {self.kd.tolist()}, gamma_p "

@@ -212,8 +212,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     cfg = load_experiment(iterations=1, overrides=parse_sets(args.set))
     c = cfg.controller
     ref = make_reference(cfg.path, Kinematics(cfg.robot))  # the geometry it is given
+    ocl = cfg.sections["ocl_pd_ilc"]  # the open-closed-loop law's alpha, beta (Eq. 7b)
     lg = compute_learning_gains(LumpedDynamics(cfg.nominal), ref, c.kp0, c.kd0,
-                                c.ilc.ocl_alpha, c.ilc.ocl_beta)
+                                ocl.alpha, ocl.beta)
     print(json.dumps(lg.as_dict(), indent=2))
     return 0
 
