@@ -32,7 +32,7 @@ def test_the_controller_node_builds_the_same_model():
     from scara_cell import controller_node
 
     flat = node_params(PARAMS_DIR, "controller", {"robot.b": 0.35})
-    _, _, nominal, _, _ = controller_node.declare(FlatParameters("controller", flat))
+    _, _, _, nominal, _, _ = controller_node.declare(FlatParameters("controller", flat))
     assert nominal == load_experiment(iterations=1, overrides={"robot.b": 0.35}).nominal
     assert nominal.b == 0.35 and nominal.m_b == BEFORE["m_b"]
 
@@ -109,7 +109,7 @@ def test_a_cell_run_folder_gives_the_controller_and_the_summary_the_same_model(t
     assert [f.name for f in param_files(tmp_path, "controller")] == [
         "robot.yaml", "controller.yaml", "overrides.yaml"]
     flat = node_params(tmp_path, "controller")
-    _, _, nominal, _, _ = controller_node.declare(FlatParameters("controller", flat))
+    _, _, _, nominal, _, _ = controller_node.declare(FlatParameters("controller", flat))
     table = scenario_dict(load_experiment(iterations=1, params_dir=tmp_path))[
         "nominal_mismatch"]
     assert table["b"] == {"robot": 0.35, "nominal": nominal.b, "factor": 1.0}

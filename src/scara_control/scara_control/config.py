@@ -80,9 +80,6 @@ def build_controller_config(flat: Mapping[str, Any]) -> ControllerConfig:
                                     if k.startswith("controller.")}, "controller.")
 
 
-CONTROLLER_HEADS = {"controller", "nominal", "memory"}  # + each law's sections
-
-
 def build_law_configs(flat: Mapping[str, Any], name: str) -> tuple[Any, dict[str, Any]]:
     """(law `name`'s own config, {section: config} of every installed law's sections)
     from flat params; every section present is checked, the missing take the defaults."""
@@ -185,7 +182,7 @@ def load_experiment(files: ParamFiles | None = None, iterations: int = 15,
     'path.duration', 'seed', ...), layered as the ROS nodes get them (scara_control.overrides).
     """
     from scara_control.fuzzy import FuzzyConfig  # the fuzzy engineer's module
-    from scara_control.overrides import node_params, read_overrides
+    from scara_control.overrides import node_heads, node_params, read_overrides
     from scara_sim.plant import PlantConfig
     from scara_traj.path import PathConfig
 
@@ -201,9 +198,7 @@ def load_experiment(files: ParamFiles | None = None, iterations: int = 15,
         check_controller_name(str(ctrl["controller.name"]))
     plant = node_params(folder, "plant", overrides)
     traj = node_params(folder, "trajectory", overrides)
-    from scara_control.laws import law_sections
-    _only(ctrl, CONTROLLER_HEADS | {"robot"} | {p.split(".")[0] for p in law_sections()},
-          "the controller")
+    _only(ctrl, node_heads()["controller"], "the controller")
     controller = build_controller_config(ctrl)
     law, sections = build_law_configs(ctrl, controller.name)
     fuzzy = sections.get("fuzzy") or build(FuzzyConfig, ctrl, "fuzzy.")

@@ -35,10 +35,13 @@ def _heads(cls: type) -> set[str]:
     return {f.name for f in dataclasses.fields(cls)}
 
 
+# the controller node's own sections; + each installed law's (scara_control.laws)
+CONTROLLER_HEADS = {"controller", "nominal", "memory", "robot"}
+
+
 def node_heads() -> dict[str, set[str]]:
     """The first name segment of each node's parameters (from the config dataclasses the
     nodes declare; the nodes themselves refuse an unknown full name at start)."""
-    from scara_control.config import CONTROLLER_HEADS
     from scara_control.laws import law_sections
     from scara_sim.disturbance import ScenarioConfig
     from scara_sim.plant import PlantConfig
@@ -47,7 +50,7 @@ def node_heads() -> dict[str, set[str]]:
         "plant": {"robot", "mode", "idle_rate", "reset_state"} | _heads(PlantConfig)
         | _heads(ScenarioConfig),
         "trajectory": {"robot", "path"},
-        "controller": CONTROLLER_HEADS | {"robot"} | {p.split(".")[0] for p in law_sections()},
+        "controller": CONTROLLER_HEADS | {p.split(".")[0] for p in law_sections()},
         "coordinator": {"iterations", "startup_timeout", "service_timeout", "run_timeout",
                         "record", "session"},
         "viewer": {"robot", "markers"},

@@ -20,6 +20,7 @@ drawn parameter. Each point is resolved with `load_experiment` while the spec is
 so a bad spec is refused (`SweepSpecError`, naming the key) before anything runs. A point's
 identity is a hash of its fully resolved parameters (`resolved_params`), the same in every
 process and for every ordering of the spec.
+Size: the spec's grammar, its checks and its expansion to points change together.
 """
 
 from __future__ import annotations
