@@ -21,7 +21,7 @@ MAX_LINES = 350
 NAMEDTUPLE_API = {"_replace", "_asdict", "_fields", "_make", "_field_defaults"}
 # TODO(lead, issue 20): split these or give them a "Size:" line; keyed by the path inside
 # the package, so the list survives moving a module to another package
-LONG_TODO = {"controllers.py", "coordinator_node.py", "cell.py"}
+LONG_TODO = {"coordinator_node.py", "cell.py"}
 
 
 def _modules() -> list[tuple[str, Path]]:
