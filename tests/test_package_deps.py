@@ -1,9 +1,12 @@
 """ament conventions of the four packages: every import is a declared dependency, and the
-import graph has layers (scara_common at the bottom, no import upwards, no cycle)."""
+import graph has layers (scara_common at the bottom, no import upwards, no cycle); the
+interface package (ament_cmake, no Python of its own) is a rosidl package, and
+scripts/build_ws.sh builds every package under src/."""
 
 from __future__ import annotations
 
 import ast
+import re
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -25,6 +28,8 @@ ROS = {"rclpy", "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "std_msgs
 # this repository's optional compiled extensions, no ROS packages (src/scara_step, built by
 # scripts/setup.sh where a compiler is): every import of one must handle ImportError
 OPTIONAL = {"scara_step"}
+# this repository's rosidl interface packages (ament_cmake): imported by name, declared by name
+INTERFACES = {"scara_interfaces"}
 
 
 def _imports(pkg: str) -> dict[str, set[str]]:
@@ -56,7 +61,7 @@ def test_every_import_is_a_declared_dependency(pkg):
     for mod, files in sorted(_imports(pkg).items()):
         if mod in sys.stdlib_module_names or mod in (pkg, "__future__") or mod in OPTIONAL:
             continue
-        key = KEYS.get(mod, mod if (mod in ROS or mod in LAYERS) else None)
+        key = KEYS.get(mod, mod if (mod in ROS or mod in LAYERS or mod in INTERFACES) else None)
         if key is None:
             missing.append(f"{mod} (no rosdep key known; used in {sorted(files)})")
         elif key not in declared:
@@ -111,3 +116,30 @@ def test_no_stale_python_dependency(pkg):
     stale = {d for d in _declared(pkg) if d.startswith("python3-") and d != "python3-pytest"
              } - used
     assert stale == set(), f"{pkg}/package.xml declares unused {sorted(stale)}"
+
+
+@pytest.mark.parametrize("pkg", sorted(INTERFACES))
+def test_interface_package_is_a_rosidl_package(pkg):
+    root = ET.parse(SRC / pkg / "package.xml").getroot()
+    tags = {(e.tag, (e.text or "").strip()) for e in root.iter()}
+    assert {("build_type", "ament_cmake"), ("buildtool_depend", "ament_cmake"),
+            ("buildtool_depend", "rosidl_default_generators"),
+            ("exec_depend", "rosidl_default_runtime"),
+            ("member_of_group", "rosidl_interface_packages")} <= tags
+    assert not (SRC / pkg / "setup.py").exists()
+    # every interface file is generated (named in rosidl_generate_interfaces)
+    cmake = (SRC / pkg / "CMakeLists.txt").read_text()
+    files = sorted(str(f.relative_to(SRC / pkg)) for d in ("msg", "srv", "action")
+                   for f in (SRC / pkg).glob(f"{d}/*.{d}"))
+    assert files and all(f'"{f}"' in cmake for f in files), files
+
+
+def test_build_ws_builds_every_package():
+    """scripts/build_ws.sh names each package under src/ with a package.xml in one group:
+    the ament_python packages or the interface packages."""
+    text = (SRC.parent / "scripts" / "build_ws.sh").read_text()
+    groups = {m[0]: m[1].split() for m in re.findall(r"^(\w+_pkgs)=\(([^)]*)\)", text, re.M)}
+    assert set(groups) == {"py_pkgs", "if_pkgs"}
+    assert sorted(groups["if_pkgs"]) == sorted(INTERFACES)
+    assert sorted(groups["py_pkgs"] + groups["if_pkgs"]) == sorted(
+        p.parent.name for p in SRC.glob("*/package.xml"))
