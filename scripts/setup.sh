@@ -45,6 +45,7 @@ elif [ "$ext_had" != "$ext_want" ]; then
     fi
   fi
 fi
-# The colcon workspace: installed executables for ros2 run and the integration tests.
+# The colcon workspace: installed executables for ros2 run and the integration tests, and
+# the interface package scara_interfaces (rosidl; about 2 CPU-minutes the first time).
 if [ -x scripts/build_ws.sh ]; then scripts/build_ws.sh; fi
 echo "[setup] ready: $root/.venv" >&2
