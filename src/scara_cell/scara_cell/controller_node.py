@@ -10,6 +10,12 @@ It answers only samples of the run it was armed for (`run_id`, set by the coordi
 ~/reset_iteration, in header.frame_id) with consecutive stamps; a sample of another run, a
 duplicate or a gap stops the run (reported by ~/timing). Held-state samples between runs
 (frame_id '') are ignored.
+
+A managed node (scara_common.ros_lifecycle): configure builds the law on the received path
+(and loads `memory.file` when it exists; refused before the path came); activate arms it:
+only an active controller takes ~/reset_iteration and answers samples (a run's sample in
+another state is counted, `refused_inactive` in ~/timing, and logged); deactivate stops a
+run in progress; cleanup releases the law (its memory: only `memory.file` keeps it).
 """
 
 from __future__ import annotations
@@ -88,7 +94,8 @@ class ControllerNode:
     def __init__(self, context: Any, args: list[str] | None = None,
                  loop: LeanLoop | None = None) -> None:
         """`args`: the node's own --ros-args; `loop`: a single-process cell's shared loop."""
-        node, p = make_node("controller", context, args)
+        node, p = make_node("controller", context, args, managed=True)
+        node.owner = self
         self.node = node
         self.config, self.fuzzy, self.nominal, self.nominal_extras, self.memory_file = \
             declare(p)
@@ -100,6 +107,8 @@ class ControllerNode:
         self.run_id = ""
         self.next_ns = -1
         self.diverged = ""
+        self.active = False
+        self.refused_inactive = 0
         self.reference: Any = None
         self.path_refused: list[str] = []  # later /planned_path messages (never applied)
         node.add_on_set_parameters_callback(self._on_set)
@@ -128,7 +137,7 @@ class ControllerNode:
         from scara_sim.plant_node import path_refusal
         from scara_traj.ros_convert import reference_from_msg
 
-        if self.ctrl is not None:  # the first path only: a new one would drop the memory
+        if self.reference is not None:  # the first path only: the cell's path is fixed
             why = path_refusal(self.node, msg, self.reference)
             self.path_refused.append(why)
             if self.armed:
@@ -136,25 +145,55 @@ class ControllerNode:
             else:
                 self.node.get_logger().error(f"planned path refused: {why}")
             return
-        ref = self.reference = reference_from_msg(msg)
+        self.reference = reference_from_msg(msg)
+        self.node.get_logger().info(f"planned path received: {self.reference.n_samples} "
+                                    "samples")
+
+    # -- lifecycle (ManagedNode) -------------------------------------------------------
+    def configure(self) -> str | None:
+        """The law on the received path (and its memory from memory.file, if present)."""
+        if self.reference is None:
+            return "no /planned_path received yet"
+        ref = self.reference
         model = nominal_model(self.config.name, self.nominal, self.nominal_extras)
         self.ctrl = make_controller(self.config, ref, model, self.fuzzy)
         self.samples, self.dt = ref.n_samples, ref.dt
         self.limit = self.config.stability.divergence_limit
         log = self.node.get_logger()
         if self.memory_file and Path(self.memory_file).is_file():
-            self.ctrl.memory = ILCMemory.load(self.memory_file, self.ctrl.name, self.samples)
+            try:
+                self.ctrl.memory = ILCMemory.load(self.memory_file, self.ctrl.name,
+                                                  self.samples)
+            except (OSError, ValueError) as exc:
+                self.ctrl = None
+                return f"memory.file {self.memory_file}: {exc}"
             log.info(f"resumed ILC memory from {self.memory_file} "
                      f"({self.ctrl.memory.iterations} iterations learnt)")
         log.info(f"controller {self.ctrl.name} ready, {self.samples} samples")
+        return None
+
+    def activate(self) -> str | None:
+        self.active = True
+        return None
+
+    def deactivate(self) -> str | None:
+        if self.armed:
+            self._stop(f"deactivated at sample {self.n}")
+        self.active = self.armed = self.complete = False
+        return None
+
+    def cleanup(self) -> str | None:
+        self.active = self.armed = self.complete = False
+        self.ctrl = None
+        return None
 
     def _fail(self, res: Trigger.Response, text: str) -> Trigger.Response:
         res.success, res.message = False, text
         return res
 
     def _on_reset(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        if self.ctrl is None:
-            return self._fail(res, "no planned path yet")
+        if not self.active:
+            return self._fail(res, self.node.refusal("~/reset_iteration"))
         self.ctrl.reset_iteration()
         self.run_id = str(self.node.get_parameter("run_id").value)
         self.next_ns = -1
@@ -190,6 +229,8 @@ class ControllerNode:
     def _on_timing(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         timing = {**self.timing, "path_refused": self.path_refused} if self.path_refused \
             else self.timing
+        if self.refused_inactive:
+            timing = {**timing, "refused_inactive": self.refused_inactive}
         res.success, res.message = True, json.dumps(timing)
         return res
 
@@ -211,6 +252,11 @@ class ControllerNode:
     def _on_state(self, data: bytes) -> None:
         stamp, frame = cdr_header(data)  # CDR read in place (scara_common.cdr)
         if not self.armed or not frame:
+            if frame and not self.active:  # a run's sample, and this controller not active
+                self.refused_inactive += 1
+                self.node.get_logger().warn("refused /joint_states of run "
+                                            f"'{frame}': " + self.node.refusal("a sample"),
+                                            throttle_duration_sec=1.0)
             self.ignored += 1  # between runs, or the plant's held state
             return
         if frame != self.run_id:

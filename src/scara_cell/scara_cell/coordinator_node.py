@@ -13,6 +13,13 @@ until the last iteration), print one progress line. (Over 350 lines: the graph c
 iteration protocol and the results share one lifecycle and its state; the ROS-free parts
 live in recording, bag and metrics.)
 
+Managed nodes (scara_common.ros_lifecycle): the coordinator is one itself (configure: the
+experiment's setup, its stability check and path; active while it runs an experiment), and
+it drives the plant's and the controller's transitions through their lifecycle services:
+before the first iteration it brings both to active (configure builds their model and law
+on the cell's path, activate arms them), after the last back to unconfigured (deactivate,
+cleanup: released).
+
 Exit codes: 0 done; 1 the cell failed (the reason in summary.json's `failed`); 2 a
 parameter error; 128 + signal number when stopped by SIGINT / SIGTERM (`interrupted`).
 """
@@ -46,6 +53,7 @@ from scara_common.cdr import cdr_header, cdr_time, joint_state_arrays
 from scara_common.flat_params import ParameterSource
 from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop,
                                  check_interrupted, node_loop, publisher_names, run_node)
+from scara_common.ros_lifecycle import LifecycleClient
 from scara_common.ros_params import make_node
 from scara_cell.bag import BagWriter, QosInfo
 from scara_cell.bag import prepare as prepare_types
@@ -101,9 +109,10 @@ class Coordinator:
                  loop: LeanLoop | None = None) -> None:
         """`args`: the node's own --ros-args; `loop`: a single-process cell's shared loop
         (then the coordinator's waits serve the whole cell, and it never sleeps)."""
-        node, p = make_node("coordinator", context, args)
+        node, p = make_node("coordinator", context, args, managed=True)
+        node.owner = self
         self.node = node
-        cfg = declare(p)
+        self.cfg = cfg = declare(p)
         self.iterations = cfg.iterations
         self.out = Path(cfg.out_dir) if cfg.out_dir else Path.cwd() / "runs" / time.strftime(
             f"ros_%Y%m%d_%H%M%S_{os.getpid()}")
@@ -113,17 +122,10 @@ class Coordinator:
         self.run_timeout = cfg.run_timeout
         self.record = cfg.record
         self.mode = cfg.mode
-        folder = None if str(self.params_dir) in ("", ".") else self.params_dir
-        self.experiment = load_experiment(None, self.iterations, params_dir=folder)
-        # the batch engine's stability check (UnstableLoopError: exit 2, as the engine's)
-        setup, self.stability, warning = stability_report(self.experiment)
-        if warning:
-            print(f"[coordinator] warning: {warning}", file=sys.stderr, flush=True)
-        self.expected_q = setup.reference.q  # the path of the run's params
-        # the path between the samples, for the continuous error (the engine's own grid)
-        self.dense_points = setup.simulator.dense_points
-        self.dense_q_d = setup.dense_q_d
-        self.kin, self.marker_config = bag_markers(folder)
+        self._setup_error: Exception | None = None
+        node.trigger_configure()  # the experiment's setup (configure)
+        if self._setup_error is not None:
+            raise self._setup_error  # a parameter error: exit 2
         self.shared = loop is not None
         self.loop = node_loop(node, loop, batch_period=BATCH_PERIOD)
         self.run: RunRecord | None = None
@@ -145,6 +147,8 @@ class Coordinator:
         self.clients = {k: node.create_client(Trigger, v) for k, v in srv.items()}
         self.set_params = {n: node.create_client(SetParameters, f"{n}/set_parameters")
                            for n in ("plant", "controller")}
+        self.lifecycle = {n: LifecycleClient(node, n, lambda c, r, w: self._wait_future(
+            c.call_async(r), w)) for n in ("plant", "controller")}
         self.errors: list[Any] = []
         self.first: Any = None
         self.last: Any = None
@@ -155,6 +159,42 @@ class Coordinator:
         self.reference: Any = None
         self._reports: tuple[dict[str, Any], dict[str, Any]] = ({}, {})
         self._path_markers: tuple[bytes, np.ndarray, bytes] | None = None
+
+    # -- lifecycle (ManagedNode) ---------------------------------------------------------
+    def configure(self) -> str | None:
+        """The experiment of the run's params: its stability check (UnstableLoopError: exit
+        2, as the engine's), its path and the dense path between the samples."""
+        try:
+            folder = None if str(self.params_dir) in ("", ".") else self.params_dir
+            self.experiment = load_experiment(None, self.iterations, params_dir=folder)
+            setup, self.stability, warning = stability_report(self.experiment)
+            if warning:
+                print(f"[coordinator] warning: {warning}", file=sys.stderr, flush=True)
+            self.expected_q = setup.reference.q  # the path of the run's params
+            # the path between the samples, for the continuous error (the engine's grid)
+            self.dense_points = setup.simulator.dense_points
+            self.dense_q_d = setup.dense_q_d
+            self.kin, self.marker_config = bag_markers(folder)
+        except (TypeError, ValueError) as exc:
+            self._setup_error = exc
+            return str(exc)
+        return None
+
+    def bring_cell(self, goal: str, end: float) -> None:
+        """Plant and controller to `goal` through their lifecycle services; a refused
+        configure (no path yet) is retried until `end` (monotonic)."""
+        for name, client in self.lifecycle.items():
+            while True:
+                why = client.bring_to(goal)
+                if not why:
+                    break
+                if time.monotonic() > end:
+                    raise CellError(f"the cell's /{name} did not become {goal}: {why}")
+                self.loop.spin_once(timeout_ns=50_000_000)
+
+    def release_cell(self) -> None:
+        """Plant and controller back to unconfigured (deactivate, cleanup)."""
+        self.bring_cell("unconfigured", time.monotonic() + self.service_timeout)
 
     # -- plumbing -----------------------------------------------------------------------
     def _on_latched(self, topic: str, data: bytes) -> None:
@@ -260,7 +300,8 @@ class Coordinator:
 
     def wait_for_cell(self) -> None:
         end = time.monotonic() + self.startup_timeout
-        clients = list(self.clients.values()) + list(self.set_params.values())
+        clients = list(self.clients.values()) + list(self.set_params.values()) + [
+            c for lc in self.lifecycle.values() for c in lc.clients()]
         while time.monotonic() < end:
             ready = all(c.service_is_ready() for c in clients) and len(self.latched) == 2
             matched = all(sub.get_publisher_count() > 0 for sub in self.stream_subs)
@@ -285,8 +326,9 @@ class Coordinator:
         if self.record:  # the bags' type definitions: at start-up, not in the first pause
             prepare_types([t for _, t in LATCHED.values()] + [t for _, t, _ in STREAMS.values()]
                           + [ERRORS_TOPIC[1], MARKERS_TOPIC[1]])
-        # first calls carry the services' discovery delay: make them here, not in a run;
-        # plant and controller answer once they too have the planned path
+        # plant and controller: configured on the path (once they have it too), armed
+        self.bring_cell("active", end)
+        # first calls carry the services' discovery delay: make them here, not in a run
         self._set("plant", iteration=1)
         for key in ("ctrl_reset", "traj_reset", "plant_reset", "plant_report", "ctrl_timing"):
             while True:
@@ -463,6 +505,7 @@ class Coordinator:
     def run_all(self) -> int:
         self.out.mkdir(parents=True, exist_ok=True)
         t_start = time.monotonic()
+        self.node.trigger_activate()
         self.wait_for_cell()
         self.t_up = time.monotonic()
         print(f"[coordinator] cell up in {self.t_up - t_start:.2f} s on ROS_DOMAIN_ID="
@@ -488,6 +531,11 @@ class Coordinator:
         print(format_table(self.errors))
         print(f"sim/wall {sim / wall:.2f} over {self.iterations} iterations; "
               f"run folder: {self.out}", flush=True)
+        try:
+            self.release_cell()
+        except CellError as exc:  # the results are complete: said, not failed
+            print(f"[coordinator] warning: {exc}", file=sys.stderr, flush=True)
+        self.node.trigger_deactivate()
         return 0
 
     def _timing_note(self) -> str:

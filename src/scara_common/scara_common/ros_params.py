@@ -132,12 +132,18 @@ class NodeParameters(ParameterSource):
         return list(v) if not isinstance(v, (str, bool, int, float)) else v
 
 
-def make_node(name: str, context: Any, args: list[str] | None = None
-              ) -> tuple[Node, NodeParameters]:
+def make_node(name: str, context: Any, args: list[str] | None = None,
+              managed: bool = False) -> tuple[Node, NodeParameters]:
     """A node whose command-line parameter values are read through NodeParameters.
 
     `args`: the node's own `--ros-args ...` (as a component container passes them): they
-    come before the process's global arguments, which still apply (remapping, namespace)."""
-    node = Node(name, context=context, cli_args=args,
-                automatically_declare_parameters_from_overrides=True)
+    come before the process's global arguments, which still apply (remapping, namespace).
+    `managed`: a lifecycle node (scara_common.ros_lifecycle.ManagedNode)."""
+    if managed:
+        from scara_common.ros_lifecycle import ManagedNode
+
+        node: Node = ManagedNode(name, context, args)
+    else:
+        node = Node(name, context=context, cli_args=args,
+                    automatically_declare_parameters_from_overrides=True)
     return node, NodeParameters(node)

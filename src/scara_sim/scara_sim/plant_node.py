@@ -15,6 +15,12 @@ at `idle_rate` (frame_id '', stamped with the current sim time; never recorded).
 Services: ~/reset (back to the start state), ~/start (run), ~/run_report (JSON; after a
 finished run its "truth": the true states at the samples and at `dense_points` points per
 interval between them, packed float64, for the coordinator's sampled and continuous errors).
+
+A managed node (scara_common.ros_lifecycle): configure builds the plant model and its
+simulator on the received path (refused before the path came); activate arms it: only an
+active plant takes ~/reset, ~/start and commands (refused with the reason otherwise, and a
+command counted in ~/run_report's `refused_inactive`); deactivate aborts a run in progress;
+cleanup releases the model. The held state between runs is published while configured.
 """
 
 from __future__ import annotations
@@ -98,12 +104,15 @@ class PlantNode:
     def __init__(self, context: Any, args: list[str] | None = None,
                  loop: LeanLoop | None = None) -> None:
         """`args`: the node's own --ros-args; `loop`: a single-process cell's shared loop."""
-        node, p = make_node("plant", context, args)
+        node, p = make_node("plant", context, args, managed=True)
+        node.owner = self
         self.node = node
         self.robot, self.config, self.scenario, self.mode, idle_rate, self.reset_state = \
             declare(p)
         self.idle_period = 1.0 / idle_rate
-        self.plant = make_plant(self.config, self.robot)
+        self.plant: Any = None
+        self.active = False
+        self.refused_inactive = 0
         self.sim: PlantSimulator | None = None
         self.reference: Any = None
         self.running = False
@@ -148,12 +157,24 @@ class PlantNode:
                 self._abort(f"refused /planned_path: {why}")
             return
         try:
-            self.reference = ref = parse_planned_path(msg)
+            self.reference = parse_planned_path(msg)
         except ConvertError as exc:
             self.node.get_logger().error(f"planned path refused: {exc}",
                                          throttle_duration_sec=1.0)
             return
-        scen = self.scenario
+        self.node.get_logger().info(f"planned path received: {self.reference.n_samples} "
+                                    "samples")
+
+    # -- lifecycle (ManagedNode) -------------------------------------------------------
+    def configure(self) -> str | None:
+        """The model and its simulator on the received path."""
+        if self.reference is None:
+            return "no /planned_path received yet"
+        try:
+            self.plant = make_plant(self.config, self.robot)
+        except ValueError as exc:
+            return f"plant model: {exc}"
+        ref, scen = self.reference, self.scenario
         dist = (Disturbance(scen.disturbance, ref.t, ref.q, ref.dq, scen.seed)
                 if scen.disturbance.any_enabled else None)
         sensor = Sensor(scen.sensor, scen.seed, ref.n_samples) if scen.sensor.any_enabled \
@@ -162,7 +183,22 @@ class PlantNode:
         self.dt_ns = int(round(ref.dt * 1e9))
         self._reset()
         self.armed = False
-        self.node.get_logger().info(f"planned path received: {ref.n_samples} samples")
+        return None
+
+    def activate(self) -> str | None:
+        self.active = True
+        return None
+
+    def deactivate(self) -> str | None:
+        if self.running:
+            self._abort(f"deactivated at sample {self.sim.n}")
+        self.active = self.armed = self.rt_pending = False
+        return None
+
+    def cleanup(self) -> str | None:
+        self.active = self.running = self.armed = False
+        self.sim = self.plant = None
+        return None
 
     def _reset(self) -> None:
         ref, sim = self.reference, self.sim
@@ -174,8 +210,8 @@ class PlantNode:
         self.run_start_ns = self.clock_ns
 
     def _on_reset(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        if self.sim is None:
-            res.success, res.message = False, "no planned path yet"
+        if not self.active:
+            res.success, res.message = False, self.node.refusal("~/reset")
             return res
         if self.running:
             self.node.get_logger().warn(f"reset during a run at sample {self.sim.n}: "
@@ -188,9 +224,9 @@ class PlantNode:
         return res
 
     def _on_start(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        if self.sim is None or self.running or not self.armed:
+        if not self.active or self.running or not self.armed:
             res.success = False
-            res.message = ("no planned path yet" if self.sim is None else
+            res.message = (self.node.refusal("~/start") if not self.active else
                            "already running" if self.running else "reset first")
             return res
         self.running, self.armed = True, False
@@ -207,6 +243,8 @@ class PlantNode:
     def _on_report(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         report = {**self.report, "path_refused": self.path_refused} if self.path_refused \
             else self.report
+        if self.refused_inactive:
+            report = {**report, "refused_inactive": self.refused_inactive}
         res.success, res.message = True, json.dumps(report)
         return res
 
@@ -255,6 +293,12 @@ class PlantNode:
         return int(n), ""
 
     def _on_cmd(self, data: bytes) -> None:
+        if not self.active:
+            self.refused_inactive += 1
+            self.node.get_logger().warn(f"refused /{CMD_TOPIC}: "
+                                        + self.node.refusal("a command"),
+                                        throttle_duration_sec=1.0)
+            return
         if not self.running:
             if self.report:
                 self.report["stray"] = self.report.get("stray", 0) + 1
