@@ -282,3 +282,36 @@ class Probe:
         self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()
+
+
+def lifecycle_state(probe: Probe, node: str) -> str:
+    from lifecycle_msgs.srv import GetState
+
+    return probe.call(GetState, f"/{node}/get_state").current_state.label
+
+
+def change_state(probe: Probe, node: str, label: str) -> bool:
+    """`ros2 lifecycle set /node label` through rclpy: whether the transition succeeded."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+
+    ids = {"configure": Transition.TRANSITION_CONFIGURE,
+           "activate": Transition.TRANSITION_ACTIVATE,
+           "deactivate": Transition.TRANSITION_DEACTIVATE,
+           "cleanup": Transition.TRANSITION_CLEANUP}
+    req = ChangeState.Request(transition=Transition(id=ids[label], label=label))
+    return probe.call(ChangeState, f"/{node}/change_state", req).success
+
+
+def activate(probe: Probe, node: str, timeout: float = 30.0) -> None:
+    """What the coordinator does before a run: configure (retried until the node has the
+    planned path), then activate."""
+    end = time.monotonic() + timeout
+    while (state := lifecycle_state(probe, node)) == "unconfigured":
+        if change_state(probe, node, "configure"):
+            break
+        if time.monotonic() > end:
+            raise TimeoutError(f"/{node} not configured in {timeout} s")
+        time.sleep(0.1)
+    if lifecycle_state(probe, node) != "active":
+        assert change_state(probe, node, "activate"), node

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ros_helpers import (PARAMS, REPO, Cell, Probe, Proc, coordinator_cmd, exe, new_domain,
-                         node_args, ros_env)
+from ros_helpers import (PARAMS, REPO, Cell, Probe, Proc, activate, coordinator_cmd, exe,
+                         new_domain, node_args, ros_env)
 
 pytestmark = pytest.mark.timeout(240)
 ITER = 3
@@ -302,6 +302,8 @@ def _drive_iteration(probe, states, k: int, run_id: str) -> None:
     # an aborted run's controller is still in it (it refuses a new run id then): its own
     # reset ends it (the coordinator stops the experiment at an abort instead); before the
     # path arrives the call fails, and there is no run to end
+    for node in ("plant", "controller"):  # managed nodes: active (the coordinator's step)
+        activate(probe, node)
     probe.call(Trigger, "/controller/reset_iteration")
     _set(probe, "plant", iteration=k, run_id=run_id)
     _set(probe, "controller", run_id=run_id)
