@@ -343,6 +343,7 @@ def test_reset_mid_iteration_and_invalid_commands(tmp_path, batch):
     try:
         probe.wait_for(lambda: probe.node.count_publishers("/planned_path") > 0 and
                        sub.get_publisher_count() > 0, 60, "the trajectory and plant nodes")
+        activate(probe, "plant")  # a configured plant holds its state (no model before)
         probe.wait_for(lambda: len(idle) > 0, 10, "the held state")
         t_end = time.monotonic() + 0.3
         while time.monotonic() < t_end:  # drain what is queued
