@@ -1,7 +1,8 @@
 # Iteration coordinator (scara_control coordinator_node). SI units.
-# iterations, out_dir, params_dir and mode belong to the launcher (--iterations, --out,
-# --params, --realtime; a node started by hand: -p NAME:=VALUE, defaults 15, runs/ros_<date>_
-# <time>, the installed params, lockstep): refused in this file and in --set.
+# iterations, out_dir, params_dir, mode and serve belong to the launcher (--iterations, --out,
+# --params, --realtime, start_cell.sh; a node started by hand: -p NAME:=VALUE, defaults 15,
+# runs/ros_<date>_<time>, the installed params, lockstep, false): refused in this file and
+# in --set. serve:=true: experiments come as goals of /coordinator/run_experiment.
 coordinator:
   ros__parameters:
     startup_timeout: 60.0   # wait for plant, trajectory, controller at start [s]

@@ -33,9 +33,13 @@ from scara_cell.domains import CELL_NODES, DomainClaim, domain_id, wait_for_node
 from scara_control.overrides import ros_args
 from scara_cell.run_folder import (check_params, mark_failed, prepare_run_dir, state_dir,
                                    write_params)
+from scara_cell.experiment_client import ExperimentClient, GoalRejected
 from scara_cell.processes import (CellLaunchError, Launcher, NodeProcess, Stop, check_stop,
                                      describe_exit, group_alive, install_stop_signals,
                                      node_env, stop_groups)
+
+
+SERVING = "[coordinator] serving "  # a serving coordinator's first line (start_cell waits)
 
 
 def log(tag: str, text: str) -> None:
@@ -182,6 +186,7 @@ def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[
     mode = "realtime" if args.realtime else "lockstep"
     launcher = Launcher(tag, env, claim, lifeline=True)
     coord: NodeProcess | None = None
+    client: ExperimentClient | None = None
     rc = 0
     death = ""
     try:
@@ -193,8 +198,28 @@ def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[
                 "--out", str(out)], out / "logs" / "cell.log", tee=True)
         else:
             coord = _start_graph(launcher, params, out, mode, args.iterations, domain)
-        dead = _wait_up(launcher, lambda: coord.poll() is not None)
-        if dead is not None:
+            client = ExperimentClient(domain, args.iterations, str(out))
+        got: list[Any] = []
+
+        def finished() -> bool:  # the coordinator exited, or the goal's result came
+            if coord.poll() is not None:
+                return True
+            if client is not None:
+                try:
+                    res = client.step()
+                except GoalRejected as exc:
+                    res = exc
+                if res is not None:
+                    got.append(res)
+            return bool(got)
+
+        dead = _wait_up(launcher, finished)
+        if dead is None and got:  # the goal's verdict: 0 complete, 1 otherwise
+            rc = 0 if getattr(got[0], "status", "") == "complete" else 1
+            if isinstance(got[0], GoalRejected):
+                log(tag, f"error: {got[0]}")
+            launcher.stop([coord])
+        elif dead is not None:
             started = any("cell up" in ln for ln in coord.lines)
             death = f"node /{dead.name} {describe_exit(dead.poll() or 0)}"
             rc = _report_death(tag, dead, "during the run" if started else "during start-up")
@@ -215,6 +240,8 @@ def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if client is not None:
+            client.close()
         info = launcher.stop()
         launcher.close()
         if info.get("escalated"):
@@ -244,10 +271,12 @@ def _start_graph(launcher: Launcher, params: Path, out: Path, mode: str, iterati
                    out / "logs" / "controller.log")
     launcher.start("viewer", ros_args(params, "viewer"), out / "logs" / "viewer.log")
     log(launcher.tag, f"ROS_DOMAIN_ID={domain}, {iterations} iterations -> {out}")
+    # a serving coordinator: the experiment is this launcher's goal (experiment_client)
     return launcher.start("coordinator", [
         *ros_args(params, "coordinator"), "-p", f"iterations:={iterations}",
-        "-p", f"out_dir:={out}", "-p", f"mode:={mode}", "-p", f"params_dir:={params}"],
-        out / "logs" / "coordinator.log", tee=True)
+        "-p", f"out_dir:={out}", "-p", f"mode:={mode}", "-p", f"params_dir:={params}",
+        "-p", "serve:=true"], out / "logs" / "coordinator.log", tee=True,
+        quiet=(SERVING,))
 
 
 def _compare_batch(out: Path, params: Path, iterations: int, mode: str) -> int:
@@ -290,9 +319,23 @@ def cmd_start(args: argparse.Namespace, env: dict[str, str]) -> int:
         write_params(state, source, sets)
         for n in CELL_NODES:
             launcher.start(n, ros_args(params, n), state / f"{n}.log")
+        # the coordinator serves experiment goals (/coordinator/run_experiment)
+        coord = launcher.start("coordinator", [
+            *ros_args(params, "coordinator"), "-p", "serve:=true",
+            "-p", f"params_dir:={params}"], state / "coordinator.log")
+        names = (*CELL_NODES, "coordinator")
         missing = wait_for_nodes(domain, CELL_NODES, 60.0,
-                                 lambda: launcher.dead() is not None)
-        dead = launcher.dead()
+                                 lambda: launcher.dead(names) is not None)
+        log_file = state / "coordinator.log"
+        end = time.monotonic() + 120.0  # its experiment setup, then the cell's bring-up
+        while not missing and launcher.dead(names) is None and time.monotonic() < end and \
+                SERVING not in (log_file.read_text(errors="replace")
+                                                if log_file.is_file() else ""):
+            check_stop()
+            time.sleep(0.05)
+        if not missing and coord.poll() is None and time.monotonic() >= end:
+            missing = ["coordinator (not serving after 120 s)"]
+        dead = launcher.dead(names)
         if dead is not None or missing:
             if dead is not None:
                 rc = _report_death(tag, dead, "during start-up")
@@ -312,6 +355,8 @@ def cmd_start(args: argparse.Namespace, env: dict[str, str]) -> int:
         p.proc = None
     print(f"cell started (ROS_DOMAIN_ID={domain}); logs in {state}; stop: "
           "scripts/stop_cell.sh", flush=True)
+    print("experiments: ros2 action send_goal --feedback /coordinator/run_experiment "
+          "scara_interfaces/action/RunExperiment \"{iterations: 3}\"", flush=True)
     return 0
 
 

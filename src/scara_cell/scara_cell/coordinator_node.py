@@ -26,6 +26,7 @@ parameter error; 128 + signal number when stopped by SIGINT / SIGTERM (`interrup
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import json
 import os
@@ -156,6 +157,8 @@ class Coordinator:
         self.k = 0
         self.t_up = time.monotonic()
         self.session = cfg.session or secrets.token_hex(4)
+        self.server: Any = None  # the experiment action (serve:=true)
+        self.goals = 0
         self.reference: Any = None
         self._reports: tuple[dict[str, Any], dict[str, Any]] = ({}, {})
         self._path_markers: tuple[bytes, np.ndarray, bytes] | None = None
@@ -269,6 +272,7 @@ class Coordinator:
                 # timeout (a shared loop also serves the other nodes meanwhile)
                 self.loop.spin_once(timeout_ns=50_000_000)
                 check_interrupted()
+                self._check_cancel()
         finally:
             self.loop.batch_period = batch
         if not fut.done():
@@ -329,6 +333,10 @@ class Coordinator:
         # plant and controller: configured on the path (once they have it too), armed
         self.bring_cell("active", end)
         # first calls carry the services' discovery delay: make them here, not in a run
+        self._warm_up(end)
+
+    def _warm_up(self, end: float) -> None:
+        """The calls of a run, once before the first (what a fresh cell's first run meets)."""
         self._set("plant", iteration=1)
         for key in ("ctrl_reset", "traj_reset", "plant_reset", "plant_report", "ctrl_timing"):
             while True:
@@ -375,6 +383,7 @@ class Coordinator:
                                               2 * BATCH_PERIOD else 0.0)
                 self.loop.spin_once(timeout_ns=50_000_000)
                 self._check_path(k)
+                self._check_cancel()
                 now = time.monotonic()
                 total = sum(len(m) for m in run.messages.values())
                 if total > seen:
@@ -511,6 +520,16 @@ class Coordinator:
         print(f"[coordinator] cell up in {self.t_up - t_start:.2f} s on ROS_DOMAIN_ID="
               f"{self._domain()}; {self.iterations} iterations of "
               f"{self.reference.n_samples} samples -> {self.out}", flush=True)
+        self._iterate()
+        try:
+            self.release_cell()
+        except CellError as exc:  # the results are complete: said, not failed
+            print(f"[coordinator] warning: {exc}", file=sys.stderr, flush=True)
+        self.node.trigger_deactivate()
+        return 0
+
+    def _iterate(self) -> None:
+        """The experiment's iterations, with summary.json after each, and its table."""
         self.write_results("running")
         for k in range(1, self.iterations + 1):
             self.k = k
@@ -526,17 +545,79 @@ class Coordinator:
                   + "  continuous E_max [deg] "
                   + " ".join(f"{v:9.3e}" for v in errs.e_cont_max_deg or ())
                   + f"  wall {time.monotonic() - t0:.3f} s" + self._timing_note(), flush=True)
+            if self.server is not None and self.server.goal is not None:
+                self.server.feedback(errs, time.monotonic() - t0)
         wall = time.monotonic() - self.t_up
         sim = self.iterations * (self.reference.n_samples - 1) * self.reference.dt
         print(format_table(self.errors))
         print(f"sim/wall {sim / wall:.2f} over {self.iterations} iterations; "
               f"run folder: {self.out}", flush=True)
+
+    # -- a cell that serves goals (serve:=true) -------------------------------------------
+    def serve(self) -> int:
+        """Bring the cell up once, then run goals of ~/run_experiment until stopped."""
+        from scara_cell.experiment_server import ExperimentServer
+
+        t_start = time.monotonic()
+        self.wait_for_cell()
+        self.bring_cell("inactive", time.monotonic() + self.service_timeout)  # ready
+        self.server = ExperimentServer(self)
+        self.node.trigger_activate()
+        self.t_served = t_start
+        print(f"[coordinator] serving {self.node.get_namespace().rstrip('/')}/coordinator/"
+              f"run_experiment (cell up in {time.monotonic() - t_start:.2f} s on "
+              f"ROS_DOMAIN_ID={self._domain()})", flush=True)
+        while True:
+            if not self.server.poll():
+                self.loop.spin_once(timeout_ns=50_000_000)
+
+    def _check_cancel(self) -> None:
+        if self.server is not None:
+            self.server.check_cancel()
+
+    def run_goal(self, goal: Any, server: Any) -> tuple[str, str]:
+        """One goal's experiment: (status, reason) as summary.json says them."""
+        from scara_cell.experiment_server import GoalCancelled
+
+        self.goals += 1
+        t_goal = time.monotonic()
+        self.iterations = goal.iterations or self.cfg.iterations
+        self.experiment = dataclasses.replace(self.experiment, iterations=self.iterations)
+        self.out = Path(goal.out_dir).expanduser().absolute() if goal.out_dir else \
+            Path.cwd() / "runs" / time.strftime(f"ros_%Y%m%d_%H%M%S_{os.getpid()}_"
+                                                f"{self.goals}")
+        self.errors, self.timing, self.live = [], [], []
+        self.first = self.last = None
+        self.k = 0
+        self.session = self.cfg.session or secrets.token_hex(4)
+        self.t_up = time.monotonic()
+        status, reason = "complete", ""
         try:
+            self.out.mkdir(parents=True, exist_ok=True)
+            self.bring_cell("active", time.monotonic() + self.service_timeout)
+            self._warm_up(time.monotonic() + self.service_timeout)
+            # a single run's first line (the first goal: since the coordinator started)
+            t_ref = self.t_served if self.goals == 1 else t_goal
+            self.t_up = time.monotonic()
+            print(f"[coordinator] cell up in {self.t_up - t_ref:.2f} s on ROS_DOMAIN_ID="
+                  f"{self._domain()}; {self.iterations} iterations of "
+                  f"{self.reference.n_samples} samples -> {self.out}", flush=True)
+            self._iterate()
+        except GoalCancelled as exc:
+            status, reason = "interrupted", str(exc)
+            self.save_partial(status, reason)
+        except (CellError, ForeignMessageError, OSError) as exc:
+            status, reason = "failed", str(exc)
+            self.finish_failed(reason)
+        server.goal = None  # no feedback or cancel from here on
+        if status == "failed" and self._missing_nodes():
+            return status, reason  # a node is gone: nothing to release
+        try:  # released, and configured afresh for the next goal (a new law and model)
             self.release_cell()
-        except CellError as exc:  # the results are complete: said, not failed
+            self.bring_cell("inactive", time.monotonic() + self.service_timeout)
+        except CellError as exc:
             print(f"[coordinator] warning: {exc}", file=sys.stderr, flush=True)
-        self.node.trigger_deactivate()
-        return 0
+        return status, reason
 
     def _timing_note(self) -> str:
         t = self.timing[-1]
@@ -567,7 +648,7 @@ class Coordinator:
 
 def _spin(coord: Coordinator) -> int:
     try:
-        return coord.run_all()
+        return coord.serve() if coord.cfg.serve else coord.run_all()
     except CellError as exc:
         return coord.finish_failed(str(exc))
     except ForeignMessageError as exc:  # taken by a wait outside the run loop
@@ -579,7 +660,14 @@ def _spin(coord: Coordinator) -> int:
         return coord.finish_failed(f"cannot write the run folder: {exc}")
 
 
+def _idle_server(coord: Coordinator) -> bool:
+    """A serving cell between goals: there is no experiment to save."""
+    return coord.server is not None and coord.server.goal is None
+
+
 def _interrupted(coord: Coordinator, signum: int) -> int:
+    if _idle_server(coord):
+        return 128 + signum
     name = signal.Signals(signum).name
     where = f" during iteration {coord.k}" if coord.k else " before the first iteration"
     print(f"[coordinator] {name}{where}: stopping", file=sys.stderr, flush=True)
@@ -589,6 +677,8 @@ def _interrupted(coord: Coordinator, signum: int) -> int:
 
 def _orphaned(coord: Coordinator, why: str) -> int:
     """The launcher died: summary.json says so (status failed), exit 1."""
+    if _idle_server(coord):
+        return 1
     where = f" during iteration {coord.k}" if coord.k else " before the first iteration"
     return coord.finish_failed(f"{why}{where}")
 

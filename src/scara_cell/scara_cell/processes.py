@@ -155,6 +155,7 @@ class NodeProcess:
     env: dict[str, str]
     tee: bool = False  # also copy the output to this process's stdout
     lifeline: int | None = None  # read end of the launcher's lifeline pipe: the node's stdin
+    quiet: tuple[str, ...] = ()  # lines starting so go to the log only (with tee)
     proc: subprocess.Popen | None = None
     _thread: threading.Thread | None = None
     lines: list[str] = field(default_factory=list)
@@ -182,8 +183,9 @@ class NodeProcess:
         fh = open(self.log_path, "w") if self.log_path else None
         stream = self.proc.stdout if self.proc is not None else None
         for line in stream or ():
-            sys.stdout.write(line)
-            sys.stdout.flush()
+            if not line.startswith(self.quiet):
+                sys.stdout.write(line)
+                sys.stdout.flush()
             self.lines.append(line)
             if fh:
                 fh.write(line)
@@ -248,9 +250,9 @@ class Launcher:
         self._life = os.pipe() if lifeline else None  # (read, write)
 
     def start(self, name: str, args: Sequence[str], log_path: Path | None,
-              tee: bool = False) -> NodeProcess:
+              tee: bool = False, quiet: tuple[str, ...] = ()) -> NodeProcess:
         p = NodeProcess(name, node_command(name, args), log_path, self.env, tee,
-                        self._life[0] if self._life else None).start()
+                        self._life[0] if self._life else None, quiet=quiet).start()
         self.procs.append(p)
         if self.claim is not None:
             self.claim.add(p.pid)

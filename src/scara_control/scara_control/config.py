@@ -211,6 +211,9 @@ class CoordinatorConfig:
                       choices=("lockstep", "realtime"))
     session: str = param("", "prefix of the run ids '<session>-<k>' ('' = 8 random hex "
                          "digits; fix it to compare two cells' bags byte for byte)")
+    serve: bool = param(False, "take experiments as goals of ~/run_experiment "
+                        "(scara_interfaces/action/RunExperiment) until stopped, instead of "
+                        "running `iterations` once and exiting")
 
 
 @dataclass(frozen=True)

@@ -58,6 +58,7 @@ LAUNCHER_OWNED = {
     "iterations": "--iterations N",
     "out_dir": "--out DIR",
     "params_dir": "--params DIR",
+    "serve": "scripts/start_cell.sh (a cell that takes experiment goals)",
     "iteration": "none: the coordinator sets it before each run",
     "run_id": "none: the coordinator sets it before each run",
 }
