@@ -20,6 +20,7 @@
   <exec_depend>scara_sim</exec_depend>
   <exec_depend>scara_traj</exec_depend>
   <exec_depend>scara_control</exec_depend>
+  <exec_depend>scara_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
