@@ -135,10 +135,10 @@ class ExperimentServer:
             return False
         handle, done = self.pending
         self.pending, self.goal = None, handle
-        try:
-            status, reason = self.coord.run_goal(handle.request, self)
-        finally:
-            self.goal = None
+        # (a stop signal propagates with self.goal set: the coordinator saves the
+        # iterations done, as a single run does)
+        status, reason = self.coord.run_goal(handle.request, self)
+        self.goal = None
         result = self.result(status, reason)
         if status == "complete":
             handle.succeed()
