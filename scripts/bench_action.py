@@ -76,6 +76,7 @@ def _main(domain: int) -> int:
                                    STREAM_QOS)
     warm, cold, cell_up = [], [], []
     tmp = Path(tempfile.mkdtemp(prefix="bench_action_"))
+    client = None
     try:
         subprocess.run([str(REPO / "scripts" / "start_cell.sh")], env=env, check=True,
                        capture_output=True)
@@ -105,6 +106,8 @@ def _main(domain: int) -> int:
             up = [ln for ln in text.splitlines() if ln.startswith("[coordinator] cell up in ")]
             cell_up.append(float(up[0].split()[4]) if up else None)
     finally:
+        if client is not None:
+            client.destroy()  # before its context
         probe.close()
     w, c = float(np.median(warm)), float(np.median(cold))
     out = {"goals": GOALS, "goal_to_first_sample_s": warm, "goal_to_first_sample_s_median": w,

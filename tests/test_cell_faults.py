@@ -171,24 +171,33 @@ def test_second_cell_and_foreign_publisher_refused(tmp_path):
         assert run.returncode == 2, run.stderr
         assert in_use in run.stderr
         assert not (tmp_path / "r").exists()  # refused before anything was made
-        # `ros2 topic pub /joint_torque_cmd ...`: refused by the coordinator's graph check
-        # when discovery has shown it the publisher, else at its first message in a run, by
-        # the plant or the coordinator's record of the run (whichever takes it first)
+        # `ros2 topic pub /joint_torque_cmd ...`: an experiment goal to the cell is refused
+        # by the coordinator's graph check when discovery has shown it the publisher, else
+        # at its first message in a run, by the plant or the coordinator's record of the run
+        # (whichever takes it first): the goal fails with the reason
+        from rclpy.action import ActionClient
+        from scara_interfaces.action import RunExperiment
+
         probe = Probe(domain, "intruder")
         pub = probe.node.create_publisher(JointState, "/joint_torque_cmd", STREAM_QOS)
-        coord = subprocess.Popen(coordinator_cmd(tmp_path / "f", 3), env=ros_env(domain),
-                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        client = ActionClient(probe.node, RunExperiment, "/coordinator/run_experiment")
+        result = None
         try:
+            probe.wait_for(client.server_is_ready, 60, "the cell's experiment action")
+            sent = client.send_goal_async(RunExperiment.Goal(iterations=3,
+                                                             out_dir=str(tmp_path / "f")))
             end = time.monotonic() + 120
-            while coord.poll() is None and time.monotonic() < end:
+            while time.monotonic() < end and not (result is not None and result.done()):
                 pub.publish(JointState(effort=[0.0] * 4))
                 probe.spin(0.01)
+                if result is None and sent.done():
+                    result = sent.result().get_result_async()
         finally:
+            client.destroy()  # before its context: else its participant's files stay
             probe.close()
-            if coord.poll() is None:
-                coord.kill()
-        said = coord.communicate(timeout=30)[0]
-        assert coord.returncode == 1, said
+        got = result.result().result
+        said = got.reason
+        assert got.status == "failed" and not got.success, said
         assert (f"ROS_DOMAIN_ID={domain} is not this cell's alone: /joint_torque_cmd "
                 "published by /controller, /intruder" in said) or \
             ("the plant aborted the run: refused a command of run ''" in said and
@@ -196,7 +205,7 @@ def test_second_cell_and_foreign_publisher_refused(tmp_path):
             ("refused /joint_torque_cmd: a message of run '' during run" in said), said
     finally:
         stop = _script("stop_cell.sh", domain=domain, timeout=60)
-    assert stop.returncode == 0 and "cell stopped (4 nodes" in stop.stdout, stop.stdout
+    assert stop.returncode == 0 and "cell stopped (5 nodes" in stop.stdout, stop.stdout
     assert "needed" not in stop.stdout
     assert _procs_with(str(state)) == []
     assert not DomainClaim(domain).path.exists()

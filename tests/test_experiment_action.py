@@ -13,7 +13,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from ros_helpers import REPO, Probe, domain_pids, new_domain, ros_env
+from ros_helpers import REPO, Probe, domain_pids, lifecycle_state, new_domain, ros_env
 
 pytestmark = pytest.mark.timeout(240)
 ACTION = "/coordinator/run_experiment"
@@ -63,6 +63,7 @@ def cell():
     try:
         yield client, domain, pids
     finally:
+        client.client.destroy()  # before its context: else its participant's files stay
         client.probe.close()
         stop = _script("stop_cell.sh", domain, timeout=60)
         assert stop.returncode == 0, stop.stderr
@@ -80,6 +81,11 @@ def batch():
 def test_goals_in_a_row_equal_separate_runs(cell, batch, tmp_path):
     client, domain, pids = cell
     results = []
+    # between goals: the coordinator active (takes goals), plant and controller configured
+    # (a fresh model and law) and inactive
+    states = {n: lifecycle_state(client.probe, n) for n in ("coordinator", "plant",
+                                                            "controller")}
+    assert states == {"coordinator": "active", "plant": "inactive", "controller": "inactive"}
     for n in range(2):
         feedback: list = []
         handle = client.send(feedback, iterations=2, out_dir=str(tmp_path / f"g{n}"))
@@ -101,6 +107,7 @@ def test_goals_in_a_row_equal_separate_runs(cell, batch, tmp_path):
     np.testing.assert_array_equal([e.e_rms_deg for e in results[0].errors],
                                   [e.e_rms_deg for e in results[1].errors])
     assert dict(domain_pids(domain)) == pids  # no process restarted
+    assert lifecycle_state(client.probe, "plant") == "inactive"
 
 
 def test_second_goal_rejected_and_cancel_keeps_finished_iterations(cell, batch, tmp_path):
