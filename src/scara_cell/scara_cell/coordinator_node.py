@@ -13,10 +13,16 @@ until the last iteration), print one progress line. (Over 350 lines: the graph c
 iteration protocol and the results share one lifecycle and its state; the ROS-free parts
 live in recording, bag and metrics.)
 
+Managed nodes (scara_common.ros_lifecycle): the coordinator is one itself (configure: the
+experiment's setup, its stability check and path; active while it runs an experiment), and
+it drives the plant's and the controller's transitions through their lifecycle services:
+before the first iteration it brings both to active (configure builds their model and law
+on the cell's path, activate arms them), after the last back to unconfigured (deactivate,
+cleanup: released).
 With `external_controller` (the launcher's --controller external) no project controller
 node is expected: any one node publishing /joint_torque_cmd answers the plant under the
 protocol of docs/protocol.md; the coordinator then calls none of the controller's services
-and sets none of its parameters (it learns at its run's last sample, by itself).
+and sets none of its parameters (it learns at its run's last sample, by itself), and drives only the plant's transitions.
 
 Exit codes: 0 done; 1 the cell failed (the reason in summary.json's `failed`); 2 a
 parameter error; 128 + signal number when stopped by SIGINT / SIGTERM (`interrupted`).
@@ -24,6 +30,7 @@ parameter error; 128 + signal number when stopped by SIGINT / SIGTERM (`interrup
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import json
 import os
@@ -51,6 +58,7 @@ from scara_common.cdr import cdr_header, cdr_time, joint_state_arrays
 from scara_common.flat_params import ParameterSource
 from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop,
                                  check_interrupted, node_loop, publisher_names, run_node)
+from scara_common.ros_lifecycle import LifecycleClient
 from scara_common.ros_params import make_node
 from scara_common.stamps import stamp_ns
 from scara_cell.bag import BagWriter, QosInfo
@@ -110,9 +118,10 @@ class Coordinator:
                  loop: LeanLoop | None = None) -> None:
         """`args`: the node's own --ros-args; `loop`: a single-process cell's shared loop
         (then the coordinator's waits serve the whole cell, and it never sleeps)."""
-        node, p = make_node("coordinator", context, args)
+        node, p = make_node("coordinator", context, args, managed=True)
+        node.owner = self
         self.node = node
-        cfg = declare(p)
+        self.cfg = cfg = declare(p)
         self.iterations = cfg.iterations
         self.out = Path(cfg.out_dir) if cfg.out_dir else Path.cwd() / "runs" / time.strftime(
             f"ros_%Y%m%d_%H%M%S_{os.getpid()}")
@@ -125,21 +134,10 @@ class Coordinator:
         self.external = cfg.external_controller
         self.external_info: dict[str, Any] = {}
         self.required = ("plant", "trajectory") if self.external else NODES
-        folder = None if str(self.params_dir) in ("", ".") else self.params_dir
-        self.experiment = load_experiment(None, self.iterations, params_dir=folder)
-        if self.external:  # the law is not known here: no stability check of it
-            from scara_control.engine import build_setup
-            setup, self.stability = build_setup(self.experiment), None
-        else:
-            # the batch engine's stability check (UnstableLoopError: exit 2, as the engine's)
-            setup, self.stability, warning = stability_report(self.experiment)
-            if warning:
-                print(f"[coordinator] warning: {warning}", file=sys.stderr, flush=True)
-        self.expected_q = setup.reference.q  # the path of the run's params
-        # the path between the samples, for the continuous error (the engine's own grid)
-        self.dense_points = setup.simulator.dense_points
-        self.dense_q_d = setup.dense_q_d
-        self.kin, self.marker_config = bag_markers(folder)
+        self._setup_error: Exception | None = None
+        node.trigger_configure()  # the experiment's setup (configure)
+        if self._setup_error is not None:
+            raise self._setup_error  # a parameter error: exit 2
         self.shared = loop is not None
         self.loop = node_loop(node, loop, batch_period=BATCH_PERIOD)
         self.run: RunRecord | None = None
@@ -163,6 +161,8 @@ class Coordinator:
         self.clients = {k: node.create_client(Trigger, v) for k, v in srv.items()}
         self.set_params = {n: node.create_client(SetParameters, f"{n}/set_parameters")
                            for n in self.required if n != "trajectory"}
+        self.lifecycle = {n: LifecycleClient(node, n, lambda c, r, w: self._wait_future(
+            c.call_async(r), w)) for n in self.required if n != "trajectory"}
         self.errors: list[Any] = []
         self.first: Any = None
         self.last: Any = None
@@ -170,9 +170,52 @@ class Coordinator:
         self.k = 0
         self.t_up = time.monotonic()
         self.session = cfg.session or secrets.token_hex(4)
+        self.server: Any = None  # the experiment action (serve:=true)
+        self.goals = 0
         self.reference: Any = None
         self._reports: tuple[dict[str, Any], dict[str, Any]] = ({}, {})
         self._path_markers: tuple[bytes, np.ndarray, bytes] | None = None
+
+    # -- lifecycle (ManagedNode) ---------------------------------------------------------
+    def configure(self) -> str | None:
+        """The experiment of the run's params: its stability check (UnstableLoopError: exit
+        2, as the engine's), its path and the dense path between the samples."""
+        try:
+            folder = None if str(self.params_dir) in ("", ".") else self.params_dir
+            self.experiment = load_experiment(None, self.iterations, params_dir=folder)
+            if self.external:  # the law is not known here: no stability check of it
+                from scara_control.engine import build_setup
+                setup, self.stability = build_setup(self.experiment), None
+            else:
+                setup, self.stability, warning = stability_report(self.experiment)
+                if warning:
+                    print(f"[coordinator] warning: {warning}", file=sys.stderr, flush=True)
+            self.expected_q = setup.reference.q  # the path of the run's params
+            # the path between the samples, for the continuous error (the engine's grid)
+            self.dense_points = setup.simulator.dense_points
+            self.dense_q_d = setup.dense_q_d
+            self.kin, self.marker_config = bag_markers(folder)
+        except (TypeError, ValueError) as exc:
+            self._setup_error = exc
+            return str(exc)
+        return None
+
+    def bring_cell(self, goal: str, end: float) -> None:
+        """Plant and controller (an external controller: the plant only) to `goal` through
+        their lifecycle services; a refused
+        configure (no path yet) is retried until `end` (monotonic)."""
+        for name, client in self.lifecycle.items():
+            while True:
+                why = client.bring_to(goal)
+                if not why:
+                    break
+                if time.monotonic() > end:
+                    raise CellError(f"the cell's /{name} did not become {goal}: {why}")
+                self.loop.spin_once(timeout_ns=50_000_000)
+
+    def release_cell(self) -> None:
+        """Plant and controller back to unconfigured (deactivate, cleanup)."""
+        self.bring_cell("unconfigured", time.monotonic() + self.service_timeout)
 
     # -- plumbing -----------------------------------------------------------------------
     def _on_latched(self, topic: str, data: bytes) -> None:
@@ -252,6 +295,7 @@ class Coordinator:
                 # timeout (a shared loop also serves the other nodes meanwhile)
                 self.loop.spin_once(timeout_ns=50_000_000)
                 check_interrupted()
+                self._check_cancel()
         finally:
             self.loop.batch_period = batch
         if not fut.done():
@@ -283,7 +327,8 @@ class Coordinator:
 
     def wait_for_cell(self) -> None:
         end = time.monotonic() + self.startup_timeout
-        clients = list(self.clients.values()) + list(self.set_params.values())
+        clients = list(self.clients.values()) + list(self.set_params.values()) + [
+            c for lc in self.lifecycle.values() for c in lc.clients()]
         while time.monotonic() < end:
             ready = all(c.service_is_ready() for c in clients) and len(self.latched) == 2
             matched = all(sub.get_publisher_count() > 0 for sub in self.stream_subs)
@@ -312,8 +357,13 @@ class Coordinator:
         if self.record:  # the bags' type definitions: at start-up, not in the first pause
             prepare_types([t for _, t in LATCHED.values()] + [t for _, t, _ in STREAMS.values()]
                           + [ERRORS_TOPIC[1], MARKERS_TOPIC[1]])
-        # first calls carry the services' discovery delay: make them here, not in a run;
-        # plant and controller answer once they too have the planned path
+        # plant and controller: configured on the path (once they have it too), armed
+        self.bring_cell("active", end)
+        # first calls carry the services' discovery delay: make them here, not in a run
+        self._warm_up(end)
+
+    def _warm_up(self, end: float) -> None:
+        """The calls of a run, once before the first (what a fresh cell's first run meets)."""
         self._set("plant", iteration=1)
         if self.external:
             self._declared()
@@ -390,6 +440,7 @@ class Coordinator:
                                               2 * BATCH_PERIOD else 0.0)
                 self.loop.spin_once(timeout_ns=50_000_000)
                 self._check_path(k)
+                self._check_cancel()
                 now = time.monotonic()
                 total = sum(len(m) for m in run.messages.values())
                 if total > seen:
@@ -529,11 +580,22 @@ class Coordinator:
     def run_all(self) -> int:
         self.out.mkdir(parents=True, exist_ok=True)
         t_start = time.monotonic()
+        self.node.trigger_activate()
         self.wait_for_cell()
         self.t_up = time.monotonic()
         print(f"[coordinator] cell up in {self.t_up - t_start:.2f} s on ROS_DOMAIN_ID="
               f"{self._domain()}; {self.iterations} iterations of "
               f"{self.reference.n_samples} samples -> {self.out}", flush=True)
+        self._iterate()
+        try:
+            self.release_cell()
+        except CellError as exc:  # the results are complete: said, not failed
+            print(f"[coordinator] warning: {exc}", file=sys.stderr, flush=True)
+        self.node.trigger_deactivate()
+        return 0
+
+    def _iterate(self) -> None:
+        """The experiment's iterations, with summary.json after each, and its table."""
         print(f"[coordinator] {mismatch_line(self.experiment)}", flush=True)
         self.write_results("running")
         for k in range(1, self.iterations + 1):
@@ -550,12 +612,79 @@ class Coordinator:
                   + "  continuous E_max [deg] "
                   + " ".join(f"{v:9.3e}" for v in errs.e_cont_max_deg or ())
                   + f"  wall {time.monotonic() - t0:.3f} s" + self._timing_note(), flush=True)
+            if self.server is not None and self.server.goal is not None:
+                self.server.feedback(errs, time.monotonic() - t0)
         wall = time.monotonic() - self.t_up
         sim = self.iterations * (self.reference.n_samples - 1) * self.reference.dt
         print(format_table(self.errors))
         print(f"sim/wall {sim / wall:.2f} over {self.iterations} iterations; "
               f"run folder: {self.out}", flush=True)
-        return 0
+
+    # -- a cell that serves goals (serve:=true) -------------------------------------------
+    def serve(self) -> int:
+        """Bring the cell up once, then run goals of ~/run_experiment until stopped."""
+        from scara_cell.experiment_server import ExperimentServer
+
+        t_start = time.monotonic()
+        self.wait_for_cell()
+        self.bring_cell("inactive", time.monotonic() + self.service_timeout)  # ready
+        self.server = ExperimentServer(self)
+        self.node.trigger_activate()
+        self.t_served = t_start
+        print(f"[coordinator] serving {self.node.get_namespace().rstrip('/')}/coordinator/"
+              f"run_experiment (cell up in {time.monotonic() - t_start:.2f} s on "
+              f"ROS_DOMAIN_ID={self._domain()})", flush=True)
+        while True:
+            if not self.server.poll():
+                self.loop.spin_once(timeout_ns=50_000_000)
+
+    def _check_cancel(self) -> None:
+        if self.server is not None:
+            self.server.check_cancel()
+
+    def run_goal(self, goal: Any, server: Any) -> tuple[str, str]:
+        """One goal's experiment: (status, reason) as summary.json says them."""
+        from scara_cell.experiment_server import GoalCancelled
+
+        self.goals += 1
+        t_goal = time.monotonic()
+        self.iterations = goal.iterations or self.cfg.iterations
+        self.experiment = dataclasses.replace(self.experiment, iterations=self.iterations)
+        self.out = Path(goal.out_dir).expanduser().absolute() if goal.out_dir else \
+            Path.cwd() / "runs" / time.strftime(f"ros_%Y%m%d_%H%M%S_{os.getpid()}_"
+                                                f"{self.goals}")
+        self.errors, self.timing, self.live = [], [], []
+        self.first = self.last = None
+        self.k = 0
+        self.session = self.cfg.session or secrets.token_hex(4)
+        self.t_up = time.monotonic()
+        status, reason = "complete", ""
+        try:
+            self.out.mkdir(parents=True, exist_ok=True)
+            self.bring_cell("active", time.monotonic() + self.service_timeout)
+            self._warm_up(time.monotonic() + self.service_timeout)
+            # a single run's first line (the first goal: since the coordinator started)
+            t_ref = self.t_served if self.goals == 1 else t_goal
+            self.t_up = time.monotonic()
+            print(f"[coordinator] cell up in {self.t_up - t_ref:.2f} s on ROS_DOMAIN_ID="
+                  f"{self._domain()}; {self.iterations} iterations of "
+                  f"{self.reference.n_samples} samples -> {self.out}", flush=True)
+            self._iterate()
+        except GoalCancelled as exc:
+            status, reason = "interrupted", str(exc)
+            self.save_partial(status, reason)
+        except (CellError, ForeignMessageError, OSError) as exc:
+            status, reason = "failed", str(exc)
+            self.finish_failed(reason)
+        server.goal = None  # no feedback or cancel from here on
+        if status == "failed" and self._missing_nodes():
+            return status, reason  # a node is gone: nothing to release
+        try:  # released, and configured afresh for the next goal (a new law and model)
+            self.release_cell()
+            self.bring_cell("inactive", time.monotonic() + self.service_timeout)
+        except CellError as exc:
+            print(f"[coordinator] warning: {exc}", file=sys.stderr, flush=True)
+        return status, reason
 
     def _timing_note(self) -> str:
         t = self.timing[-1]
@@ -588,7 +717,7 @@ class Coordinator:
 def spin(coord: Coordinator) -> int:
     """Run every iteration; a failure ends in summary.json (status failed)."""
     try:
-        return coord.run_all()
+        return coord.serve() if coord.cfg.serve else coord.run_all()
     except CellError as exc:
         return coord.finish_failed(str(exc))
     except ForeignMessageError as exc:  # taken by a wait outside the run loop
@@ -600,8 +729,16 @@ def spin(coord: Coordinator) -> int:
         return coord.finish_failed(f"cannot write the run folder: {exc}")
 
 
+def _idle_server(coord: Coordinator) -> bool:
+    """A serving cell between goals: there is no experiment to save."""
+    return coord.server is not None and coord.server.goal is None
+
+
 def interrupted(coord: Coordinator, signum: int) -> int:
-    """SIGINT/SIGTERM: save the partial run, exit 128 + signum."""
+    """SIGINT/SIGTERM: save the partial run (none for a serving cell between goals), exit
+    128 + signum."""
+    if _idle_server(coord):
+        return 128 + signum
     name = signal.Signals(signum).name
     where = f" during iteration {coord.k}" if coord.k else " before the first iteration"
     print(f"[coordinator] {name}{where}: stopping", file=sys.stderr, flush=True)
@@ -611,6 +748,8 @@ def interrupted(coord: Coordinator, signum: int) -> int:
 
 def orphaned(coord: Coordinator, why: str) -> int:
     """The launcher died: summary.json says so (status failed), exit 1."""
+    if _idle_server(coord):
+        return 1
     where = f" during iteration {coord.k}" if coord.k else " before the first iteration"
     return coord.finish_failed(f"{why}{where}")
 

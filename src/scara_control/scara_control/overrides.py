@@ -64,6 +64,7 @@ LAUNCHER_OWNED = {
     "out_dir": "--out DIR",
     "params_dir": "--params DIR",
     "external_controller": "--controller external",
+    "serve": "scripts/start_cell.sh (a cell that takes experiment goals)",
     "iteration": "none: the coordinator sets it before each run",
     "run_id": "none: the coordinator sets it before each run",
 }
