@@ -30,7 +30,7 @@ KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yam
         "tqdm": "python3-tqdm", "mujoco": "python3-mujoco-pip"}
 ROS = {"rclpy", "rcl_interfaces", "builtin_interfaces", "sensor_msgs", "std_msgs", "std_srvs",
        "geometry_msgs", "visualization_msgs",
-       "nav_msgs", "trajectory_msgs", "rosgraph_msgs", "ament_index_python"}
+       "nav_msgs", "trajectory_msgs", "rosgraph_msgs", "ament_index_python", "diagnostic_msgs"}
 # this repository's optional compiled extensions, no ROS packages (src/scara_step, built by
 # scripts/setup.sh where a compiler is): every import of one must handle ImportError
 OPTIONAL = {"scara_step"}
