@@ -31,7 +31,9 @@ from scara_control.fuzzy import FuzzyConfig
 from scara_control.memory import ILCMemory, check_memory_file
 from scara_common.cdr import cdr_header, joint_state_arrays, joint_state_cdr
 from scara_common.config import ParameterError, field_names
+from scara_common.diagnostics import STALL_TIMEOUT, Diagnostics
 from scara_common.flat_params import ParameterSource
+from scara_common.health import STEP_WINDOW, Health
 from scara_common.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, node_loop, run_node
 from scara_common.ros_params import make_node
 from scara_sim.params import RobotParams
@@ -114,6 +116,11 @@ class ControllerNode:
         self.timing: dict[str, Any] = {}
         self.loop = node_loop(node, loop)
         self.loop.add_hot(JointState, "joint_states", self._on_state, node=node, raw=True)
+        self.sq = np.zeros(4)  # sum of e^2 over the run's samples, for its E_rms
+        self.health = Health("controller: control law", STALL_TIMEOUT)
+        self.health.extra["step"] = "control law per sample [us]"
+        self._health_n = -1
+        Diagnostics(node, self.health, self._refresh_health)
 
     def _on_set(self, params: list[Any]) -> SetParametersResult:
         """run_id changes between runs only (the coordinator sets it before
@@ -131,6 +138,7 @@ class ControllerNode:
         if self.ctrl is not None:  # the first path only: a new one would drop the memory
             why = path_refusal(self.node, msg, self.reference)
             self.path_refused.append(why)
+            self.health.refused(why)
             if self.armed:
                 self._stop(f"refused /planned_path: {why}")
             else:
@@ -161,6 +169,8 @@ class ControllerNode:
         self.n, self.armed, self.complete = 0, True, False
         self.diverged, self.timing = "", {}
         self.arrivals, self.computes = [], []
+        self.sq = np.zeros(4)
+        self.health.arm()
         res.success, res.message = True, f"armed for {self.samples} samples of run " \
             f"'{self.run_id}'"
         return res
@@ -175,6 +185,7 @@ class ControllerNode:
         self.complete = False
         self.timing = timing_stats(self.arrivals, self.computes, self.dt)
         self.timing["learning_events"] = list(events[seen:])
+        self.health.learnt(np.degrees(np.sqrt(self.sq / max(self.n, 1))), events[seen:])
         self.node.get_logger().info(
             f"iteration learnt; control law {self.timing['compute_us']['p50']:.0f} us per "
             f"sample (p50), period p99 {self.timing['period_us']['p99']:.0f} us")
@@ -202,7 +213,28 @@ class ControllerNode:
             return self._fail(res, f"memory.file not saved: {exc}")
         return res
 
-    def _stop(self, why: str) -> None:
+    def _refresh_health(self) -> None:
+        """/diagnostics, once a second: state, the run's progress and its timing."""
+        h = self.health
+        h.state = ("running" if self.armed and self.n > 0 else "armed" if self.armed else
+                   "idle" if self.ctrl is not None else "waiting for /planned_path")
+        h.iteration = self.ctrl.memory.iterations if self.ctrl is not None else 0
+        h.steps_us.clear()
+        h.steps(np.array(self.computes[-STEP_WINDOW:]) * 1e6)
+        if self.arrivals:
+            h.late_steps = int(np.sum(np.diff(self.arrivals) > 1.5 * self.dt))
+        if not self.armed:
+            h.disarm()
+        elif self.n != self._health_n:
+            self._health_n = self.n
+            h.sample()
+
+    def _stop(self, why: str, refused: bool = False) -> None:
+        """Stop the run: a refused message (WARN on /diagnostics) or a fault (ERROR)."""
+        if refused:
+            self.health.refused(why)
+        else:
+            self.health.fault(why)
         self.armed = False
         self.diverged = why
         self.timing = {"diverged": why}
@@ -215,17 +247,20 @@ class ControllerNode:
             return
         if frame != self.run_id:
             self._stop(f"sample {self.n}: /joint_states of run '{frame}' "
-                       f"(this run is '{self.run_id}'): another plant on the domain?")
+                       f"(this run is '{self.run_id}'): another plant on the domain?",
+                       refused=True)
             return
         if self.next_ns >= 0 and stamp != self.next_ns:
             self._stop(f"sample {self.n}: /joint_states stamped {stamp} ns, expected "
-                       f"{self.next_ns} ns (a duplicate or a lost sample)")
+                       f"{self.next_ns} ns (a duplicate or a lost sample)", refused=True)
             return
         self.next_ns = stamp + int(round(self.dt * 1e9))
         q, dq, _ = joint_state_arrays(data)
         t0 = time.perf_counter()
         self.arrivals.append(t0)
-        err = float(np.max(np.abs(self.ctrl.q_d[self.n] - q)))
+        e = self.ctrl.q_d[self.n] - q
+        self.sq += e * e
+        err = float(np.max(np.abs(e)))
         if not err <= self.limit:  # the batch engine's divergence guard, same message
             self._stop(f"sample {self.n}: |e| = {err:.3g} rad exceeds "
                        f"controller.stability.divergence_limit = {self.limit:g}")

@@ -43,7 +43,9 @@ from trajectory_msgs.msg import JointTrajectory
 
 from scara_common.arrays import unpack
 from scara_common.cdr import cdr_header, cdr_time, joint_state_arrays
+from scara_common.diagnostics import Diagnostics
 from scara_common.flat_params import ParameterSource
+from scara_common.health import Health
 from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop,
                                  check_interrupted, node_loop, publisher_names, run_node)
 from scara_common.ros_params import make_node
@@ -155,6 +157,12 @@ class Coordinator:
         self.reference: Any = None
         self._reports: tuple[dict[str, Any], dict[str, Any]] = ({}, {})
         self._path_markers: tuple[bytes, np.ndarray, bytes] | None = None
+        self.health = Health("coordinator: experiment", self.run_timeout)
+        self.health.extra["step"] = "one iteration, wall time [us]"
+        self.health.state = "waiting for the cell"
+        self._health_seen = -1
+        # 1 Hz, and once after every iteration and on failure (a short run may end first)
+        self.diagnostics = Diagnostics(node, self.health, self._refresh_health)
 
     # -- plumbing -----------------------------------------------------------------------
     def _on_latched(self, topic: str, data: bytes) -> None:
@@ -166,6 +174,22 @@ class Coordinator:
         what = "a copy of the path" if data == self.latched[topic] else "a different path"
         pubs = ", ".join(publisher_names(self.node, topic[1:])) or "none left"
         self.path_refused.append(f"a second {topic} ({what}; publishers: {pubs})")
+        self.health.refused(self.path_refused[-1])
+
+    def _refresh_health(self) -> None:
+        """/diagnostics, once a second: the iteration and the run's progress."""
+        h, run = self.health, self.run
+        h.iteration = self.k
+        if run is None:
+            h.disarm()
+            return
+        h.state = "running"
+        seen = sum(len(m) for m in run.messages.values())
+        if h.armed_since is None:
+            h.arm()
+        elif seen != self._health_seen:
+            h.sample()
+        self._health_seen = seen
 
     def _check_path(self, k: int) -> None:
         if self.path_refused:
@@ -347,6 +371,7 @@ class Coordinator:
                         f"({run.counts()})" + (f"; node gone: {', '.join(missing)}"
                                                if missing else ""))
         except ForeignMessageError as exc:
+            self.health.refused(str(exc))
             pubs = {t: publisher_names(self.node, t[1:]) for t in STREAMS}
             raise CellError(f"iteration {k}: refused {exc}; publishers: " + "; ".join(
                 f"{t} {', '.join(p) or 'none'}" for t, p in pubs.items())) from exc
@@ -477,6 +502,9 @@ class Coordinator:
             self.first = self.first or (k, *arrays)
             self.last = (k, *arrays)
             self.write_results("complete" if k == self.iterations else "running")
+            self.health.steps([(time.monotonic() - t0) * 1e6])
+            self.health.state = "done" if k == self.iterations else "between iterations"
+            self.diagnostics.publish()
             print(f"iteration {k:2d}/{self.iterations}  E_max [deg] "
                   + " ".join(f"{v:9.3e}" for v in errs.e_max_deg) + "  E_rms [deg] "
                   + " ".join(f"{v:9.3e}" for v in errs.e_rms_deg)
@@ -501,6 +529,9 @@ class Coordinator:
         return note
 
     def finish_failed(self, reason: str) -> int:
+        self.health.state = "failed"
+        self.health.fault(reason)
+        self.diagnostics.publish()
         print(f"[coordinator] error: {reason}", file=sys.stderr, flush=True)
         self.save_partial("failed", reason)
         return 1

@@ -20,6 +20,9 @@ from scara_common.health import HARDWARE_ID, Health, HealthStatus
 
 DIAGNOSTICS_TOPIC = "diagnostics"
 PERIOD = 1.0  # [s]
+# [s] plant and controller: a run armed and no sample for this long is a stall (a lockstep
+# sample takes well under a millisecond; the coordinator uses its run_timeout)
+STALL_TIMEOUT = 2.0
 # as diagnostic_updater publishes: reliable, volatile, depth 10
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,

@@ -33,7 +33,9 @@ from trajectory_msgs.msg import JointTrajectory
 from scara_common.arrays import pack
 from scara_common.cdr import cdr_header, clock_cdr, joint_state_arrays, joint_state_cdr
 from scara_common.config import ParameterError
+from scara_common.diagnostics import STALL_TIMEOUT, Diagnostics
 from scara_common.flat_params import ParameterSource
+from scara_common.health import Health
 from scara_common.path_msg import ConvertError, parse_planned_path
 from scara_common.ros_io import (LATCHED_QOS, STREAM_QOS, LeanLoop, node_loop,
                                  publisher_names, run_node)
@@ -127,6 +129,10 @@ class PlantNode:
         self.loop = node_loop(node, loop)
         self.loop.add_hot(JointState, CMD_TOPIC, self._on_cmd, node=node, raw=True)
         self.loop.after_spin.append(self._idle_tick)
+        self.health = Health("plant: simulation", STALL_TIMEOUT)
+        self.health.extra["step"] = "plant integration per sample [us]"
+        self._health_n = -1
+        Diagnostics(node, self.health, self._refresh_health)
 
     # -- path and reset ---------------------------------------------------------------
     def _on_set(self, params: list[Any]) -> SetParametersResult:
@@ -143,6 +149,7 @@ class PlantNode:
         if self.reference is not None:  # the path is fixed for the life of the node
             why = path_refusal(self.node, msg, self.reference)
             self.path_refused.append(why)
+            self.health.refused(why)
             self.node.get_logger().error(f"planned path refused: {why}")
             if self.running:
                 self._abort(f"refused /planned_path: {why}")
@@ -194,6 +201,7 @@ class PlantNode:
                            "already running" if self.running else "reset first")
             return res
         self.running, self.armed = True, False
+        self.health.arm()
         self.t_start = time.perf_counter()
         self.cmds = {}
         self.report = {"mode": self.mode, "run_id": self.run_id, "refused": 0, "stray": 0}
@@ -258,12 +266,17 @@ class PlantNode:
         if not self.running:
             if self.report:
                 self.report["stray"] = self.report.get("stray", 0) + 1
+            frame = cdr_header(data)[1]
+            if not self.report or frame != self.run_id:  # not a late one of the last run
+                self.health.refused(f"a command of run '{frame}' while no run is armed "
+                                    f"(the last run is '{self.run_id}')")
             return
         stamp, frame = cdr_header(data)
         tau = joint_state_arrays(data)[2]
         n, why = self._command_index(stamp, frame, tau)
         if n < 0:
             self.report["refused"] += 1
+            self.health.refused(why)
             pubs = ", ".join(publisher_names(self.node, CMD_TOPIC)) or "none"
             self._abort(f"refused {why} at sample {self.sim.n}; publishers of "
                         f"/{CMD_TOPIC}: {pubs}")
@@ -271,11 +284,14 @@ class PlantNode:
         self.cmds[n] = tau
         if self.mode == "realtime":
             return
+        t0 = time.perf_counter()
         try:
             self.sim.step(tau)
         except ValueError as exc:
             self._abort(f"plant step failed at sample {self.sim.n}: {exc}")
+            self.health.fault(self.report["aborted"])
             return
+        self.health.steps_us.append((time.perf_counter() - t0) * 1e6)
         self._publish()
 
     def _abort(self, reason: str) -> None:
@@ -304,12 +320,15 @@ class PlantNode:
                 last = self.cmds[n]
             else:
                 late += 1
+            t1 = time.perf_counter()
             try:
                 sim.step(last)
             except ValueError as exc:
                 aborted = f"plant step failed at sample {sim.n} after {late} late steps: {exc}"
+                self.health.fault(aborted)
                 self.running = False
                 break
+            self.health.steps_us.append((time.perf_counter() - t1) * 1e6)
             self._publish()
         us = np.array(lateness) * 1e6 if lateness else np.zeros(1)
         self.report.update({"wall_s": time.perf_counter() - self.t_start,
@@ -320,6 +339,20 @@ class PlantNode:
         if aborted:
             self._abort(aborted)
         self.node.get_logger().info(f"realtime run: {late} of {len(lateness)} steps late")
+
+    def _refresh_health(self) -> None:
+        """/diagnostics, once a second: the plant's state; a run's progress (sim.n)."""
+        h, sim = self.health, self.sim
+        h.state = ("running" if self.running else "armed" if self.armed else
+                   "idle" if sim is not None else "waiting for /planned_path")
+        h.iteration = sim.iteration if sim is not None else 0
+        h.late_steps = int(self.report.get("late_steps", 0))
+        h.extra["mode"] = self.mode
+        if not self.running:
+            h.disarm()
+        elif sim.n != self._health_n:
+            self._health_n = sim.n
+            h.sample()
 
     def _idle_tick(self) -> None:
         """After every wake-up of the loop: the held state, when due between runs."""
