@@ -37,8 +37,12 @@ class NodeStartError(ValueError):
 
 
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="single_process_cell", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="single_process_cell", description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="parameters: the files of --params DIR (each node's as `ros2 run scara_cell "
+        "controller --help` lists them, then DIR/overrides.yaml); ROS arguments after "
+        "--ros-args apply to every node (-r __ns:=/NAMESPACE: the cell in a namespace)")
     ap.add_argument("--params", required=True, metavar="DIR",
                     help="the run's params folder (the launcher's <run>/params)")
     ap.add_argument("--iterations", type=int, default=15, metavar="N")

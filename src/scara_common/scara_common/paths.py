@@ -18,6 +18,17 @@ class DataNotFoundError(FileNotFoundError):
     """Neither an installed nor a source-tree params folder was found."""
 
 
+# the params files each node reads, in order (ROS 2 --params-file layering; the launcher
+# then adds the run's overrides.yaml): scara_control.overrides, the nodes' --help
+NODE_FILES: dict[str, tuple[str, ...]] = {
+    "plant": ("robot", "plant", "scenario"),
+    "trajectory": ("robot", "trajectory"),
+    "controller": ("controller",),
+    "coordinator": ("coordinator",),
+    "viewer": ("robot", "viewer"),
+}
+
+
 def source_root() -> Path | None:
     """The source checkout holding this module (src/scara_common/scara_common/paths.py), if
     this module runs from one (symlink installs resolve to it too)."""

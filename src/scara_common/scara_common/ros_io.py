@@ -25,6 +25,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from scara_common.node_help import node_help, wants_help
 from scara_common.paths import LIFELINE_ENV, NODE_LOG_ENV
 
 # Per-step topics: reliable and deep enough that an observer draining its queue every few
@@ -380,8 +381,15 @@ def run_node(tag: str, args: list[str] | None, build: Callable[[Any], Any],
     the same way and exits 1, or returns what `on_orphaned(obj, reason)` returns.
     `build(context)` returns an object with a `.node`;
     `spin(obj)` returns the exit code (None for 0). An object with `.nodes` (a
-    single-process cell) has all of them destroyed.
+    single-process cell) has all of them destroyed. `--help` (before any --ros-args)
+    prints the node's help (scara_common.node_help) and exits 0 without starting it.
     """
+    argv = list(args if args is not None else sys.argv)
+    if wants_help(argv):
+        module = getattr(build, "__module__", "") or ""
+        print(node_help(module.split(".")[0], tag, getattr(sys.modules.get(module), "__doc__",
+                                                           "")), flush=True)
+        return 0
     install_stop_handlers()
     watch_lifeline()
     obj: Any = None

@@ -18,7 +18,8 @@ import math
 import typing
 from typing import Any, Mapping
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
 from rclpy.exceptions import (InvalidParameterTypeException,
                               InvalidParameterValueException)
 from rclpy.node import Node
@@ -132,6 +133,26 @@ class NodeParameters(ParameterSource):
         return list(v) if not isinstance(v, (str, bool, int, float)) else v
 
 
+SIM_TIME_REASON = ("the cell's nodes run on wall time (their timers and timeouts); the sim "
+                   "time is in their messages' stamps and on /clock")
+
+
+def refuse_sim_time(node: Node) -> None:
+    """rclpy declares `use_sim_time` on every node, and true would switch its ROS clock to
+    /clock, which no node of the cell reads (it ticks per sample, and between runs at the
+    plant's idle rate): true is refused at start (ParameterError) and by `ros2 param set`."""
+    if node.get_parameter("use_sim_time").value is not False:
+        raise ParameterError(f"parameter 'use_sim_time' = true is refused: {SIM_TIME_REASON}")
+
+    def check(params: list[Parameter]) -> SetParametersResult:
+        if any(p.name == "use_sim_time" and p.value is not False for p in params):
+            return SetParametersResult(successful=False, reason="use_sim_time = true is "
+                                       f"refused: {SIM_TIME_REASON}")
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(check)
+
+
 def make_node(name: str, context: Any, args: list[str] | None = None
               ) -> tuple[Node, NodeParameters]:
     """A node whose command-line parameter values are read through NodeParameters.
@@ -140,4 +161,9 @@ def make_node(name: str, context: Any, args: list[str] | None = None
     come before the process's global arguments, which still apply (remapping, namespace)."""
     node = Node(name, context=context, cli_args=args,
                 automatically_declare_parameters_from_overrides=True)
+    try:
+        refuse_sim_time(node)
+    except ParameterError:
+        node.destroy_node()
+        raise
     return node, NodeParameters(node)

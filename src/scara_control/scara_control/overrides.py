@@ -18,15 +18,8 @@ import yaml
 
 from scara_common import ros_yaml
 from scara_common.config import ParameterError, flatten, load_ros_params
+from scara_common.paths import NODE_FILES  # each node's params files, in order
 
-# the params files each node reads, in order (ROS 2 --params-file layering)
-NODE_FILES: dict[str, tuple[str, ...]] = {
-    "plant": ("robot", "plant", "scenario"),
-    "trajectory": ("robot", "trajectory"),
-    "controller": ("controller",),
-    "coordinator": ("coordinator",),
-    "viewer": ("robot", "viewer"),
-}
 FILES = ("robot", "plant", "scenario", "trajectory", "controller", "coordinator", "viewer")
 OVERRIDES_FILE = "overrides.yaml"
 
