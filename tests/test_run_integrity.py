@@ -455,3 +455,20 @@ def test_a_runs_params_folder_reproduces_its_overrides(tmp_path):
     assert read_overrides(again) == {"friction.viscous": 0.06, "path.duration": 0.4}
     assert node_params(again, "plant")["friction.viscous"] == 0.06
     assert node_params(again, "trajectory")["path.duration"] == 0.4
+
+
+def test_run_record_ignores_the_plants_idle_clock_only():
+    """The plant's idle /clock is its held time: before the run's start, or the last
+    sample's stamp again once the run is in; a repeated tick during the run is refused."""
+    rec = RunRecord("s-1", START, DT, N)
+    rec.add("/clock", START - DT, "", b"idle")
+    _full_run(rec)
+    rec.add("/clock", START + (N - 1) * DT, "", b"idle")
+    assert rec.complete() and rec.ignored == 2
+    with pytest.raises(ForeignMessageError, match=r"/clock: message 5 of a 4-sample run"):
+        rec.add("/clock", START + N * DT, "", b"x")
+    rec = RunRecord("s-1", START, DT, N)
+    rec.add("/clock", START, "", b"c")
+    with pytest.raises(ForeignMessageError, match=r"/clock: sample 1 stamped 5000000000 ns, "
+                       r"expected 5001000000 ns"):
+        rec.add("/clock", START, "", b"c")

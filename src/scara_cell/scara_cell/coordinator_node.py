@@ -46,7 +46,7 @@ from scara_common.cdr import cdr_header, cdr_time, joint_state_arrays
 from scara_common.diagnostics import Diagnostics
 from scara_common.flat_params import ParameterSource
 from scara_common.health import Health
-from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop,
+from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, MARKER_QOS, STREAM_QOS, LeanLoop,
                                  check_interrupted, node_loop, publisher_names, run_node)
 from scara_common.ros_params import make_node
 from scara_cell.bag import BagWriter, QosInfo
@@ -236,7 +236,7 @@ class Coordinator:
             pubs = publisher_names(self.node, topic[1:])
             if any(p != self._fq(owner) and UNKNOWN not in p for p in pubs) or len(pubs) > 1:
                 problems.append(f"{topic} published by {', '.join(pubs)}")
-        pubs = publisher_names(self.node, MARKERS_TOPIC[0][1:])  # the viewer's two (robot, path)
+        pubs = publisher_names(self.node, MARKERS_TOPIC[0][1:])  # the viewer's
         if any(p != self._fq("viewer") and UNKNOWN not in p for p in pubs):
             problems.append(f"{MARKERS_TOPIC[0]} published by {', '.join(pubs)}")
         if problems:
@@ -444,7 +444,7 @@ class Coordinator:
             for topic, (_, typ, _) in STREAMS.items():
                 bag.add_topic(topic, typ, _qos_info(STREAM_QOS))
             bag.add_topic(ERRORS_TOPIC[0], ERRORS_TOPIC[1], _qos_info(EVENT_QOS))
-            bag.add_topic(MARKERS_TOPIC[0], MARKERS_TOPIC[1], _qos_info(LATCHED_QOS))
+            bag.add_topic(MARKERS_TOPIC[0], MARKERS_TOPIC[1], _qos_info(MARKER_QOS))
             for ts, _, topic, data in items:
                 bag.write(topic, ts, data)
 

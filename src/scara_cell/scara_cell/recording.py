@@ -3,7 +3,9 @@
 A run of N samples is exactly: N /joint_states and N /clock ticks stamped start + n dt in
 order, N /reference samples with the same stamps, and N - 1 /joint_torque_cmd answers
 (samples 0 .. N-2); /joint_states and commands carry the run id in header.frame_id. The
-plant's held-state samples between runs (frame_id '') are ignored. Anything else (another
+plant's held-state samples between runs (frame_id '') and its idle /clock ticks (the held
+time: before the run's start, or the last sample's stamp again after it) are ignored.
+Anything else (another
 run's samples, a duplicate, a gap, a sample after the end) is a `ForeignMessageError`
 naming the topic and what was wrong, so a run is never silently mixed with another's.
 """
@@ -52,6 +54,10 @@ class RunRecord:
                 raise ForeignMessageError(
                     f"{topic}: a message of run '{frame_id}' during run '{self.run_id}'")
         n = len(got)
+        if topic == CLOCK and (stamp_ns < self.start_ns or (
+                n == self.samples and stamp_ns == got[-1][0])):
+            self.ignored += 1  # the plant's idle /clock (its held time)
+            return
         if n >= self.expected(topic):
             raise ForeignMessageError(f"{topic}: message {n + 1} of a {self.samples}-sample "
                                       f"run (stamp {stamp_ns} ns): a duplicate or another "

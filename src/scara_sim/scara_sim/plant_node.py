@@ -11,7 +11,9 @@ it in header.frame_id, and a command is applied only when it carries the same ru
 stamp of the sample it answers. Anything else on /joint_torque_cmd during a run (a foreign
 publisher, a duplicate, a command for a sample that was not asked for, non-finite torques)
 stops the run with a reason in ~/run_report. Between runs the plant publishes its held state
-at `idle_rate` (frame_id '', stamped with the current sim time; never recorded).
+at `idle_rate` (frame_id '', stamped with the current sim time; never recorded), and /clock
+at the same rate, also while armed: the held time, the stamp of the last sample (0 before
+the first run, which starts at one dt), so an idle tick is never a run's sample stamp.
 Services: ~/reset (back to the start state), ~/start (run), ~/run_report (JSON; after a
 finished run its "truth": the true states at the samples and at `dense_points` points per
 interval between them, packed float64, for the coordinator's sampled and continuous errors).
@@ -167,6 +169,7 @@ class PlantNode:
             else None
         self.sim = PlantSimulator(self.plant, dist, sensor, ref.dt, scen.dense_points)
         self.dt_ns = int(round(ref.dt * 1e9))
+        self.clock_ns = self.dt_ns  # the held time before the first run is 0 (idle /clock)
         self._reset()
         self.armed = False
         self.node.get_logger().info(f"planned path received: {ref.n_samples} samples")
@@ -238,9 +241,11 @@ class PlantNode:
             self.report["truth"] = {"x": pack(x), "x_dense": pack(x_dense)}
 
     def _publish_idle(self) -> None:
-        """The held state between runs: true q, dq, no torque, the current sim time."""
+        """Between runs: /clock at the held time; unless armed, the held state (true q,
+        dq, no torque) stamped with the current sim time."""
         self.last_idle = time.monotonic()
-        if self.sim is None:
+        self.pub_clock.publish(clock_cdr(max(self.clock_ns - self.dt_ns, 0)))
+        if self.sim is None or self.armed:
             return
         js = JointState(name=list(JOINTS))
         js.header.stamp.sec, js.header.stamp.nanosec = divmod(self.clock_ns, 1_000_000_000)
@@ -356,8 +361,7 @@ class PlantNode:
 
     def _idle_tick(self) -> None:
         """After every wake-up of the loop: the held state, when due between runs."""
-        if not (self.running or self.armed) and \
-                time.monotonic() - self.last_idle >= self.idle_period:
+        if not self.running and time.monotonic() - self.last_idle >= self.idle_period:
             self._publish_idle()
 
     def spin(self) -> None:

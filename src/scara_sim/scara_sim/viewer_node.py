@@ -5,7 +5,9 @@ Off the lockstep path: an observer of /joint_states (woken in batches every
 and its last are deserialized and drawn). The geometry comes from the kinematics module
 (`scara_sim.markers`), the messages from `scara_sim.marker_msgs`, the same builder the
 coordinator uses for the bags. The planned Cartesian path (/planned_path_cartesian) is
-published once as a LINE_STRIP by a second, transient-local publisher on the same topic.
+published as a LINE_STRIP when it arrives and again whenever a subscriber joins (one
+publisher, reliable, volatile, depth 10: `ros_io.MARKER_QOS`, so every publisher of the
+topic offers one durability).
 Between runs the held state (frame_id '') is drawn with the last run's trail. While nothing
 subscribes to /robot_markers the node draws nothing (a subscriber that joins during a run
 sees the trail from then on). `~/clear_trail` (std_srvs/Trigger) forgets the last run's trail;
@@ -18,14 +20,13 @@ from typing import Any
 
 import numpy as np
 from nav_msgs.msg import Path
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from scara_common.cdr import cdr_header
-from scara_common.ros_io import LATCHED_QOS, LeanLoop, node_loop, run_node
+from scara_common.ros_io import LATCHED_QOS, MARKER_QOS, LeanLoop, node_loop, run_node
 from scara_common.ros_io import stamp_ns as time_ns
 from scara_common.flat_params import ParameterSource
 from scara_common.ros_params import make_node
@@ -36,9 +37,6 @@ from scara_sim.params import RobotParams
 
 BATCH_PERIOD = 0.02  # [s] wake-up period: one batch of queued /joint_states per wake-up
 WATCH_PERIOD = 0.25  # [s] how often the viewer looks for /robot_markers subscribers
-MARKER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
 
 
 def declare(p: ParameterSource) -> tuple[RobotParams, MarkerConfig]:
@@ -58,7 +56,8 @@ class ViewerNode:
         robot, self.config = declare(p)
         self.kin = Kinematics(robot)
         self.pub = node.create_publisher(MarkerArray, "robot_markers", MARKER_QOS)
-        self.pub_path = node.create_publisher(MarkerArray, "robot_markers", LATCHED_QOS)
+        self.path_msg: MarkerArray | None = None
+        self.watchers = 0
         self.n_samples = 0
         self.dt_ns = 0
         self.planned = np.zeros((0, 4))
@@ -72,8 +71,11 @@ class ViewerNode:
         node.create_timer(WATCH_PERIOD, self._watch)
 
     def _watch(self) -> None:
-        watched = (self.pub.get_subscription_count()
-                   + self.pub_path.get_subscription_count()) > 0
+        count = self.pub.get_subscription_count()
+        if count > self.watchers and self.path_msg is not None:
+            self.pub.publish(self.path_msg)  # a new subscriber: the planned path again
+        self.watchers = count
+        watched = count > 0
         if watched and self.state_sub is None:
             self.state_sub = self.loop.add_hot(JointState, "joint_states", self._on_state,
                                                raw=True, node=self.node, observer=True)
@@ -93,7 +95,8 @@ class ViewerNode:
         if len(poses) >= 2:
             self.dt_ns = time_ns(poses[1].header.stamp) - time_ns(poses[0].header.stamp)
         self.planned = path_poses(msg)
-        self.pub_path.publish(path_markers(self.planned[:, :3], time_ns(msg.header.stamp)))
+        self.path_msg = path_markers(self.planned[:, :3], time_ns(msg.header.stamp))
+        self.pub.publish(self.path_msg)
 
     def _on_state(self, data: bytes) -> None:
         if self.pub.get_subscription_count() == 0:

@@ -2,8 +2,9 @@
 
 Publishes the whole plan once, transient local, on /planned_path (JointTrajectory, one point
 per sample) and /planned_path_cartesian (nav_msgs/Path); then streams sample n on /reference
-(a one-point JointTrajectory stamped with the sim time) for the n-th /clock tick after
-~/reset (n = 0 .. N-1).
+(a one-point JointTrajectory stamped with the sim time) for the n-th run sample on
+/joint_states after ~/reset (n = 0 .. N-1; a run's samples carry its id in frame_id, the
+plant's held state and its idle /clock between runs are no samples).
 """
 
 from __future__ import annotations
@@ -11,13 +12,13 @@ from __future__ import annotations
 from typing import Any
 
 from nav_msgs.msg import Path
-from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from scara_sim.kinematics import Kinematics
 from scara_sim.params import RobotParams
-from scara_common.cdr import cdr_time, trajectory_point_cdr, with_stamp
+from scara_common.cdr import cdr_header, trajectory_point_cdr, with_stamp
 from scara_common.flat_params import ParameterSource
 from scara_common.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, node_loop, run_node
 from scara_common.ros_params import make_node
@@ -49,13 +50,14 @@ class TrajectoryNode:
         self.pub_plan.publish(planned_path(self.reference))
         self.pub_cart.publish(cartesian_path(self.reference))
         node.create_service(Trigger, "~/reset", self._on_reset)
-        # each sample serialized once; a /clock tick restamps it (scara_common.cdr)
+        # each sample serialized once; a run's sample restamps it (scara_common.cdr)
         ref = self.reference
         self.samples = [trajectory_point_cdr(0, FRAME, JOINT_NAMES, ref.q[n], ref.dq[n],
                                              ref.ddq[n], (), n * dt_ns(ref.dt))
                         for n in range(ref.n_samples)]
         self.loop = node_loop(node, loop, batch_period=0.005)
-        self.loop.add_hot(Clock, "clock", self._on_clock, node=node, observer=True, raw=True)
+        self.loop.add_hot(JointState, "joint_states", self._on_sample, node=node,
+                          observer=True, raw=True)
         node.get_logger().info(f"planned path published: {self.reference.n_samples} samples")
 
     def _on_reset(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
@@ -63,10 +65,11 @@ class TrajectoryNode:
         res.success, res.message = True, "reference rewound to sample 0"
         return res
 
-    def _on_clock(self, data: bytes) -> None:
-        if self.n >= self.reference.n_samples:
-            return
-        self.pub_ref.publish(with_stamp(self.samples[self.n], cdr_time(data)))
+    def _on_sample(self, data: bytes) -> None:
+        stamp, run_id = cdr_header(data)
+        if not run_id or self.n >= self.reference.n_samples:
+            return  # the held state between runs, or past the path's end
+        self.pub_ref.publish(with_stamp(self.samples[self.n], stamp))
         self.n += 1
 
 

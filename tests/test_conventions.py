@@ -1,0 +1,97 @@
+"""ROS 2 conventions of the cell (issue 21, item 7), with rclpy clients and the `ros2 run`
+double: --help of every executable, use_sim_time refused with its reason, /clock while
+idle, one durability on /robot_markers (the planned path sent again to a new subscriber),
+and two cells in two namespaces of one domain."""
+
+from __future__ import annotations
+
+import subprocess
+import time
+
+import pytest
+
+from ros_helpers import Cell, Probe, exe, new_domain, node_args, ros_env
+
+pytestmark = pytest.mark.timeout(240)
+EXECUTABLES = [("scara_sim", "plant"), ("scara_traj", "trajectory"),
+               ("scara_cell", "controller"), ("scara_cell", "coordinator"),
+               ("scara_cell", "replay"), ("scara_sim", "viewer"),
+               ("scara_cell", "single_process_cell")]
+
+
+@pytest.mark.parametrize("pkg,name", EXECUTABLES)
+def test_ros2_run_help_prints_help_and_starts_nothing(pkg, name):
+    domain = new_domain()
+    res = subprocess.run(["ros2", "run", pkg, name, "--help"], env=ros_env(domain, ros2=True),
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    out = res.stdout
+    assert out.startswith("usage: ") and "--ros-args" in out and "__ns:=" in out, out
+    assert "[INFO]" not in res.stdout + res.stderr  # no node came up
+    if name == "single_process_cell":
+        assert "--params DIR" in out
+    else:
+        assert out.startswith(f"usage: ros2 run {pkg} {name} [-h | --help]")
+        assert "--params-file FILE" in out and "use_sim_time:=true is refused" in out
+    if name == "plant":  # its files, in the launcher's order
+        files = [ln.strip().rsplit("/", 1)[-1] for ln in out.splitlines()
+                 if ln.strip().endswith(".yaml")]
+        assert files == ["robot.yaml", "plant.yaml", "scenario.yaml"]
+
+
+def test_use_sim_time_true_is_refused_at_start():
+    domain = new_domain()
+    res = subprocess.run([exe("scara_sim", "plant"), *node_args("plant"), "-p",
+                          "use_sim_time:=true"], env=ros_env(domain), capture_output=True,
+                         text=True, timeout=60)
+    assert res.returncode == 2
+    assert ("[plant] parameter error: parameter 'use_sim_time' = true is refused: the cell's "
+            "nodes run on wall time (their timers and timeouts); the sim time is in their "
+            "messages' stamps and on /clock") in res.stderr
+
+
+def test_idle_cell_clock_markers_and_sim_time(tmp_path):
+    """An idle cell: /clock at the plant's idle rate (10 Hz) at the held time 0; one
+    /robot_markers publisher (volatile) whose planned path reaches a late subscriber;
+    `ros2 param set use_sim_time true` refused with the reason."""
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.qos import DurabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from visualization_msgs.msg import MarkerArray
+
+    from scara_common.ros_io import MARKER_QOS, STREAM_QOS, stamp_ns
+
+    domain = new_domain()
+    cell = Cell(domain, tmp_path / "logs", viewer=True)
+    probe = Probe(domain)
+    try:
+        ticks: list = []
+        probe.node.create_subscription(Clock, "/clock", lambda m: ticks.append(
+            (time.monotonic(), stamp_ns(m.clock))), STREAM_QOS)
+        probe.wait_for(lambda: len(ticks) >= 3, 60, "idle /clock ticks")
+        t0 = time.monotonic()
+        probe.wait_for(lambda: time.monotonic() - t0 > 2.0, 5)
+        recent = [s for t, s in ticks if t >= t0]
+        assert 14 <= len(recent) <= 26, len(recent)  # 10 Hz over 2 s
+        assert set(s for _, s in ticks) == {0}  # the held time before the first run
+        # /robot_markers: one publisher, one durability; a late subscriber gets the path
+        probe.wait_for(lambda: probe.node.get_publishers_info_by_topic("/robot_markers"), 30,
+                       "the viewer's publisher")
+        pubs = probe.node.get_publishers_info_by_topic("/robot_markers")
+        assert [(p.node_name, p.qos_profile.durability) for p in pubs] == [
+            ("viewer", DurabilityPolicy.VOLATILE)]
+        got: list = []
+        probe.node.create_subscription(MarkerArray, "/robot_markers", got.append, MARKER_QOS)
+        probe.wait_for(lambda: any(m.ns == "planned_path" for a in got for m in a.markers),
+                       10, "the planned path for a late subscriber")
+        res = probe.call(SetParameters, "/plant/set_parameters", SetParameters.Request(
+            parameters=[ParameterMsg(name="use_sim_time", value=ParameterValue(
+                type=ParameterType.PARAMETER_BOOL, bool_value=True))]))
+        assert not res.results[0].successful
+        assert res.results[0].reason.startswith("use_sim_time = true is refused: the cell's "
+                                                "nodes run on wall time")
+    finally:
+        probe.close()
+        cell.stop()
