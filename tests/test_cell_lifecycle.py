@@ -93,7 +93,7 @@ def test_stop_cell_and_the_next_run_clean_up_after_a_dead_launcher(tmp_path, mon
     from scara_cell.domains import DomainClaim
 
     monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
-    monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait: [])
+    monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait, namespace="": [])
     dead = subprocess.Popen(["true"])
     dead.wait()
     for how in ("stop_cell", "run_experiment"):
@@ -137,7 +137,7 @@ def test_a_live_launchers_run_is_still_refused(tmp_path, monkeypatch):
     from scara_cell.processes import CellLaunchError
 
     monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
-    monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait: [])
+    monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait, namespace="": [])
     launcher = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)",
                                  "scara_cell.cell"])
     node = subprocess.Popen(["sleep", "60"], start_new_session=True)
@@ -205,7 +205,7 @@ def test_a_planted_lock_symlink_is_refused_and_its_target_untouched(tmp_path, mo
     from scara_cell.processes import CellLaunchError
 
     monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path))
-    monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait: [])
+    monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait, namespace="": [])
     victim = tmp_path / "victim.txt"
     victim.write_text("precious\n")
     claim = DomainClaim(57)

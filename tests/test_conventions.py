@@ -5,12 +5,14 @@ and two cells in two namespaces of one domain."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import time
+from pathlib import Path
 
 import pytest
 
-from ros_helpers import Cell, Probe, exe, new_domain, node_args, ros_env
+from ros_helpers import REPO, Cell, Probe, exe, new_domain, node_args, ros_env
 
 pytestmark = pytest.mark.timeout(240)
 EXECUTABLES = [("scara_sim", "plant"), ("scara_traj", "trajectory"),
@@ -95,3 +97,58 @@ def test_idle_cell_clock_markers_and_sim_time(tmp_path):
     finally:
         probe.close()
         cell.stop()
+
+
+def test_namespace_option_and_namespaced_params_files(tmp_path):
+    from scara_control.overrides import NamespaceError, check_namespace, ros_args
+
+    assert [check_namespace(t) for t in ("", "/", "cell_a", "/cell_a/", "a/b")] == [
+        "", "", "/cell_a", "/cell_a", "/a/b"]
+    with pytest.raises(NamespaceError, match=r"^--namespace '1x' is not a ROS namespace"):
+        check_namespace("1x")
+    args = ros_args(REPO / "params", "plant", "/cell_a", tmp_path)
+    assert args[-2:] == ["-r", "__ns:=/cell_a"]
+    files = [Path(a) for a in args if a.endswith(".yaml")]
+    assert [f.name for f in files] == ["robot.yaml", "plant.yaml", "scenario.yaml"]
+    assert all(f.parent == tmp_path for f in files)
+    head = [ln for ln in (tmp_path / "plant.yaml").read_text().splitlines()
+            if ln and not ln.startswith((" ", "#"))]
+    assert head == ["/cell_a/plant:"]  # rcl matches 'plant:' to /plant only
+    assert (tmp_path / "robot.yaml").read_text() == (REPO / "params" / "robot.yaml").read_text()
+
+
+def test_two_cells_in_two_namespaces_on_one_domain(tmp_path):
+    """scripts/run_experiment.sh --namespace: two cells at once on one ROS_DOMAIN_ID, 2
+    iterations each; both finish, each saw only its own nodes, with the same errors."""
+    domain = new_domain()
+    env = ros_env(domain, ros2=True)
+    probe = Probe(domain)
+    procs = {ns: subprocess.Popen([str(REPO / "scripts" / "run_experiment.sh"), "--iterations",
+                                   "2", "--namespace", ns, "--out", str(tmp_path / ns)],
+                                  env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                  text=True) for ns in ("cell_a", "cell_b")}
+    together: set = set()
+    try:
+        end = time.monotonic() + 180
+        while any(p.poll() is None for p in procs.values()) and time.monotonic() < end:
+            probe.spin(0.1)
+            nodes = {f"{ns.rstrip('/')}/{n}" for n, ns in
+                     probe.node.get_node_names_and_namespaces()}
+            if {"/cell_a/plant", "/cell_b/plant"} <= nodes:
+                together |= nodes
+        out = {ns: p.communicate(timeout=30)[0] for ns, p in procs.items()}
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+        probe.close()
+    for ns, p in procs.items():
+        assert p.returncode == 0, out[ns]
+        assert f"ROS_DOMAIN_ID={domain} namespace /{ns}, 2 iterations" in out[ns]
+    # both cells were on the graph at the same time, each node in its namespace
+    assert {f"/{ns}/{n}" for ns in procs for n in ("plant", "controller", "trajectory",
+                                                   "viewer")} <= together
+    assert not {"/plant", "/controller", "/coordinator"} & together
+    e_max = {ns: [it["e_max_deg"] for it in json.loads(
+        (tmp_path / ns / "summary.json").read_text())["iterations"]] for ns in procs}
+    assert len(e_max["cell_a"]) == 2 and e_max["cell_a"] == e_max["cell_b"]

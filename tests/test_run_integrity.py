@@ -372,7 +372,7 @@ def test_a_stale_claim_is_taken_over_and_a_live_one_refused(tmp_path, monkeypatc
     from scara_cell.processes import CellLaunchError
 
     monkeypatch.setattr(domains, "registry_dir", lambda: tmp_path)
-    monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait: [])
+    monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait, namespace="": [])
     dead = subprocess.Popen(["true"])
     dead.wait()
     stale = DomainClaim(7)
@@ -400,7 +400,7 @@ def test_a_cell_on_the_graph_is_refused(tmp_path, monkeypatch):
     from scara_cell.processes import CellLaunchError
 
     monkeypatch.setattr(domains, "registry_dir", lambda: tmp_path)
-    monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait: ["/plant"])
+    monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait, namespace="": ["/plant"])
     checked = []
     with pytest.raises(CellLaunchError, match=r"ROS_DOMAIN_ID=8 already has a cell "
                        r"\(/plant\): stop it, or use another ROS_DOMAIN_ID"):
@@ -431,7 +431,7 @@ def test_a_claim_naming_a_reused_pid_is_stale(tmp_path, monkeypatch):
     from scara_cell.domains import DomainClaim
 
     monkeypatch.setattr(domains, "registry_dir", lambda: tmp_path)
-    monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait: [])
+    monkeypatch.setattr(domains, "cell_nodes_on", lambda domain, wait, namespace="": [])
     other = subprocess.Popen(["sleep", "30"])
     try:
         DomainClaim(9).path.write_text(json.dumps({"kind": "run_experiment", "where": "x",

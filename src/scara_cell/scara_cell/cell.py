@@ -30,7 +30,7 @@ from typing import Any, Callable, Sequence
 from scara_common.config import ParameterError
 from scara_common.paths import params_dir
 from scara_cell.domains import CELL_NODES, DomainClaim, domain_id, wait_for_nodes
-from scara_control.overrides import ros_args
+from scara_control.overrides import check_namespace, ros_args
 from scara_cell.run_folder import (check_params, mark_failed, prepare_run_dir, state_dir,
                                    write_params)
 from scara_cell.processes import (CellLaunchError, Launcher, NodeProcess, Stop, check_stop,
@@ -43,7 +43,14 @@ def log(tag: str, text: str) -> None:
 
 
 # -- commands -------------------------------------------------------------------------
+def _namespace_option(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--namespace", metavar="NS", default="", help="run the cell's nodes in "
+                    "ROS namespace NS (e.g. cell_a): their topics and services are relative "
+                    "names, so cells in two namespaces share one ROS_DOMAIN_ID")
+
+
 def _set_options(ap: argparse.ArgumentParser) -> None:
+    _namespace_option(ap)
     ap.add_argument("--set", action="append", default=[], metavar="NAME=YAML",
                     help="any node's parameter, e.g. --set friction.viscous=0.06 "
                     "(repeatable)")
@@ -83,7 +90,8 @@ def parser() -> argparse.ArgumentParser:
                            help="plant, trajectory, controller in the background")
     start.add_argument("--params", metavar="DIR")
     _set_options(start)
-    sub.add_parser("stop", prog="scripts/stop_cell.sh", help="stop a start_cell.sh cell")
+    stop = sub.add_parser("stop", prog="scripts/stop_cell.sh", help="stop a start_cell.sh cell")
+    _namespace_option(stop)
     rep = sub.add_parser("replay", prog="scripts/replay.sh", help="republish a bag")
     rep.add_argument("bag", metavar="BAG_FOLDER")
     rep.add_argument("--rate", type=float, default=1.0)
@@ -158,10 +166,11 @@ def cmd_run(args: argparse.Namespace, env: dict[str, str]) -> int:
         raise CellLaunchError("--single-process runs lockstep only: a free-running plant "
                               "would hold the one thread the whole cell shares")
     domain = domain_id(env)
+    args.namespace = check_namespace(args.namespace)
     sets = _sets(args)
     source = Path(args.params).absolute() if args.params else params_dir()
     mode = "realtime" if args.realtime else "lockstep"
-    claim = DomainClaim(domain).claim("run_experiment", f"launcher pid {os.getpid()}",
+    claim = DomainClaim(domain, args.namespace).claim("run_experiment", f"launcher pid {os.getpid()}",
                                       meanwhile=lambda: _check_first(
                                           "run_experiment", source, sets, args.iterations,
                                           mode))
@@ -190,9 +199,11 @@ def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[
                 "(single process)")
             coord = launcher.start("single_process_cell", [
                 "--params", str(params), "--iterations", str(args.iterations),
-                "--out", str(out)], out / "logs" / "cell.log", tee=True)
+                "--out", str(out), "--namespace", args.namespace],
+                out / "logs" / "cell.log", tee=True)
         else:
-            coord = _start_graph(launcher, params, out, mode, args.iterations, domain)
+            coord = _start_graph(launcher, params, out, mode, args.iterations, domain,
+                                 args.namespace)
         dead = _wait_up(launcher, lambda: coord.poll() is not None)
         if dead is not None:
             started = any("cell up" in ln for ln in coord.lines)
@@ -234,18 +245,21 @@ def _run(args: argparse.Namespace, env: dict[str, str], domain: int, sets: dict[
 
 
 def _start_graph(launcher: Launcher, params: Path, out: Path, mode: str, iterations: int,
-                 domain: int) -> NodeProcess:
-    """The four-process graph (and the viewer); returns the coordinator."""
-    launcher.start("plant", [*ros_args(params, "plant"), "-p", f"mode:={mode}"],
+                 domain: int, namespace: str = "") -> NodeProcess:
+    """The four-process graph (and the viewer); returns the coordinator. In a namespace
+    the nodes read namespaced copies of the run's params files (logs/namespaced_params)."""
+    def args(n: str) -> list[str]:
+        return ros_args(params, n, namespace, out / "logs" / "namespaced_params")
+
+    launcher.start("plant", [*args("plant"), "-p", f"mode:={mode}"],
                    out / "logs" / "plant.log")
-    launcher.start("trajectory", ros_args(params, "trajectory"),
-                   out / "logs" / "trajectory.log")
-    launcher.start("controller", ros_args(params, "controller"),
-                   out / "logs" / "controller.log")
-    launcher.start("viewer", ros_args(params, "viewer"), out / "logs" / "viewer.log")
-    log(launcher.tag, f"ROS_DOMAIN_ID={domain}, {iterations} iterations -> {out}")
+    launcher.start("trajectory", args("trajectory"), out / "logs" / "trajectory.log")
+    launcher.start("controller", args("controller"), out / "logs" / "controller.log")
+    launcher.start("viewer", args("viewer"), out / "logs" / "viewer.log")
+    where = f" namespace {namespace}" if namespace else ""
+    log(launcher.tag, f"ROS_DOMAIN_ID={domain}{where}, {iterations} iterations -> {out}")
     return launcher.start("coordinator", [
-        *ros_args(params, "coordinator"), "-p", f"iterations:={iterations}",
+        *args("coordinator"), "-p", f"iterations:={iterations}",
         "-p", f"out_dir:={out}", "-p", f"mode:={mode}", "-p", f"params_dir:={params}"],
         out / "logs" / "coordinator.log", tee=True)
 
@@ -275,10 +289,11 @@ def _compare_batch(out: Path, params: Path, iterations: int, mode: str) -> int:
 def cmd_start(args: argparse.Namespace, env: dict[str, str]) -> int:
     tag = "start_cell"
     domain = domain_id(env)
+    ns = args.namespace = check_namespace(args.namespace)
     sets = _sets(args)
     source = Path(args.params).absolute() if args.params else params_dir()
-    state = state_dir(domain)
-    claim = DomainClaim(domain).claim("start_cell", str(state),
+    state = state_dir(domain, ns)
+    claim = DomainClaim(domain, ns).claim("start_cell", str(state),
                                       meanwhile=lambda: _check_first(
                                           "start_cell", source, sets, 1, experiment=False))
     launcher = Launcher(tag, env, claim)
@@ -289,9 +304,10 @@ def cmd_start(args: argparse.Namespace, env: dict[str, str]) -> int:
             shutil.rmtree(params)
         write_params(state, source, sets)
         for n in CELL_NODES:
-            launcher.start(n, ros_args(params, n), state / f"{n}.log")
+            launcher.start(n, ros_args(params, n, ns, state / "namespaced_params"),
+                           state / f"{n}.log")
         missing = wait_for_nodes(domain, CELL_NODES, 60.0,
-                                 lambda: launcher.dead() is not None)
+                                 lambda: launcher.dead() is not None, ns)
         dead = launcher.dead()
         if dead is not None or missing:
             if dead is not None:
@@ -310,19 +326,19 @@ def cmd_start(args: argparse.Namespace, env: dict[str, str]) -> int:
     claim.detach()
     for p in launcher.procs:  # detach: the nodes outlive this launcher
         p.proc = None
-    print(f"cell started (ROS_DOMAIN_ID={domain}); logs in {state}; stop: "
-          "scripts/stop_cell.sh", flush=True)
+    print(f"cell started ({claim.label}); logs in {state}; stop: scripts/stop_cell.sh"
+          + (f" --namespace {ns}" if ns else ""), flush=True)
     return 0
 
 
 def cmd_stop(args: argparse.Namespace, env: dict[str, str]) -> int:
     domain = domain_id(env)
-    claim = DomainClaim(domain)
+    claim = DomainClaim(domain, check_namespace(args.namespace))
     with claim.locked():
         doc = claim.read()
         if doc.get("kind") not in (None, "start_cell"):
             if claim.launcher_alive(doc):
-                raise CellLaunchError(f"ROS_DOMAIN_ID={domain} runs a {doc['kind']} "
+                raise CellLaunchError(f"{claim.label} runs a {doc['kind']} "
                                       f"({doc.get('where')}), not a started cell: stop "
                                       "that instead")
             print(claim.recover(doc, "stop_cell"), flush=True)  # its launcher died
@@ -330,7 +346,7 @@ def cmd_stop(args: argparse.Namespace, env: dict[str, str]) -> int:
         pgids = claim.groups(doc)
         if not pgids:
             claim.path.unlink(missing_ok=True)
-            print(f"no cell running for ROS_DOMAIN_ID={domain}", flush=True)
+            print(f"no cell running for {claim.label}", flush=True)
             return 0
         info = stop_groups(pgids)
         claim.path.unlink(missing_ok=True)

@@ -1,4 +1,5 @@
-"""One cell per ROS domain: the domain id, what is on its graph, and this machine's claims."""
+"""One cell per ROS domain and namespace: the domain id, what is on its graph, and this
+machine's claims (a cell in a namespace, --namespace, claims only that namespace)."""
 
 from __future__ import annotations
 
@@ -56,7 +57,7 @@ def graph_nodes(domain: int, wait: float = 1.5) -> list[str]:
 
 
 def wait_for_nodes(domain: int, names: Sequence[str], timeout: float,
-                   stop_early: Callable[[], bool]) -> list[str]:
+                   stop_early: Callable[[], bool], namespace: str = "") -> list[str]:
     """Poll the graph of `domain` until every node in `names` offers its services (created
     once its parameters are checked), `stop_early()` is true or `timeout` passes; returns
     the names still missing."""
@@ -72,7 +73,8 @@ def wait_for_nodes(domain: int, names: Sequence[str], timeout: float,
         missing = list(names)
         while missing and time.monotonic() < end and not stop_early():
             services = {s for s, _ in node.get_service_names_and_types()}
-            missing = [n for n in names if f"/{n}/{READY_SERVICE[n]}" not in services]
+            missing = [n for n in names
+                       if f"{namespace}/{n}/{READY_SERVICE[n]}" not in services]
             time.sleep(0.05)
         node.destroy_node()
         return missing
@@ -80,9 +82,10 @@ def wait_for_nodes(domain: int, names: Sequence[str], timeout: float,
         ctx.try_shutdown()
 
 
-def cell_nodes_on(domain: int, wait: float = 1.5) -> list[str]:
-    """The cell's nodes (plant, trajectory, controller, coordinator, replay) on `domain`."""
-    mine = {f"/{n}" for n in (*CELL_NODES, "coordinator")}
+def cell_nodes_on(domain: int, wait: float = 1.5, namespace: str = "") -> list[str]:
+    """The cell's nodes (plant, trajectory, controller, coordinator, replay) on `domain`,
+    in `namespace` ('' or '/a')."""
+    mine = {f"{namespace}/{n}" for n in (*CELL_NODES, "coordinator")}
     return [n for n in graph_nodes(domain, wait) if n in mine]
 
 
@@ -149,9 +152,14 @@ class DomainClaim:
     cannot both win.
     """
 
-    def __init__(self, domain: int) -> None:
+    def __init__(self, domain: int, namespace: str = "") -> None:
         self.domain = domain
-        self.path = registry_dir() / f"domain_{domain}.json"
+        self.namespace = namespace
+        flat = namespace.strip("/").replace("/", "__")
+        self.path = registry_dir() / (f"domain_{domain}_ns_{flat}.json" if flat else
+                                      f"domain_{domain}.json")
+        # how messages name what is claimed
+        self.label = f"ROS_DOMAIN_ID={domain}" + (f" namespace {namespace}" if flat else "")
         self.doc: dict[str, Any] = {}
 
     def read(self) -> dict[str, Any]:
@@ -239,7 +247,7 @@ class DomainClaim:
             if self.launcher_alive(old) or (old.get("kind") == "start_cell" and
                                             self.groups(old)):
                 raise CellLaunchError(
-                    f"ROS_DOMAIN_ID={self.domain} is in use by a cell started here "
+                    f"{self.label} is in use by a cell started here "
                     f"({old.get('kind', '?')}: {old.get('where', '?')}): "
                     + ("scripts/stop_cell.sh" if old.get("kind") == "start_cell" else
                        "wait for it or stop it") + ", or use another ROS_DOMAIN_ID")
@@ -247,7 +255,7 @@ class DomainClaim:
                 print(f"[{kind}] {self.recover(old, kind)}", file=sys.stderr, flush=True)
             seen: list[str] = []
             look = threading.Thread(target=lambda: seen.extend(
-                cell_nodes_on(self.domain, graph_wait)), daemon=True)
+                cell_nodes_on(self.domain, graph_wait, self.namespace)), daemon=True)
             look.start()
             try:
                 if meanwhile is not None:
@@ -257,8 +265,8 @@ class DomainClaim:
             others = sorted(seen)
             if others:
                 raise CellLaunchError(
-                    f"ROS_DOMAIN_ID={self.domain} already has a cell ({', '.join(others)}): "
-                    "stop it, or use another ROS_DOMAIN_ID")
+                    f"{self.label} already has a cell ({', '.join(others)}): "
+                    "stop it, or use another ROS_DOMAIN_ID or --namespace")
             self.doc = {"kind": kind, "where": where, "launcher": os.getpid(), "pgids": [],
                         "starts": {}}
             self._write()

@@ -67,9 +67,11 @@ def check_params(params: Path, iterations: int, mode: str = "lockstep",
     return check(params, iterations, mode, experiment)
 
 
-def state_dir(domain: int) -> Path:
-    """Params and logs of a start_cell.sh cell."""
-    return (source_root() or Path.cwd()) / "runs" / f"cell_{domain}"
+def state_dir(domain: int, namespace: str = "") -> Path:
+    """Params and logs of a start_cell.sh cell (runs/cell_<domain>[_<namespace>])."""
+    flat = namespace.strip("/").replace("/", "__")
+    return (source_root() or Path.cwd()) / "runs" / (f"cell_{domain}_{flat}" if flat else
+                                                    f"cell_{domain}")
 
 
 def mark_failed(out: Path, reason: str) -> None:

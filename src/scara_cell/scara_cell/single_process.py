@@ -1,7 +1,7 @@
 """Single-process cell: the cell's nodes in one process, served by one thread.
 
     ros2 run scara_cell single_process_cell --params DIR [--iterations N] [--out DIR]
-                                               [--no-viewer] [--ros-args ...]
+                                               [--no-viewer] [--namespace NS] [--ros-args ...]
 
 Trajectory, plant, controller, viewer and coordinator are built in one rclpy context, each
 with its own `--ros-args` (its params files from DIR, as `overrides.param_files` gives the
@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +50,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", default="", metavar="DIR", help="run folder ('' = the "
                     "coordinator's default)")
     ap.add_argument("--no-viewer", action="store_true", help="without the viewer node")
+    ap.add_argument("--namespace", default="", metavar="NS", help="the nodes in ROS "
+                    "namespace NS (their params files namespaced in a temporary folder)")
     return ap
 
 
@@ -56,10 +59,10 @@ class SingleProcessCell:
     """The nodes of one cell on one LeanLoop; `.node` is the coordinator's."""
 
     def __init__(self, context: Any, params: Path, iterations: int, out: str,
-                 viewer: bool = True) -> None:
+                 viewer: bool = True, namespace: str = "") -> None:
         from scara_cell.controller_node import ControllerNode
         from scara_cell.coordinator_node import Coordinator
-        from scara_control.overrides import ros_args
+        from scara_control.overrides import check_namespace, ros_args
         from scara_sim.plant_node import PlantNode
         from scara_sim.viewer_node import ViewerNode
         from scara_traj.trajectory_node import TrajectoryNode
@@ -71,15 +74,17 @@ class SingleProcessCell:
         extra = {"plant": ["-p", "mode:=lockstep"],
                  "coordinator": ["-p", f"iterations:={iterations}", "-p", f"out_dir:={out}",
                                  "-p", "mode:=lockstep", "-p", f"params_dir:={params}"]}
+        ns = check_namespace(namespace)
         self.loop = LeanLoop(None, context=context)
         self.parts: dict[str, Any] = {}
-        for name in (*[n for n in NODES if viewer or n != "viewer"], "coordinator"):
-            make = Coordinator if name == "coordinator" else kinds[name]
-            try:
-                self.parts[name] = make(context, [*ros_args(params, name),
-                                                  *extra.get(name, [])], self.loop)
-            except (TypeError, ValueError) as exc:
-                raise NodeStartError(f"node /{name}: {exc}") from exc
+        with tempfile.TemporaryDirectory() as tmp:  # rcl reads the files at node creation
+            for name in (*[n for n in NODES if viewer or n != "viewer"], "coordinator"):
+                make = Coordinator if name == "coordinator" else kinds[name]
+                try:
+                    self.parts[name] = make(context, [*ros_args(params, name, ns, Path(tmp)),
+                                                      *extra.get(name, [])], self.loop)
+                except (TypeError, ValueError) as exc:
+                    raise NodeStartError(f"node {ns}/{name}: {exc}") from exc
         self.coordinator = self.parts["coordinator"]
         self.node = self.coordinator.node
         self.nodes = [p.node for p in self.parts.values()]
@@ -97,7 +102,7 @@ def main(args: list[str] | None = None) -> int:
     params = Path(opts.params).expanduser().absolute()
     return run_node("single_process_cell", argv,
                     lambda ctx: SingleProcessCell(ctx, params, opts.iterations, opts.out,
-                                                  not opts.no_viewer),
+                                                  not opts.no_viewer, opts.namespace),
                     lambda cell: _spin(cell.coordinator),
                     on_interrupt=lambda cell, signum: _interrupted(cell.coordinator, signum),
                     on_orphaned=lambda cell, why: _orphaned(cell.coordinator, why))

@@ -10,6 +10,7 @@ reads the same files in the same order with the same overrides (`node_params`), 
 from __future__ import annotations
 
 import dataclasses
+import re
 import shutil
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -182,11 +183,46 @@ def param_files(params_dir: Path, node: str) -> list[Path]:
     return files
 
 
-def ros_args(params_dir: Path, node: str) -> list[str]:
-    """The --ros-args of one node of the cell."""
+def ros_args(params_dir: Path, node: str, namespace: str = "",
+             folder: Path | None = None) -> list[str]:
+    """The --ros-args of one node of the cell; in `namespace` (check_namespace's form),
+    its files' copies in `folder` (namespaced_file) and `-r __ns:=NAMESPACE`."""
     out = ["--ros-args"]
     for f in param_files(params_dir, node):
+        if namespace:
+            if folder is None:
+                raise ValueError("a namespaced node needs a folder for its params files")
+            f = namespaced_file(f, namespace, folder)
         out += ["--params-file", str(f)]
+    return out + (["-r", f"__ns:={namespace}"] if namespace else [])
+
+
+_NAMESPACE = re.compile(r"(/[A-Za-z_][A-Za-z0-9_]*)+")
+_SECTION = re.compile(r"^/?([A-Za-z_][A-Za-z0-9_]*):", re.M)  # 'plant:' or '/plant:'
+
+
+class NamespaceError(ValueError):
+    """Not a ROS namespace the cell can run in."""
+
+
+def check_namespace(text: str) -> str:
+    """'' (no namespace), or the namespace as '/a' or '/a/b' ('a', 'a/b/' accepted)."""
+    if text in ("", "/"):
+        return ""
+    ns = "/" + text.strip("/")
+    if not _NAMESPACE.fullmatch(ns):
+        raise NamespaceError(f"--namespace {text!r} is not a ROS namespace (names of "
+                             "letters, digits and _, not starting with a digit, joined by /)")
+    return ns
+
+
+def namespaced_file(path: Path, namespace: str, folder: Path) -> Path:
+    """A copy of params file `path` in `folder` for nodes in `namespace`: rcl matches a
+    section 'plant' only to the node /plant, so each node section names /NS/plant; '/**'
+    sections apply anywhere and stay."""
+    folder.mkdir(parents=True, exist_ok=True)
+    out = folder / path.name
+    out.write_text(_SECTION.sub(lambda m: f"{namespace}/{m.group(1)}:", path.read_text()))
     return out
 
 
