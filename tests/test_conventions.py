@@ -21,6 +21,35 @@ EXECUTABLES = [("scara_sim", "plant"), ("scara_traj", "trajectory"),
                ("scara_cell", "single_process_cell")]
 
 
+def _doc_qos() -> dict[str, str]:
+    """docs/ros.md's topic table: topic -> its QoS column."""
+    out = {}
+    for ln in (REPO / "docs" / "ros.md").read_text().splitlines():
+        cells = [c.strip() for c in ln.strip().strip("|").split("|")]
+        if ln.startswith("| `/") and len(cells) == 4:
+            out[cells[0].strip("`")] = cells[3]
+    return out
+
+
+def _qos_words(q) -> str:
+    return (f"{q.reliability.name.lower()}, {q.durability.name.lower().replace('_', ' ')}, "
+            f"depth {q.depth}")
+
+
+def test_the_docs_topic_table_states_each_topics_qos_from_the_code():
+    """The QoS column of docs/ros.md's topic table, for the profiles the code names (the
+    publishers' offered QoS is checked on a live cell in test_idle_cell_...)."""
+    from scara_common.diagnostics import DIAGNOSTICS_QOS
+    from scara_common.ros_io import EVENT_QOS, LATCHED_QOS, MARKER_QOS, STREAM_QOS
+
+    doc = _doc_qos()
+    want = {"/joint_states": STREAM_QOS, "/clock": STREAM_QOS, "/joint_torque_cmd": STREAM_QOS,
+            "/reference": STREAM_QOS, "/planned_path": LATCHED_QOS,
+            "/planned_path_cartesian": LATCHED_QOS, "/iteration_errors": EVENT_QOS,
+            "/robot_markers": MARKER_QOS, "/diagnostics": DIAGNOSTICS_QOS}
+    assert {t: doc.get(t) for t in want} == {t: _qos_words(q) for t, q in want.items()}
+
+
 @pytest.mark.parametrize("pkg,name", EXECUTABLES)
 def test_ros2_run_help_prints_help_and_starts_nothing(pkg, name):
     domain = new_domain()
@@ -84,6 +113,16 @@ def test_idle_cell_clock_markers_and_sim_time(tmp_path):
         pubs = probe.node.get_publishers_info_by_topic("/robot_markers")
         assert [(p.node_name, p.qos_profile.durability) for p in pubs] == [
             ("viewer", DurabilityPolicy.VOLATILE)]
+        # what every publisher of the idle cell offers is what docs/ros.md states (the
+        # graph carries reliability and durability, not the history depth)
+        doc = {t: q.rsplit(", depth", 1)[0] for t, q in _doc_qos().items()}
+        offered = {(t, _qos_words(i.qos_profile).rsplit(", depth", 1)[0]) for t, _ in
+                   probe.node.get_topic_names_and_types() if t in doc
+                   for i in probe.node.get_publishers_info_by_topic(t)}
+        assert {t for t, _ in offered} >= {"/joint_states", "/clock", "/planned_path",
+                                          "/planned_path_cartesian", "/robot_markers",
+                                          "/diagnostics", "/reference"}
+        assert offered == {(t, doc[t]) for t, _ in offered}
         got: list = []
         probe.node.create_subscription(MarkerArray, "/robot_markers", got.append, MARKER_QOS)
         probe.wait_for(lambda: any(m.ns == "planned_path" for a in got for m in a.markers),
