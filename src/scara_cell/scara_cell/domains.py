@@ -249,7 +249,9 @@ class DomainClaim:
                 raise CellLaunchError(
                     f"{self.label} is in use by a cell started here "
                     f"({old.get('kind', '?')}: {old.get('where', '?')}): "
-                    + ("scripts/stop_cell.sh" if old.get("kind") == "start_cell" else
+                    + ("scripts/stop_cell.sh" + (f" --namespace {self.namespace}"
+                                                 if self.namespace else "")
+                       if old.get("kind") == "start_cell" else
                        "wait for it or stop it") + ", or use another ROS_DOMAIN_ID")
             if old:
                 print(f"[{kind}] {self.recover(old, kind)}", file=sys.stderr, flush=True)

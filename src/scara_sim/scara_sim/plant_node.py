@@ -273,8 +273,9 @@ class PlantNode:
                 self.report["stray"] = self.report.get("stray", 0) + 1
             frame = cdr_header(data)[1]
             if not self.report or frame != self.run_id:  # not a late one of the last run
+                last = f"the last run is '{self.run_id}'" if self.report else "no run yet"
                 self.health.refused(f"a command of run '{frame}' while no run is armed "
-                                    f"(the last run is '{self.run_id}')")
+                                    f"({last})")
             return
         stamp, frame = cdr_header(data)
         tau = joint_state_arrays(data)[2]
