@@ -170,10 +170,9 @@ def cmd_run(args: argparse.Namespace, env: dict[str, str]) -> int:
     sets = _sets(args)
     source = Path(args.params).absolute() if args.params else params_dir()
     mode = "realtime" if args.realtime else "lockstep"
-    claim = DomainClaim(domain, args.namespace).claim("run_experiment", f"launcher pid {os.getpid()}",
-                                      meanwhile=lambda: _check_first(
-                                          "run_experiment", source, sets, args.iterations,
-                                          mode))
+    claim = DomainClaim(domain, args.namespace).claim(
+        "run_experiment", f"launcher pid {os.getpid()}",
+        meanwhile=lambda: _check_first("run_experiment", source, sets, args.iterations, mode))
     try:
         return _run(args, env, domain, sets, source, claim)
     finally:
