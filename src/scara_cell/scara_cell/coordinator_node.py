@@ -55,8 +55,10 @@ from trajectory_msgs.msg import JointTrajectory
 
 from scara_common.arrays import unpack
 from scara_common.cdr import cdr_header, cdr_time, joint_state_arrays
+from scara_common.diagnostics import Diagnostics
 from scara_common.flat_params import ParameterSource
-from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, STREAM_QOS, LeanLoop,
+from scara_common.health import Health
+from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, MARKER_QOS, STREAM_QOS, LeanLoop,
                                  check_interrupted, node_loop, publisher_names, run_node)
 from scara_common.ros_lifecycle import LifecycleClient
 from scara_common.ros_params import make_node
@@ -175,6 +177,12 @@ class Coordinator:
         self.reference: Any = None
         self._reports: tuple[dict[str, Any], dict[str, Any]] = ({}, {})
         self._path_markers: tuple[bytes, np.ndarray, bytes] | None = None
+        self.health = Health("coordinator: experiment", self.run_timeout)
+        self.health.extra["step"] = "one iteration, wall time [us]"
+        self.health.state = "waiting for the cell"
+        self._health_seen = -1
+        # 1 Hz, and once after every iteration and on failure (a short run may end first)
+        self.diagnostics = Diagnostics(node, self.health, self._refresh_health)
 
     # -- lifecycle (ManagedNode) ---------------------------------------------------------
     def configure(self) -> str | None:
@@ -227,6 +235,22 @@ class Coordinator:
         what = "a copy of the path" if data == self.latched[topic] else "a different path"
         pubs = ", ".join(publisher_names(self.node, topic[1:])) or "none left"
         self.path_refused.append(f"a second {topic} ({what}; publishers: {pubs})")
+        self.health.refused(self.path_refused[-1])
+
+    def _refresh_health(self) -> None:
+        """/diagnostics, once a second: the iteration and the run's progress."""
+        h, run = self.health, self.run
+        h.iteration = self.k
+        if run is None:
+            h.disarm()
+            return
+        h.state = "running"
+        seen = sum(len(m) for m in run.messages.values())
+        if h.armed_since is None:
+            h.arm()
+        elif seen != self._health_seen:
+            h.sample()
+        self._health_seen = seen
 
     def _check_path(self, k: int) -> None:
         if self.path_refused:
@@ -278,7 +302,7 @@ class Coordinator:
                 continue
             if any(p != self._fq(owner) and UNKNOWN not in p for p in pubs) or len(pubs) > 1:
                 problems.append(f"{topic} published by {', '.join(pubs)}")
-        pubs = publisher_names(self.node, MARKERS_TOPIC[0][1:])  # the viewer's two (robot, path)
+        pubs = publisher_names(self.node, MARKERS_TOPIC[0][1:])  # the viewer's
         if any(p != self._fq("viewer") and UNKNOWN not in p for p in pubs):
             problems.append(f"{MARKERS_TOPIC[0]} published by {', '.join(pubs)}")
         if problems:
@@ -460,6 +484,7 @@ class Coordinator:
                         f"({run.counts()})" + (f"; node gone: {', '.join(missing)}"
                                                if missing else "") + hint)
         except ForeignMessageError as exc:
+            self.health.refused(str(exc))
             pubs = {t: publisher_names(self.node, t[1:]) for t in STREAMS}
             raise CellError(f"iteration {k}: refused {exc}; publishers: " + "; ".join(
                 f"{t} {', '.join(p) or 'none'}" for t, p in pubs.items())) from exc
@@ -533,7 +558,7 @@ class Coordinator:
             for topic, (_, typ, _) in STREAMS.items():
                 bag.add_topic(topic, typ, _qos_info(STREAM_QOS))
             bag.add_topic(ERRORS_TOPIC[0], ERRORS_TOPIC[1], _qos_info(EVENT_QOS))
-            bag.add_topic(MARKERS_TOPIC[0], MARKERS_TOPIC[1], _qos_info(LATCHED_QOS))
+            bag.add_topic(MARKERS_TOPIC[0], MARKERS_TOPIC[1], _qos_info(MARKER_QOS))
             for ts, _, topic, data in items:
                 bag.write(topic, ts, data)
 
@@ -606,6 +631,9 @@ class Coordinator:
             self.first = self.first or (k, *arrays)
             self.last = (k, *arrays)
             self.write_results("complete" if k == self.iterations else "running")
+            self.health.steps([(time.monotonic() - t0) * 1e6])
+            self.health.state = "done" if k == self.iterations else "between iterations"
+            self.diagnostics.publish()
             print(f"iteration {k:2d}/{self.iterations}  E_max [deg] "
                   + " ".join(f"{v:9.3e}" for v in errs.e_max_deg) + "  E_rms [deg] "
                   + " ".join(f"{v:9.3e}" for v in errs.e_rms_deg)
@@ -698,6 +726,9 @@ class Coordinator:
         return note
 
     def finish_failed(self, reason: str) -> int:
+        self.health.state = "failed"
+        self.health.fault(reason)
+        self.diagnostics.publish()
         print(f"[coordinator] error: {reason}", file=sys.stderr, flush=True)
         self.save_partial("failed", reason)
         return 1

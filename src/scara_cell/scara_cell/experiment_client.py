@@ -18,7 +18,9 @@ class GoalRejected(RuntimeError):
 
 
 class ExperimentClient:
-    def __init__(self, domain: int, iterations: int, out_dir: str) -> None:
+    def __init__(self, domain: int, iterations: int, out_dir: str, namespace: str = ""
+                 ) -> None:
+        """A client of `namespace`/coordinator/run_experiment on `domain`."""
         import rclpy
         from rclpy.action import ActionClient
         from rclpy.executors import SingleThreadedExecutor
@@ -32,7 +34,8 @@ class ExperimentClient:
                                       enable_rosout=False, start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
-        self.client = ActionClient(self.node, RunExperiment, ACTION)
+        action = f"{namespace.rstrip('/')}/{ACTION.lstrip('/')}" if namespace else ACTION
+        self.client = ActionClient(self.node, RunExperiment, action)
         self.goal = RunExperiment.Goal(iterations=iterations, out_dir=out_dir)
         self.sent: Any = None
         self.result_future: Any = None
