@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -23,6 +22,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from scara_common.bench_stamp import bench_stamp
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
@@ -115,10 +116,9 @@ def _main(domain: int) -> int:
            "coordinator_cell_up_s_cold": cell_up, "warm_over_cold": w / c,
            "target_s": TARGET_S, "target_met": w <= TARGET_S,
            "load_average_1min_before": load_before,
-           "load_average_1min_after": os.getloadavg()[0], "cpus": os.cpu_count(),
-           "machine": platform.platform(), "python": platform.python_version()}
+           "load_average_1min_after": os.getloadavg()[0]}
     (REPO / "bench").mkdir(exist_ok=True)
-    (REPO / "bench" / "results_action.json").write_text(json.dumps(out, indent=2) + "\n")
+    (REPO / "bench" / "results_action.json").write_text(json.dumps({**bench_stamp(), **out}, indent=2) + "\n")
     print(json.dumps({k: v for k, v in out.items() if not isinstance(v, list)}, indent=2))
     return 0 if out["target_met"] else 1
 
