@@ -249,12 +249,12 @@ def test_a_foreign_command_during_the_start_wait_ends_in_the_summary(coordinator
     /plant/start: one line, exit 1, summary.json failed with the reason (was a traceback
     and a summary left 'running')."""
     from scara_common.cdr import joint_state_cdr
-    from scara_cell.coordinator_node import _spin
+    from scara_cell.coordinator_node import spin
 
     c = coordinator
     c.on_start = lambda: c._on_stream("/joint_torque_cmd", joint_state_cdr(
         5_000_000, "s-1", [], [], [], [0.0] * 4))
-    assert _spin(c) == 1
+    assert spin(c) == 1
     err = capsys.readouterr().err
     assert "Traceback" not in err
     assert "[coordinator] error: iteration 1: refused /joint_torque_cmd: sample 0 stamped " \
@@ -265,12 +265,12 @@ def test_a_foreign_command_during_the_start_wait_ends_in_the_summary(coordinator
 
 
 def test_a_live_parameter_changed_from_outside_stops_the_run(coordinator, capsys):
-    from scara_cell.coordinator_node import _spin
+    from scara_cell.coordinator_node import spin
 
     c = coordinator
     c.answers["plant_reset"] = ('{{"iteration": {k}, "run_id": "hand-1", "start_ns": 0, '
                                 '"dt_ns": 1000000}}')
-    assert _spin(c) == 1
+    assert spin(c) == 1
     err = capsys.readouterr().err
     assert "a live parameter was changed from outside" in err and "'hand-1'" in err, err
     assert json.loads((c.out / "summary.json").read_text())["status"] == "failed"

@@ -92,7 +92,8 @@ def test_idle_cell_clock_markers_and_sim_time(tmp_path):
     from rosgraph_msgs.msg import Clock
     from visualization_msgs.msg import MarkerArray
 
-    from scara_common.ros_io import MARKER_QOS, STREAM_QOS, stamp_ns
+    from scara_common.ros_io import MARKER_QOS, STREAM_QOS
+    from scara_common.stamps import stamp_ns
 
     domain = new_domain()
     cell = Cell(domain, tmp_path / "logs", viewer=True)

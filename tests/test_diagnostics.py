@@ -33,7 +33,7 @@ def test_diagnostics_of_a_short_run_and_a_foreign_command(tmp_path):
 
     from scara_common.diagnostics import DIAGNOSTICS_QOS
     from scara_common.ros_io import STREAM_QOS
-    from scara_common.ros_io import stamp_ns
+    from scara_common.stamps import stamp_ns
 
     domain = new_domain()
     cell = Cell(domain, tmp_path / "logs")

@@ -225,7 +225,7 @@ def test_disk_full_names_the_iteration(monkeypatch, capsys, tmp_path):
             return 1
 
     coord = Full()
-    assert coordinator_node._spin(coord) == 1
+    assert coordinator_node.spin(coord) == 1
     assert coord.saved == [f"disk full while writing iteration 4: No space left on device "
                            f"({tmp_path / 'x.mcap'})"]
 
@@ -256,7 +256,7 @@ def test_interrupted_coordinator_keeps_what_it_has(tmp_path, capsys):
             self.saved.append((status, reason))
 
     c = Coord()
-    assert coordinator_node._interrupted(c, signal.SIGINT) == 130
+    assert coordinator_node.interrupted(c, signal.SIGINT) == 130
     assert c.saved == [("interrupted", "SIGINT during iteration 3")]
 
 

@@ -119,8 +119,8 @@ def test_draws_are_uniform_around_the_truth_and_paired():
 def test_point_hash_is_stable_across_orderings_and_processes():
     a = {"laws": ["pd_ilc", "d_ilc"], "iterations": 2,
          "set": {"friction.viscous": 0.06, "path.duration": 0.3},
-         "grid": {"fuzzy_adaptive_ilc.q_cutoff": [20.0, 30.0], "seed": [1]}}
-    b = {"grid": {"seed": [1], "fuzzy_adaptive_ilc.q_cutoff": [30.0, 20.0]},
+         "grid": {"friction.coulomb": [0.2, 0.3], "seed": [1]}}
+    b = {"grid": {"seed": [1], "friction.coulomb": [0.3, 0.2]},
          "set": {"path.duration": 0.3, "friction.viscous": 0.06},
          "iterations": 2, "laws": ["d_ilc", "pd_ilc"]}
     ka, kb = ([p.key for p in expand(parse_spec(d))] for d in (a, b))

@@ -17,6 +17,8 @@ and ends the goal canceled.
 
 from __future__ import annotations
 
+import math
+
 from pathlib import Path
 from typing import Any
 
@@ -121,10 +123,12 @@ class ExperimentServer:
         t = coord.timing[-1]
         c, plant = t["controller"], t["plant"]
         fb.plant_mode = str(plant.get("mode", coord.mode))
-        fb.law_p50_us = float(c["compute_us"]["p50"])
-        fb.period_p50_us = float(c["period_us"]["p50"])
-        fb.period_p99_us = float(c["period_us"]["p99"])
-        fb.period_max_us = float(c["period_us"]["max"])
+        nan = {"p50": math.nan, "p99": math.nan, "max": math.nan}  # an external controller
+        fb.law_p50_us = float(c.get("compute_us", nan)["p50"])
+        period = c.get("period_us", nan)
+        fb.period_p50_us = float(period["p50"])
+        fb.period_p99_us = float(period["p99"])
+        fb.period_max_us = float(period["max"])
         fb.late_periods = int(c.get("late_periods", 0))
         fb.late_steps = int(plant.get("late_steps", 0))
         self.goal.publish_feedback(fb)

@@ -23,6 +23,8 @@ simulator on the received path (refused before the path came); activate arms it:
 active plant takes ~/reset, ~/start and commands (refused with the reason otherwise, and a
 command counted in ~/run_report's `refused_inactive`); deactivate aborts a run in progress;
 cleanup releases the model. The held state between runs is published while configured.
+Size: lockstep and real time, the lifecycle and the health of one node share its state; the
+physics is the ROS-free PlantSimulator's.
 """
 
 from __future__ import annotations
