@@ -215,6 +215,7 @@ def test_disk_full_names_the_iteration(monkeypatch, capsys, tmp_path):
 
     class Full:
         k, out, reference = 4, tmp_path, None
+        cfg = type("Cfg", (), {"serve": False})  # a one-shot coordinator
         saved: list = []
 
         def run_all(self):
@@ -250,7 +251,7 @@ def test_interrupted_coordinator_keeps_what_it_has(tmp_path, capsys):
     from scara_cell import coordinator_node
 
     class Coord:
-        k, saved = 3, []
+        k, saved, server = 3, [], None  # not a serving cell
 
         def save_partial(self, status, reason):
             self.saved.append((status, reason))
