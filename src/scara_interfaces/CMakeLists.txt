@@ -14,6 +14,9 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TimingReport.msg"
   "msg/RunStart.msg"
   "msg/RunReport.msg"
+  "srv/ResetRun.srv"
+  "srv/GetRunReport.srv"
+  "srv/GetTiming.srv"
   "action/RunExperiment.action"
   DEPENDENCIES std_msgs
 )
