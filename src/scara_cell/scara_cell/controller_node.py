@@ -8,8 +8,8 @@ restarted cell resumes learning (the file is loaded at start when it exists).
 
 It answers only samples of the run it was armed for (`run_id`, set by the coordinator before
 ~/reset_iteration, in header.frame_id) with consecutive stamps; a sample of another run, a
-duplicate or a gap stops the run (reported by ~/timing). Held-state samples between runs
-(frame_id '') are ignored.
+duplicate or a gap stops the run (reported by ~/timing, scara_interfaces/srv/GetTiming:
+TimingReport). Held-state samples between runs (frame_id '') are ignored.
 
 A managed node (scara_common.ros_lifecycle): configure builds the law on the received path
 (and loads `memory.file` when it exists; refused before the path came); activate arms it:
@@ -20,7 +20,6 @@ run in progress; cleanup releases the law (its memory: only `memory.file` keeps 
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ from typing import Any
 import numpy as np
 from sensor_msgs.msg import JointState
 from rcl_interfaces.msg import SetParametersResult
+from scara_interfaces.srv import GetTiming
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -44,6 +44,7 @@ from scara_common.flat_params import ParameterSource
 from scara_common.health import STEP_WINDOW, Health
 from scara_common.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, node_loop, run_node
 from scara_common.ros_params import make_node
+from scara_common.reports import timing_msg
 from scara_common.stamps import seconds_ns
 from scara_sim.params import RobotParams
 
@@ -130,7 +131,7 @@ class ControllerNode:
         node.create_service(Trigger, "~/reset_iteration", self._on_reset)
         node.create_service(Trigger, "~/learn", self._on_learn)
         node.create_service(Trigger, "~/save_memory", self._on_save)
-        node.create_service(Trigger, "~/timing", self._on_timing)
+        node.create_service(GetTiming, "~/timing", self._on_timing)
         self.arrivals: list[float] = []
         self.computes: list[float] = []
         self.timing: dict[str, Any] = {}
@@ -248,12 +249,11 @@ class ControllerNode:
         res.message = f"learnt: {self.ctrl.memory.iterations} iterations in memory"
         return res
 
-    def _on_timing(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        timing = {**self.timing, "path_refused": self.path_refused} if self.path_refused \
-            else self.timing
-        if self.refused_inactive:
-            timing = {**timing, "refused_inactive": self.refused_inactive}
-        res.success, res.message = True, json.dumps(timing)
+    def _on_timing(self, req: GetTiming.Request, res: GetTiming.Response
+                   ) -> GetTiming.Response:
+        res.success = True
+        res.timing = timing_msg(self.timing, self.run_id, self.path_refused,
+                                self.refused_inactive)
         return res
 
     def _on_save(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:

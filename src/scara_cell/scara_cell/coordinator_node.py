@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import dataclasses
 import errno
-import json
 import os
 import secrets
 import signal
@@ -49,11 +48,11 @@ from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from scara_interfaces.msg import IterationErrors
+from scara_interfaces.srv import GetRunReport, GetTiming, ResetRun
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from scara_common.arrays import unpack
 from scara_common.cdr import cdr_header, cdr_time, joint_state_arrays
 from scara_common.diagnostics import Diagnostics
 from scara_common.flat_params import ParameterSource
@@ -61,6 +60,7 @@ from scara_common.health import Health
 from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, MARKER_QOS, STREAM_QOS, LeanLoop,
                                  check_interrupted, node_loop, publisher_names, run_node)
 from scara_common.ros_lifecycle import LifecycleClient
+from scara_common.reports import errors_msg, report_dict, timing_dict
 from scara_common.ros_params import make_node
 from scara_common.stamps import stamp_ns
 from scara_cell.bag import BagWriter, QosInfo
@@ -83,7 +83,9 @@ STREAMS = {"/clock": (Clock, "rosgraph_msgs/msg/Clock", "plant"),
            "/joint_torque_cmd": (JointState, "sensor_msgs/msg/JointState", "controller")}
 LATCHED = {"/planned_path": (JointTrajectory, "trajectory_msgs/msg/JointTrajectory"),
            "/planned_path_cartesian": (PathMsg, "nav_msgs/msg/Path")}
-ERRORS_TOPIC = ("/iteration_errors", "std_msgs/msg/Float64MultiArray")
+ERRORS_TOPIC = ("/iteration_errors", "scara_interfaces/msg/IterationErrors")
+# the services answering typed messages (scara_interfaces); the others are std_srvs/Trigger
+TYPED = {"plant_reset": ResetRun, "plant_report": GetRunReport, "ctrl_timing": GetTiming}
 NODES = ("plant", "trajectory", "controller")
 OPTIONAL = ("viewer",)  # at most one; the bags get /robot_markers with or without it
 BATCH_PERIOD = 0.02  # [s] the recorder's wake-up period during a run
@@ -153,14 +155,14 @@ class Coordinator:
             node.create_subscription(typ, topic[1:], lambda b, t=topic: self._on_latched(
                 t, b), LATCHED_QOS, raw=True)
         self.live: list[dict[str, Any]] = []  # the live parameters set per iteration
-        self.pub_err = node.create_publisher(Float64MultiArray, ERRORS_TOPIC[0][1:], EVENT_QOS)
+        self.pub_err = node.create_publisher(IterationErrors, ERRORS_TOPIC[0][1:], EVENT_QOS)
         srv = {"plant_reset": "plant/reset", "plant_start": "plant/start",
                "traj_reset": "trajectory/reset", "ctrl_reset": "controller/reset_iteration",
                "ctrl_learn": "controller/learn", "plant_report": "plant/run_report",
                "ctrl_timing": "controller/timing"}
         if self.external:
             srv = {k: v for k, v in srv.items() if not k.startswith("ctrl_")}
-        self.clients = {k: node.create_client(Trigger, v) for k, v in srv.items()}
+        self.clients = {k: node.create_client(TYPED.get(k, Trigger), v) for k, v in srv.items()}
         self.set_params = {n: node.create_client(SetParameters, f"{n}/set_parameters")
                            for n in self.required if n != "trajectory"}
         self.lifecycle = {n: LifecycleClient(node, n, lambda c, r, w: self._wait_future(
@@ -328,12 +330,24 @@ class Coordinator:
                             + (f" (node gone: {', '.join(missing)})" if missing else ""))
         return fut.result()
 
-    def _trigger(self, key: str) -> str:
+    def _call(self, key: str) -> Any:
+        """The answer of the service `key` (CellError when it refuses)."""
         client = self.clients[key]
-        res = self._wait_future(client.call_async(Trigger.Request()), client.srv_name)
+        res = self._wait_future(client.call_async(client.srv_type.Request()),
+                                client.srv_name)
         if not res.success:
             raise CellError(f"{client.srv_name} refused: {res.message}")
-        return res.message
+        return res
+
+    def _trigger(self, key: str) -> str:
+        return self._call(key).message
+
+    def _plant_report(self, k: int) -> dict[str, Any]:
+        """The plant's ~/run_report as the dict summary.json keeps (reports.py)."""
+        try:
+            return report_dict(self._call("plant_report").report)
+        except ValueError as exc:  # true states that do not fit their shape
+            raise CellError(f"iteration {k}: the plant's report is malformed ({exc})") from exc
 
     def _set(self, node: str, **values: Any) -> None:
         params = []
@@ -396,7 +410,7 @@ class Coordinator:
                 continue
             while True:
                 try:
-                    self._trigger(key)
+                    self._call(key)
                     break
                 except CellError:
                     if time.monotonic() > end:
@@ -437,9 +451,9 @@ class Coordinator:
             self._set("controller", run_id=run_id)
             armed = self._trigger("ctrl_reset")
         self._trigger("traj_reset")
-        reset = json.loads(self._trigger("plant_reset"))
+        reset = self._call("plant_reset").run
         # the values the nodes took are the coordinator's: nothing set them meanwhile
-        got = {"plant": {"iteration": reset.get("iteration"), "run_id": reset.get("run_id")}}
+        got = {"plant": {"iteration": reset.iteration, "run_id": reset.run_id}}
         want: dict[str, Any] = {"plant": {"iteration": k, "run_id": run_id}}
         if not self.external:
             got["controller"] = {"run_id": run_id if f"run '{run_id}'" in armed else armed}
@@ -449,7 +463,7 @@ class Coordinator:
                             f"{want}: a live parameter was changed from outside "
                             "(ros2 param set?)")
         self.live.append({"iteration": k, **want})
-        run = RunRecord(run_id, int(reset["start_ns"]), int(reset["dt_ns"]), n_s)
+        run = RunRecord(run_id, int(reset.start_ns), int(reset.dt_ns), n_s)
         self.run = run
         last, checked = time.monotonic(), 0.0
         seen = 0
@@ -496,14 +510,14 @@ class Coordinator:
             self._trigger("ctrl_learn")
         truth = self._reports[0].pop("truth", None)
         self.timing.append({"plant": self._reports[0], "controller": {} if self.external
-                            else json.loads(self._trigger("ctrl_timing"))})
+                            else timing_dict(self._call("ctrl_timing").timing)})
         states = [joint_state_arrays(b) for _, b in run.messages["/joint_states"]]
         q = np.array([m[0] for m in states])
         dq = np.array([m[1] for m in states])
         e, de = tracking_errors(self.reference.q, self.reference.dq, q, dq)
         e_true, e_cont = self._true_errors(k, truth)
         errs = iteration_errors(k, e, de, e_true, e_cont, self.dense_points)
-        msg = Float64MultiArray(data=[float(k), *errs.e_max_deg, *errs.e_rms_deg])
+        msg = errors_msg(errs, run_id, run.messages["/joint_states"][-1][0])
         self.pub_err.publish(msg)
         if self.record:
             self._write_bag(k, run, serialize_message(msg), q)
@@ -513,15 +527,15 @@ class Coordinator:
         """The true motion's errors at the samples and on the dense grid, from the plant's
         report of the finished run (metrics.py)."""
         try:
-            return true_errors(self.reference.q, self.dense_q_d, unpack(truth["x"]),
-                               unpack(truth["x_dense"]))
-        except (TypeError, KeyError, ValueError) as exc:
+            x, x_dense = truth
+            return true_errors(self.reference.q, self.dense_q_d, x, x_dense)
+        except (TypeError, ValueError) as exc:
             raise CellError(f"iteration {k}: the plant's report has no usable true states "
                             f"({exc})") from exc
 
     def _check_stopped(self, k: int) -> None:
-        plant = json.loads(self._trigger("plant_report"))
-        ctrl = {} if self.external else json.loads(self._trigger("ctrl_timing"))
+        plant = self._plant_report(k)
+        ctrl = {} if self.external else timing_dict(self._call("ctrl_timing").timing)
         for who, rep in (("plant", plant), ("controller", ctrl)):
             if rep.get("path_refused"):
                 raise CellError(f"iteration {k}: the {who} refused "

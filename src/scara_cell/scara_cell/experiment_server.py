@@ -23,29 +23,11 @@ from typing import Any
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.task import Future
 
+from scara_common.reports import errors_msg
+
 
 class GoalCancelled(Exception):
     """The running goal's client asked to cancel it."""
-
-
-def errors_msg(errs: Any, run_id: str = "") -> Any:
-    """scara_interfaces/msg/IterationErrors of metrics.IterationErrors."""
-    from scara_interfaces.msg import IterationErrors
-
-    m = IterationErrors(iteration=int(errs.iteration))
-    m.header.frame_id = run_id
-    m.e_max_deg, m.e_ave_deg, m.e_rms_deg = (list(map(float, v)) for v in (
-        errs.e_max_deg, errs.e_ave_deg, errs.e_rms_deg))
-    if getattr(errs, "ev_max_deg_s", None) is not None:
-        m.ev_max_deg_s = list(map(float, errs.ev_max_deg_s))
-    if errs.e_cont_max_deg is not None:
-        m.true_motion = True
-        for name in ("e_true_max_deg", "e_true_rms_deg", "e_cont_max_deg", "e_cont_rms_deg"):
-            v = getattr(errs, name, None)
-            if v is not None:
-                setattr(m, name, list(map(float, v)))
-        m.dense_points = int(errs.dense_points or 0)
-    return m
 
 
 class ExperimentServer:

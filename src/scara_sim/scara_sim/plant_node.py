@@ -14,9 +14,10 @@ stops the run with a reason in ~/run_report. Between runs the plant publishes it
 at `idle_rate` (frame_id '', stamped with the current sim time; never recorded), and /clock
 at the same rate, also while armed: the held time, the stamp of the last sample (0 before
 the first run, which starts at one dt), so an idle tick is never a run's sample stamp.
-Services: ~/reset (back to the start state), ~/start (run), ~/run_report (JSON; after a
-finished run its "truth": the true states at the samples and at `dense_points` points per
-interval between them, packed float64, for the coordinator's sampled and continuous errors).
+Services: ~/reset (scara_interfaces/srv/ResetRun: back to the start state; answers the run
+armed, RunStart), ~/start (std_srvs/Trigger: run), ~/run_report (GetRunReport: RunReport;
+after a finished run the true states at the samples and at `dense_points` points per
+interval between them, float64[], for the coordinator's sampled and continuous errors).
 
 A managed node (scara_common.ros_lifecycle): configure builds the plant model and its
 simulator on the received path (refused before the path came); activate arms it: only an
@@ -27,7 +28,6 @@ cleanup releases the model. The held state between runs is published while confi
 
 from __future__ import annotations
 
-import json
 import time
 from typing import Any
 
@@ -35,16 +35,18 @@ import numpy as np
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from rcl_interfaces.msg import SetParametersResult
+from scara_interfaces.msg import RunStart
+from scara_interfaces.srv import GetRunReport, ResetRun
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from scara_common.arrays import pack
 from scara_common.cdr import cdr_header, clock_cdr, joint_state_arrays, joint_state_cdr
 from scara_common.config import ParameterError
 from scara_common.diagnostics import STALL_TIMEOUT, Diagnostics
 from scara_common.flat_params import ParameterSource
 from scara_common.health import Health
 from scara_common.path_msg import ConvertError, parse_planned_path
+from scara_common.reports import run_report_msg
 from scara_common.ros_io import (LATCHED_QOS, STREAM_QOS, LeanLoop, node_loop,
                                  publisher_names, run_node)
 from scara_common.ros_params import make_node
@@ -129,11 +131,12 @@ class PlantNode:
         self.pub_js = node.create_publisher(JointState, "joint_states", STREAM_QOS)
         self.pub_clock = node.create_publisher(Clock, "clock", STREAM_QOS)
         node.create_subscription(JointTrajectory, "planned_path", self._on_path, LATCHED_QOS)
-        node.create_service(Trigger, "~/reset", self._on_reset)
+        node.create_service(ResetRun, "~/reset", self._on_reset)
         node.create_service(Trigger, "~/start", self._on_start)
-        node.create_service(Trigger, "~/run_report", self._on_report)
+        node.create_service(GetRunReport, "~/run_report", self._on_report)
         self.cmds: dict[int, np.ndarray] = {}
         self.report: dict[str, Any] = {}
+        self.truth: tuple[np.ndarray, np.ndarray] | None = None  # of the finished run
         self.path_refused: list[str] = []  # later /planned_path messages (never applied)
         node.add_on_set_parameters_callback(self._on_set)
         self.rt_pending = False
@@ -220,7 +223,7 @@ class PlantNode:
         self.running, self.armed = False, True
         self.run_start_ns = self.clock_ns
 
-    def _on_reset(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+    def _on_reset(self, req: ResetRun.Request, res: ResetRun.Response) -> ResetRun.Response:
         if not self.active:
             res.success, res.message = False, self.node.refusal("~/reset")
             return res
@@ -230,8 +233,8 @@ class PlantNode:
             self.report["aborted"] = f"reset at sample {self.sim.n}"
         self._reset()
         res.success = True
-        res.message = json.dumps({"iteration": self.sim.iteration, "run_id": self.run_id,
-                                  "start_ns": self.run_start_ns, "dt_ns": self.dt_ns})
+        res.run = RunStart(iteration=int(self.sim.iteration), run_id=self.run_id,
+                           start_ns=int(self.run_start_ns), dt_ns=int(self.dt_ns))
         return res
 
     def _on_start(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
@@ -245,6 +248,7 @@ class PlantNode:
         self.t_start = time.perf_counter()
         self.cmds = {}
         self.report = {"mode": self.mode, "run_id": self.run_id, "refused": 0, "stray": 0}
+        self.truth = None
         res.success, res.message = True, f"{self.mode} run of {self.reference.n_samples} samples"
         if self.mode == "realtime":
             self.rt_pending = True  # the main loop runs it (this is a service callback)
@@ -252,12 +256,11 @@ class PlantNode:
             self._publish()
         return res
 
-    def _on_report(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        report = {**self.report, "path_refused": self.path_refused} if self.path_refused \
-            else self.report
-        if self.refused_inactive:
-            report = {**report, "refused_inactive": self.refused_inactive}
-        res.success, res.message = True, json.dumps(report)
+    def _on_report(self, req: GetRunReport.Request,
+                   res: GetRunReport.Response) -> GetRunReport.Response:
+        res.success = True
+        res.report = run_report_msg(self.report, self.truth, self.path_refused,
+                                    self.refused_inactive)
         return res
 
     # -- samples ----------------------------------------------------------------------
@@ -276,8 +279,7 @@ class PlantNode:
         if sim.n == self.reference.n_samples - 1:
             self.running = False
             self.report["wall_s"] = time.perf_counter() - self.t_start
-            x, x_dense = sim.truth()
-            self.report["truth"] = {"x": pack(x), "x_dense": pack(x_dense)}
+            self.truth = sim.truth()
 
     def _publish_idle(self) -> None:
         """Between runs: /clock at the held time; unless armed, the held state (true q,
