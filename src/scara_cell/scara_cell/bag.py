@@ -4,7 +4,8 @@ A bag is a folder with `metadata.yaml` (rosbag2 bagfile information, version 9) 
 `.mcap` file: profile "ros2", schemas `pkg/msg/Type` in "ros2msg" encoding, channels with
 message encoding "cdr" and metadata `offered_qos_profiles`, chunk indexes, summary and
 statistics. Message definitions and RIHS01 type hashes come from rosbags' Jazzy typestore
-(computed once per type). The file is written by `mcap`'s own writer and metadata.yaml by
+(computed once per type), with the cell's own types (scara_interfaces/msg, the .msg files
+of the built workspace on AMENT_PREFIX_PATH, else of the source tree) registered in it. The file is written by `mcap`'s own writer and metadata.yaml by
 PyYAML: rosbags' writer, used before, took 57 ms per iteration's bag here (its YAML
 emitter), this one ~8 ms; rosbags' reader stays the tests' independent reader.
 
@@ -24,11 +25,12 @@ from typing import Any
 
 import yaml
 from mcap.writer import CompressionType, Writer
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 PARTIAL = ".partial"
 _INFINITE = {"sec": 9223372036, "nsec": 854775807}  # rosbag2's "no deadline/lifespan"
 _DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+INTERFACES = "scara_interfaces"  # the cell's interface package: its msg/*.msg
 
 
 class BagError(ValueError):
@@ -38,7 +40,23 @@ class BagError(ValueError):
 
 @lru_cache(maxsize=1)
 def typestore() -> Any:
-    return get_typestore(Stores.ROS2_JAZZY)
+    """rosbags' Jazzy typestore with the cell's interfaces."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types: dict[str, Any] = {}
+    for f in sorted(interface_dir().glob("*.msg")):
+        types.update(get_types_from_msg(f.read_text(), f"{INTERFACES}/msg/{f.stem}"))
+    store.register(types)
+    return store
+
+
+def interface_dir() -> Path:
+    """share/scara_interfaces/msg of the first prefix on AMENT_PREFIX_PATH that has it
+    (what the nodes' types were built from), else src/scara_interfaces/msg."""
+    for prefix in filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
+        d = Path(prefix) / "share" / INTERFACES / "msg"
+        if d.is_dir():
+            return d
+    return Path(__file__).resolve().parents[2] / INTERFACES / "msg"
 
 
 def normalize_type(type_name: str) -> str:

@@ -11,8 +11,10 @@ it with one line (ReplayError) when
   with the messages the file really holds;
 - the iteration the bag is labelled with (its folder name `iteration_NN`, the file name in
   metadata.yaml, custom_data `iteration` and `run_id`) disagrees with the one stored in it
-  (the first value of its /iteration_errors message, the run id `<session>-<k>` in the
-  header.frame_id of /joint_states and /joint_torque_cmd).
+  (the `iteration` of its /iteration_errors message, scara_interfaces/msg/IterationErrors,
+  or the first value of a Float64MultiArray in bags written before it; the run id
+  `<session>-<k>` in the header.frame_id of /joint_states, /joint_torque_cmd and
+  /iteration_errors).
 It returns every message's topic, log time and CDR bytes in log-time order (stable: file
 order on ties), and each topic's type and offered QoS; `wall_offsets` maps log times to
 seconds after the start for a rate factor.
@@ -30,7 +32,9 @@ from typing import Any
 
 import yaml
 
-ERRORS_TOPIC = "/iteration_errors"  # Float64MultiArray [k, e_max(4), e_rms(4)]
+ERRORS_TOPIC = "/iteration_errors"
+ERRORS_TYPE = "scara_interfaces/msg/IterationErrors"  # header.frame_id = run id
+OLD_ERRORS_TYPE = "std_msgs/msg/Float64MultiArray"  # older bags: [k, e_max(4), e_rms(4)]
 TAGGED = ("/joint_states", "/joint_torque_cmd")  # header.frame_id = run id '<session>-<k>'
 
 
@@ -209,8 +213,8 @@ def _frame_id(data: bytes) -> str:
     return data[16:16 + n - 1].decode()
 
 
-def _stored(p: Path, topics: dict[int, str], msgs: list[tuple[int, int, bytes]]
-            ) -> tuple[list[tuple[str, int]], str | None]:
+def _stored(p: Path, topics: dict[int, str], msgs: list[tuple[int, int, bytes]],
+            types: dict[int, str]) -> tuple[list[tuple[str, int]], str | None]:
     """The iterations stored in the content ((source, k) pairs) and the run id."""
     from scara_cell.bag import typestore
 
@@ -220,10 +224,9 @@ def _stored(p: Path, topics: dict[int, str], msgs: list[tuple[int, int, bytes]]
         for cid, _, data in msgs:
             topic = topics[cid]
             if topic == ERRORS_TOPIC and not out:  # one per bag; the first counts
-                k = typestore().deserialize_cdr(data, "std_msgs/msg/Float64MultiArray").data
-                if len(k) == 0 or float(k[0]) != int(k[0]) or k[0] < 1:
-                    raise ValueError(f"{topic} starts with {list(k[:1])}, not an iteration")
-                out.append((f"its {topic} message", int(k[0])))
+                out.append((f"its {topic} message", _errors_iteration(data, types[cid])))
+                if types[cid] == ERRORS_TYPE and (fid := _frame_id(data)):
+                    run_ids.add(fid)
             elif topic in TAGGED:
                 fid = _frame_id(data)
                 if fid:  # the plant's held state between runs carries ''
@@ -237,6 +240,23 @@ def _stored(p: Path, topics: dict[int, str], msgs: list[tuple[int, int, bytes]]
     if run_id is not None and (m := re.fullmatch(r".*-(\d+)", run_id)):
         out.append((f"its run id '{run_id}'", int(m.group(1))))
     return out, run_id
+
+
+def _errors_iteration(data: bytes, type_name: str) -> int:
+    """The iteration an /iteration_errors message is of."""
+    from scara_cell.bag import typestore
+
+    if type_name == ERRORS_TYPE:
+        k = int(typestore().deserialize_cdr(data, ERRORS_TYPE).iteration)
+        if k < 1:
+            raise ValueError(f"{ERRORS_TOPIC} says iteration {k}, not an iteration")
+        return k
+    if type_name != OLD_ERRORS_TYPE:
+        raise ValueError(f"{ERRORS_TOPIC} is a {type_name}, not a {ERRORS_TYPE}")
+    v = typestore().deserialize_cdr(data, OLD_ERRORS_TYPE).data
+    if len(v) == 0 or float(v[0]) != int(v[0]) or v[0] < 1:
+        raise ValueError(f"{ERRORS_TOPIC} starts with {list(v[:1])}, not an iteration")
+    return int(v[0])
 
 
 def _check_iteration(p: Path, info: dict[str, Any], stored: list[tuple[str, int]],
@@ -283,7 +303,9 @@ def read_bag(folder: str | Path) -> BagContent:
     info = _metadata(p)
     summary, raw = _read_mcap(p, p / info["relative_file_paths"][0])
     names = {cid: ch.topic for cid, ch in summary.channels.items()}
-    stored, run_id = _stored(p, names, raw)
+    types = {cid: summary.schemas[ch.schema_id].name if ch.schema_id in summary.schemas
+             else "" for cid, ch in summary.channels.items()}
+    stored, run_id = _stored(p, names, raw, types)
     k = _check_iteration(p, info, stored, run_id)
     _check_totals(p, info, summary, raw)
     topics = {}
