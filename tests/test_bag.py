@@ -13,10 +13,15 @@ import yaml
 from scara_cell.bag import PARTIAL, BagError, BagWriter, QosInfo, type_hash
 
 
+INSTALL = Path(__file__).resolve().parents[1] / "ros_ws" / "install"
+
+
 def installed_hash(type_name: str) -> str:
-    """RIHS01 hash of `type_name` as its ROS interface package ships it (share/.../*.json)."""
+    """RIHS01 hash of `type_name` as its ROS interface package ships it (share/.../*.json:
+    rosidl's; the cell's own from the workspace that scripts/build_ws.sh built)."""
     pkg, _, name = type_name.split("/")
-    doc = json.loads((Path(sys.prefix) / "share" / pkg / "msg" / f"{name}.json").read_text())
+    prefix = INSTALL / pkg if pkg == "scara_interfaces" else Path(sys.prefix)
+    doc = json.loads((prefix / "share" / pkg / "msg" / f"{name}.json").read_text())
     return next(t["hash_string"] for t in doc["type_hashes"] if t["type_name"] == type_name)
 
 
@@ -114,7 +119,9 @@ def test_metadata_yaml_is_rosbag2_v9(bag):
 
 @pytest.mark.parametrize("typ", ["sensor_msgs/msg/JointState", "rosgraph_msgs/msg/Clock",
                                  "trajectory_msgs/msg/JointTrajectory", "nav_msgs/msg/Path",
-                                 "std_msgs/msg/Float64MultiArray"])
+                                 "std_msgs/msg/Float64MultiArray",
+                                 "scara_interfaces/msg/IterationErrors",
+                                 "scara_interfaces/msg/RunReport"])
 def test_type_hashes_match_the_installed_interfaces(typ):
     assert type_hash(typ) == installed_hash(typ)
 
@@ -176,3 +183,52 @@ def test_errors(tmp_path):
         w.write("/x", 0, b"")
     with pytest.raises(BagError, match="exists and is not empty"):
         BagWriter(tmp_path / "b")
+
+
+def _errors_msg(k: int):
+    """An IterationErrors as the coordinator publishes it (values that need all 64 bits)."""
+    from scara_interfaces.msg import IterationErrors
+
+    m = IterationErrors(iteration=k, true_motion=True, dense_points=8)
+    m.header.frame_id = f"5e55a0e1-{k}"
+    m.header.stamp.sec, m.header.stamp.nanosec = 1, 250_000_000
+    for i, name in enumerate(("e_max_deg", "e_ave_deg", "e_rms_deg", "ev_max_deg_s",
+                              "e_true_max_deg", "e_true_rms_deg", "e_cont_max_deg",
+                              "e_cont_rms_deg")):
+        setattr(m, name, [(i + 1) / 3 + j * 1e-17 + 1e-3 / (j + 7) for j in range(4)])
+    return m
+
+
+def _plain(v):
+    """A field value as a plain Python value (arrays as lists)."""
+    return v.tolist() if hasattr(v, "tolist") else list(v) if hasattr(v, "__len__") and \
+        not isinstance(v, str) else v
+
+
+def test_iteration_errors_decode_with_the_bags_own_schema(tmp_path):
+    """A bag's /iteration_errors (scara_interfaces) read by mcap_ros2 from the schema the
+    file carries and by rosbags' AnyReader: every field as sent, bit for bit."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rclpy.serialization import serialize_message
+    from rosbags.highlevel import AnyReader
+
+    sent = _errors_msg(3)
+    with BagWriter(tmp_path / "b") as w:
+        w.add_topic("/iteration_errors", "scara_interfaces/msg/IterationErrors")
+        w.write("/iteration_errors", 1_250_000_000, serialize_message(sent))
+    want = {f: _plain(getattr(sent, f)) for f in sent.get_fields_and_field_types()
+            if f != "header"}
+    with open(tmp_path / "b" / "b.mcap", "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        ((schema, _, _, got),) = list(reader.iter_decoded_messages())
+    assert schema.name == "scara_interfaces/msg/IterationErrors"
+    assert got.header.frame_id == "5e55a0e1-3"
+    assert (got.header.stamp.sec, got.header.stamp.nanosec) == (1, 250_000_000)
+    assert {f: _plain(getattr(got, f)) for f in want} == want
+    with AnyReader([tmp_path / "b"]) as r:
+        ((conn, _, raw),) = list(r.messages())
+        m = r.deserialize(raw, conn.msgtype)
+    assert conn.msgtype == "scara_interfaces/msg/IterationErrors"
+    assert {f: _plain(getattr(m, f)) for f in want} == want
+    assert m.header.frame_id == "5e55a0e1-3"

@@ -68,24 +68,66 @@ def test_mislabelled_bag_is_refused(tmp_path):
 
 
 # -- bags checked against their content (issue 19, item 8) --------------------------------
-def _iteration_bag(folder, k, start_ns, session="5e55a0e1", custom=None):
+def _iteration_bag(folder, k, start_ns, session="5e55a0e1", custom=None, old=False,
+                   errors_run=None, errors_k=None):
     """A bag laid out as the coordinator's: 3 /joint_states of run '<session>-<k>', one
-    /iteration_errors [k, ...] at the end."""
+    /iteration_errors at the end (scara_interfaces/msg/IterationErrors of iteration
+    `errors_k` (k) and run `errors_run`; `old`: a Float64MultiArray [k, ...] as before)."""
     from rclpy.serialization import serialize_message
+    from scara_interfaces.msg import IterationErrors
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
     with BagWriter(folder, custom) as w:
         w.add_topic("/joint_states", "sensor_msgs/msg/JointState")
-        w.add_topic("/iteration_errors", "std_msgs/msg/Float64MultiArray")
+        w.add_topic("/iteration_errors", "std_msgs/msg/Float64MultiArray" if old else
+                    "scara_interfaces/msg/IterationErrors")
         for n in range(3):
             m = JointState(position=[0.1 * n] * 4)
             m.header.frame_id = f"{session}-{k}"
             m.header.stamp.nanosec = start_ns + n * 1_000_000
             w.write("/joint_states", start_ns + n * 1_000_000, serialize_message(m))
-        w.write("/iteration_errors", start_ns + 2_000_000,
-                serialize_message(Float64MultiArray(data=[float(k)] + [1e-3] * 8)))
+        if old:
+            err = Float64MultiArray(data=[float(k)] + [1e-3] * 8)
+        else:
+            err = IterationErrors(iteration=k if errors_k is None else errors_k,
+                                  e_max_deg=[1e-3] * 4, e_rms_deg=[1e-3] * 4)
+            err.header.frame_id = errors_run or f"{session}-{k}"
+            err.header.stamp.nanosec = start_ns + 2_000_000
+        w.write("/iteration_errors", start_ns + 2_000_000, serialize_message(err))
     return folder
+
+
+def test_a_bag_of_the_old_float64_errors_still_reads(tmp_path):
+    """Bags written before IterationErrors: the iteration is the array's first value."""
+    bag = _iteration_bag(tmp_path / "iteration_05", 5, 10**9, old=True)
+    c = read_bag(bag)
+    assert (c.iteration, c.run_id) == (5, "5e55a0e1-5")
+    assert c.topics["/iteration_errors"].type_name == "std_msgs/msg/Float64MultiArray"
+    b6 = _iteration_bag(tmp_path / "iteration_06", 5, 10**9, old=True)
+    with pytest.raises(ReplayError, match=r"iteration_06 is mislabelled: its folder name says "
+                       r"iteration 6, its /iteration_errors message iteration 5$"):
+        read_bag(b6)
+
+
+def test_iteration_errors_carry_the_iteration_and_the_run(tmp_path):
+    """IterationErrors' `iteration` and header.frame_id (the run id) are checked against
+    the bag's labels and the other messages' run."""
+    c = read_bag(_iteration_bag(tmp_path / "iteration_02", 2, 10**9))
+    assert (c.iteration, c.run_id) == (2, "5e55a0e1-2")
+    assert c.topics["/iteration_errors"].type_name == "scara_interfaces/msg/IterationErrors"
+    bag = _iteration_bag(tmp_path / "iteration_03", 3, 10**9, errors_k=4)
+    with pytest.raises(ReplayError, match=r"iteration_03 is mislabelled: its folder name says "
+                       r"iteration 3, its /iteration_errors message iteration 4$"):
+        read_bag(bag)
+    bag = _iteration_bag(tmp_path / "iteration_04", 4, 10**9, errors_run="5e55a0e1-9")
+    with pytest.raises(ReplayError, match=r"iteration_04 is damaged: it mixes the runs "
+                       r"5e55a0e1-4, 5e55a0e1-9$"):
+        read_bag(bag)
+    bag = _iteration_bag(tmp_path / "iteration_07", 7, 10**9, errors_k=0)
+    with pytest.raises(ReplayError, match=r"iteration_07 is damaged: ValueError: /iteration_errors says "
+                       r"iteration 0, not an iteration$"):
+        read_bag(bag)
 
 
 def _edit_metadata(bag, fn):

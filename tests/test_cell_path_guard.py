@@ -19,7 +19,7 @@ pytestmark = pytest.mark.timeout(240)
 def test_a_republished_path_stops_the_run_and_reset_state_is_read_only(tmp_path):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
-    from std_msgs.msg import Float64MultiArray
+    from scara_interfaces.msg import IterationErrors
     from trajectory_msgs.msg import JointTrajectory
 
     from scara_common.ros_io import EVENT_QOS, LATCHED_QOS
@@ -38,8 +38,8 @@ def test_a_republished_path_stops_the_run_and_reset_state_is_read_only(tmp_path)
         done: list[int] = []
         probe.node.create_subscription(JointTrajectory, "/planned_path", path.append,
                                        LATCHED_QOS, raw=True)
-        probe.node.create_subscription(Float64MultiArray, "/iteration_errors",
-                                       lambda m: done.append(int(m.data[0])), EVENT_QOS)
+        probe.node.create_subscription(IterationErrors, "/iteration_errors",
+                                       lambda m: done.append(m.iteration), EVENT_QOS)
         probe.wait_for(lambda: bool(path) and 2 in done, 120, "iteration 2")
         nan = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
                              double_array_value=[float("nan")] * 4 + [0.05] + [float("nan")] * 3)
@@ -64,11 +64,11 @@ def test_a_republished_path_stops_the_run_and_reset_state_is_read_only(tmp_path)
         kept = len(doc["iterations"])
         assert 2 <= kept < 6, kept
         # the nodes never took it: the controller's memory and the plant's path stand
-        from std_srvs.srv import Trigger
-        timing = json.loads(probe.call(Trigger, "/controller/timing").message)
-        assert "a copy of the path" in timing["path_refused"][0]
-        report = json.loads(probe.call(Trigger, "/plant/run_report").message)
-        assert "a copy of the path" in report["path_refused"][0]
+        from scara_interfaces.srv import GetRunReport, GetTiming
+        timing = probe.call(GetTiming, "/controller/timing").timing
+        assert "a copy of the path" in timing.path_refused[0]
+        report = probe.call(GetRunReport, "/plant/run_report").report
+        assert "a copy of the path" in report.path_refused[0]
         assert [it["iteration"] for it in doc["live_parameters"]][:kept] == \
             list(range(1, kept + 1))
     finally:
