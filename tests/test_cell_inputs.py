@@ -233,12 +233,20 @@ def coordinator(tmp_path):
                                 '"dt_ns": 1000000}}', "plant_start": ""}
     c.on_start = None
 
-    def trigger(key):
+    def call(key):
+        from scara_interfaces.msg import RunStart
+        from scara_interfaces.srv import ResetRun
+        from std_srvs.srv import Trigger
+
         if key == "plant_start" and c.on_start is not None:
             c.on_start()
-        return c.answers[key].format(k=c.k or 1)
+        text = c.answers[key].format(k=c.k or 1)
+        if key == "plant_reset":  # the plant's typed answer
+            return ResetRun.Response(success=True, run=RunStart(**json.loads(text)))
+        return Trigger.Response(success=True, message=text)
 
-    c._trigger = trigger
+    c._call = call
+    c._trigger = lambda key: call(key).message
     yield c
     c.node.destroy_node()
     ctx.try_shutdown()
@@ -249,7 +257,7 @@ def test_a_foreign_command_during_the_start_wait_ends_in_the_summary(coordinator
     /plant/start: one line, exit 1, summary.json failed with the reason (was a traceback
     and a summary left 'running')."""
     from scara_common.cdr import joint_state_cdr
-    from scara_cell.coordinator_node import _spin
+    from scara_cell.coordinator_node import spin as _spin
 
     c = coordinator
     c.on_start = lambda: c._on_stream("/joint_torque_cmd", joint_state_cdr(
@@ -265,7 +273,7 @@ def test_a_foreign_command_during_the_start_wait_ends_in_the_summary(coordinator
 
 
 def test_a_live_parameter_changed_from_outside_stops_the_run(coordinator, capsys):
-    from scara_cell.coordinator_node import _spin
+    from scara_cell.coordinator_node import spin as _spin
 
     c = coordinator
     c.answers["plant_reset"] = ('{{"iteration": {k}, "run_id": "hand-1", "start_ns": 0, '

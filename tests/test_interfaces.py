@@ -56,7 +56,7 @@ def test_package_is_in_the_ament_index_with_its_interfaces(env):
     assert Path(got["prefix"]) == INSTALL / "scara_interfaces"
     listed = sorted(f for f in got["files"] if not f.endswith(".idl"))
     assert listed == _source_interfaces()
-    assert len(listed) == 7  # 6 msg + 1 action
+    assert len(listed) == 10  # 6 msg + 3 srv + 1 action
     assert {f[:-4] for f in got["files"] if f.endswith(".idl")} == \
         {f.rsplit(".", 1)[0] for f in listed}  # each one through rosidl_adapter
 

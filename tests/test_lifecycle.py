@@ -8,7 +8,6 @@ One cell (plant, trajectory, controller processes, no coordinator) driven by an 
 
 from __future__ import annotations
 
-import json
 
 import pytest
 
@@ -18,6 +17,15 @@ pytestmark = pytest.mark.timeout(120)
 NODES = ("plant", "controller")
 SERVICE = {"plant": "/plant/start", "controller": "/controller/reset_iteration"}
 REPORT = {"plant": "/plant/run_report", "controller": "/controller/timing"}
+
+
+def _refused_inactive(probe, node: str) -> int:
+    """refused_inactive of the node's typed report (GetRunReport / GetTiming)."""
+    from scara_interfaces.srv import GetRunReport, GetTiming
+
+    if node == "plant":
+        return probe.call(GetRunReport, REPORT[node]).report.refused_inactive
+    return probe.call(GetTiming, REPORT[node]).timing.refused_inactive
 
 
 def _call(probe, name):
@@ -73,14 +81,15 @@ def test_states_transitions_and_refusals(tmp_path):
         names = ["joint1", "joint2", "joint3", "joint4"]
         cmd.publish(joint_state_cdr(0, "r-1", names, (), (), [0.0] * 4))
         sample.publish(joint_state_cdr(0, "r-1", names, [0.0] * 4, [0.0] * 4, [0.0] * 4))
-        probe.wait_for(lambda: all(json.loads(_call(probe, REPORT[n]).message).get(
-            "refused_inactive") == 1 for n in NODES), 10, "the refused messages counted")
+        probe.wait_for(lambda: all(_refused_inactive(probe, n) == 1 for n in NODES), 10,
+                       "the refused messages counted")
         for node in NODES:
             assert change_state(probe, node, "activate")
             assert lifecycle_state(probe, node) == "active"
         assert _call(probe, SERVICE["controller"]).success  # armed
-        from std_srvs.srv import Trigger
-        assert probe.call(Trigger, "/plant/reset").success
+        from scara_interfaces.srv import ResetRun
+        reset = probe.call(ResetRun, "/plant/reset")
+        assert reset.success and (reset.run.iteration, reset.run.dt_ns) == (1, 1_000_000)
         for node in NODES:  # deactivate and cleanup release them
             assert change_state(probe, node, "deactivate")
             assert lifecycle_state(probe, node) == "inactive"

@@ -28,7 +28,7 @@ STREAM_TYPES = {
     "/reference": "trajectory_msgs/msg/JointTrajectory",
     "/planned_path": "trajectory_msgs/msg/JointTrajectory",
     "/planned_path_cartesian": "nav_msgs/msg/Path",
-    "/iteration_errors": "std_msgs/msg/Float64MultiArray"}
+    "/iteration_errors": "scara_interfaces/msg/IterationErrors"}
 BAG_TYPES = {**STREAM_TYPES, "/robot_markers": "visualization_msgs/msg/MarkerArray"}
 EVERY = 10  # params/viewer.yaml markers.every
 SESSION = "5e55a0e1"  # the module experiment's run ids: '5e55a0e1-<k>'
@@ -58,8 +58,8 @@ def batch():
 
 @pytest.fixture(scope="module")
 def experiment(tmp_path_factory):
+    from scara_interfaces.msg import IterationErrors
     from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
 
     from scara_common.ros_io import EVENT_QOS
 
@@ -71,7 +71,7 @@ def experiment(tmp_path_factory):
     sub = probe.node.create_subscription(JointState, "/joint_states",
                                          lambda m: m.header.frame_id and states.append(m),
                                          DEEP_QOS)
-    probe.node.create_subscription(Float64MultiArray, "/iteration_errors", errors.append,
+    probe.node.create_subscription(IterationErrors, "/iteration_errors", errors.append,
                                    EVENT_QOS)
     from visualization_msgs.msg import MarkerArray
 
@@ -110,12 +110,70 @@ def experiment(tmp_path_factory):
         except TimeoutError as exc:
             raise TimeoutError(f"{exc}: {len(states)} states, {len(errors)} errors; "
                                f"coordinator exit {coord.returncode}:\n{text}") from exc
+        answers = _typed_answers(probe)
     finally:
         probe.close()
         cell.stop()
     yield {"out": out, "rc": coord.returncode, "stdout": text, "states": states,
            "errors": errors, "graph": graph, "cell": cell, "markers": markers,
+           "answers": answers,
            "unwatched_viewer_reads_stream": unwatched_reads}
+
+
+def _typed_answers(probe) -> dict:
+    """The plant's and the controller's typed answers after the experiment (released:
+    unconfigured, the last run's reports kept)."""
+    from scara_interfaces.srv import GetRunReport, GetTiming, ResetRun
+
+    try:
+        return {"report": probe.call(GetRunReport, "/plant/run_report"),
+                "timing": probe.call(GetTiming, "/controller/timing"),
+                "reset": probe.call(ResetRun, "/plant/reset")}
+    except TimeoutError as exc:
+        return {"error": str(exc)}
+
+
+def test_services_answer_typed_reports(experiment, batch):
+    """~/run_report (GetRunReport), ~/timing (GetTiming) and ~/reset (ResetRun): the last
+    run's reports equal summary.json's timing; its true states give the batch engine's
+    true errors; a reset of the released plant is refused with the reason."""
+    from scara_control.config import load_experiment
+    from scara_control.engine import build_setup
+
+    a = experiment["answers"]
+    assert "error" not in a, a.get("error")
+    doc = json.loads((experiment["out"] / "summary.json").read_text())
+    plant, ctrl = doc["timing"][-1]["plant"], doc["timing"][-1]["controller"]
+    assert a["report"].success
+    r = a["report"].report
+    assert (r.mode, r.run_id, r.refused, r.stray, r.wall_s) == tuple(
+        plant[k] for k in ("mode", "run_id", "refused", "stray", "wall_s"))
+    assert r.run_id == f"{SESSION}-{ITER}" and r.finished and r.aborted == ""
+    assert (r.samples, r.dense_points, len(r.x), len(r.x_dense)) == (N, 8, N * 8,
+                                                                     (N - 1) * 7 * 8)
+    q_d = build_setup(load_experiment(iterations=ITER)).reference.q
+    x = np.frombuffer(r.x, dtype=float).reshape(N, 8)
+    e_true = np.degrees(np.max(np.abs(q_d - x[:, :4]), axis=0))
+    assert np.max(np.abs(e_true - batch[-1].e_true_max_deg)) < 1e-9
+    assert a["timing"].success
+    t = a["timing"].timing
+    assert t.learnt and t.run_id == f"{SESSION}-{ITER}" and t.diverged == ""
+    for name in ("period_us", "jitter_us", "compute_us"):
+        got = getattr(t, name)
+        assert [got.p50, got.p99, got.max] == [ctrl[name][k] for k in ("p50", "p99", "max")]
+    assert t.period_us.mean == ctrl["period_us"]["mean"] and np.isnan(t.jitter_us.mean)
+    assert t.late_periods == ctrl["late_periods"] and len(t.learning_events) == 0
+    assert not a["reset"].success
+    assert a["reset"].message.startswith("/plant is unconfigured: ~/reset needs it active")
+
+
+def bag_typestore(bag: Path):
+    """rosbags' Jazzy typestore plus the types the bag defines itself (its schemas: the
+    cell's scara_interfaces), as a reader without this repository's code would build it."""
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag]) as r:
+        return r.typestore
 
 
 def test_coordinator_finishes_with_progress_lines(experiment):
@@ -143,9 +201,58 @@ def test_one_joint_state_per_step_exact_counts(experiment):
 
 def test_iteration_errors_topic(experiment, batch):
     msgs = experiment["errors"]
-    assert [int(m.data[0]) for m in msgs] == list(range(1, ITER + 1))
+    assert [m.iteration for m in msgs] == list(range(1, ITER + 1))
     for m, b in zip(msgs, batch):
-        assert np.allclose(m.data[1:5], b.e_max_deg, rtol=0, atol=1e-9)
+        assert np.allclose(m.e_max_deg, b.e_max_deg, rtol=0, atol=1e-9)
+
+
+def _index_fields(it: dict) -> dict:
+    """summary.json's error indices of one iteration, as IterationErrors names them."""
+    return {k: it[k] for k in ("iteration", "e_max_deg", "e_ave_deg", "e_rms_deg",
+                               "ev_max_deg_s", "e_true_max_deg", "e_true_rms_deg",
+                               "e_cont_max_deg", "e_cont_rms_deg", "dense_points")}
+
+
+def _msg_fields(m) -> dict:
+    return {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in (
+        (k, getattr(m, k)) for k in ("iteration", "e_max_deg", "e_ave_deg", "e_rms_deg",
+                                     "ev_max_deg_s", "e_true_max_deg", "e_true_rms_deg",
+                                     "e_cont_max_deg", "e_cont_rms_deg", "dense_points"))}
+
+
+def test_iteration_errors_are_typed_and_equal_the_summary(experiment):
+    """/iteration_errors is scara_interfaces/msg/IterationErrors: every index equals
+    summary.json's bit for bit; header: the run id and the stamp of the run's last sample."""
+    assert experiment["graph"].get("/iteration_errors") == [STREAM_TYPES["/iteration_errors"]]
+    doc = json.loads((experiment["out"] / "summary.json").read_text())
+    msgs, states = experiment["errors"], experiment["states"]
+    assert [_msg_fields(m) for m in msgs] == [_index_fields(it) for it in doc["iterations"]]
+    for k, m in enumerate(msgs, start=1):
+        last = states[k * N - 1].header
+        assert last.frame_id == m.header.frame_id == f"{SESSION}-{k}"
+        assert (m.header.stamp.sec, m.header.stamp.nanosec) == (last.stamp.sec,
+                                                                last.stamp.nanosec)
+        assert m.true_motion
+
+
+def test_bags_iteration_errors_decode_to_the_summary(experiment):
+    """Each bag's /iteration_errors, decoded by mcap_ros2 with the schema the file carries
+    (no typestore of ours), holds summary.json's indices of its iteration."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    doc = json.loads((experiment["out"] / "summary.json").read_text())
+    for it in doc["iterations"]:
+        name = f"iteration_{it['iteration']:02d}"
+        with open(experiment["out"] / "bags" / name / f"{name}.mcap", "rb") as fh:
+            reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+            got = [(s.name, m) for s, _, _, m in reader.iter_decoded_messages(
+                topics=["/iteration_errors"])]
+        assert [n for n, _ in got] == ["scara_interfaces/msg/IterationErrors"]
+        m = got[0][1]
+        assert {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in
+                ((k, getattr(m, k)) for k in _index_fields(it))} == _index_fields(it)
+        assert m.header.frame_id == f"{SESSION}-{it['iteration']}"
 
 
 def test_ros_errors_equal_batch(experiment, batch):
@@ -163,9 +270,8 @@ def test_ros_errors_equal_batch(experiment, batch):
 
 def test_bags_read_back_by_rosbags(experiment):
     from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore
 
-    ts = get_typestore(Stores.ROS2_JAZZY)
+    ts = bag_typestore(experiment["out"] / "bags" / "iteration_01")
     marked = [n for n in range(N) if n % EVERY == 0 or n == N - 1]  # 0, 10, ..., 250
     want = {"/joint_states": N, "/clock": N, "/reference": N, "/joint_torque_cmd": N - 1,
             "/planned_path": 1, "/planned_path_cartesian": 1, "/iteration_errors": 1,
@@ -484,9 +590,8 @@ def _bag_messages(bag: Path) -> list[tuple[str, int, bytes]]:
     """(topic, log time, message) of a bag in file order, each message re-serialized by
     rosbags (canonical CDR: rclpy leaves padding and trailing bytes unzeroed)."""
     from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore
 
-    ts = get_typestore(Stores.ROS2_JAZZY)
+    ts = bag_typestore(bag)
     with Reader(bag) as r:
         return [(c.topic, t, bytes(ts.serialize_cdr(ts.deserialize_cdr(raw, c.msgtype),
                                                    c.msgtype)))
