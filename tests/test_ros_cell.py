@@ -403,6 +403,7 @@ def _set(probe, node: str, **values) -> None:
 
 def _drive_iteration(probe, states, k: int, run_id: str) -> None:
     """What the coordinator does for iteration k: run id, resets, start."""
+    from scara_interfaces.srv import ResetRun
     from std_srvs.srv import Trigger
 
     # an aborted run's controller is still in it (it refuses a new run id then): its own
@@ -415,9 +416,12 @@ def _drive_iteration(probe, states, k: int, run_id: str) -> None:
     _set(probe, "controller", run_id=run_id)
     for srv in ("/controller/reset_iteration", "/trajectory/reset", "/plant/reset"):
         end = time.monotonic() + 30  # plant and controller answer once they have the path
-        while not (res := probe.call(Trigger, srv)).success and time.monotonic() < end:
+        typ = ResetRun if srv == "/plant/reset" else Trigger  # the plant's typed answer
+        while not (res := probe.call(typ, srv)).success and time.monotonic() < end:
             time.sleep(0.1)
         assert res.success, (srv, res.message)
+        if typ is ResetRun:  # the run it armed: the coordinator's values
+            assert (res.run.iteration, res.run.run_id) == (k, run_id)
     states.clear()
     assert probe.call(Trigger, "/plant/start").success
 
@@ -426,8 +430,8 @@ def test_reset_mid_iteration_and_invalid_commands(tmp_path, batch):
     """A reset mid-run stops the run; the next run is the batch engine's first iteration;
     a command that is not the run's (wrong stamp, run id, size, NaN) aborts the run, and the
     plant says why and who published it."""
+    from scara_interfaces.srv import ResetRun
     from sensor_msgs.msg import JointState
-    from std_srvs.srv import Trigger
 
     from scara_common.ros_io import STREAM_QOS
     from scara_traj.path import load_path_config, make_reference
@@ -477,7 +481,7 @@ def test_reset_mid_iteration_and_invalid_commands(tmp_path, batch):
         # early in the run: the probe reads the samples behind the cell (a reset after 100
         # read ones once came after the run's last sample, on a loaded machine)
         probe.wait_for(lambda: len(states) >= 20, 30, "20 samples")
-        assert probe.call(Trigger, "/plant/reset").success  # mid-iteration
+        assert probe.call(ResetRun, "/plant/reset").success  # mid-iteration
         _drain(probe, states)
         n_aborted = len(states)
         time.sleep(0.5)
