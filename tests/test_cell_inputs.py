@@ -233,12 +233,20 @@ def coordinator(tmp_path):
                                 '"dt_ns": 1000000}}', "plant_start": ""}
     c.on_start = None
 
-    def trigger(key):
+    def call(key):
+        from scara_interfaces.msg import RunStart
+        from scara_interfaces.srv import ResetRun
+        from std_srvs.srv import Trigger
+
         if key == "plant_start" and c.on_start is not None:
             c.on_start()
-        return c.answers[key].format(k=c.k or 1)
+        text = c.answers[key].format(k=c.k or 1)
+        if key == "plant_reset":  # the plant's typed answer
+            return ResetRun.Response(success=True, run=RunStart(**json.loads(text)))
+        return Trigger.Response(success=True, message=text)
 
-    c._trigger = trigger
+    c._call = call
+    c._trigger = lambda key: call(key).message
     yield c
     c.node.destroy_node()
     ctx.try_shutdown()
