@@ -50,10 +50,11 @@ def test_diagnostics_of_a_short_run_and_a_foreign_command(tmp_path):
         names = ("plant: simulation", "controller: control law")
         # (building the law from the path holds the controller's loop a few seconds)
         # (and the tick after such a hold comes early: the timer keeps its schedule)
-        probe.wait_for(lambda: all(len(_by_node(got, n, "idle")) >= 4 for n in names), 60,
-                       "4 idle /diagnostics messages of plant and controller")
+        # (no coordinator yet: nothing configures them)
+        probe.wait_for(lambda: all(len(_by_node(got, n, "unconfigured")) >= 4 for n in names),
+                       60, "4 idle /diagnostics messages of plant and controller")
         for n in names:  # about 1 Hz while idle (a steady timer of period 1 s)
-            stamps = [t for t, _ in _by_node(got, n, "idle")][-3:]
+            stamps = [t for t, _ in _by_node(got, n, "unconfigured")][-3:]
             gaps = [b - a for a, b in zip(stamps, stamps[1:])]
             assert all(0.5 < g < 1.6 for g in gaps), (n, gaps)
             s = _by_node(got, n)[-1][1]
@@ -81,7 +82,8 @@ def test_diagnostics_of_a_short_run_and_a_foreign_command(tmp_path):
         v = learnt()
         assert float(v["e_rms_deg"]) == pytest.approx(want, rel=1e-3)
         assert v["converging"] == "yes"
-        assert float(v["step_us_p50"]) > 0 and v["state"] == "idle"
+        # released by the coordinator after its last iteration (cleanup)
+        assert float(v["step_us_p50"]) > 0 and v["state"] == "unconfigured"
         # a foreign command while the plant idles: refused, WARN with the reason
         pub = probe.node.create_publisher(JointState, "/joint_torque_cmd", STREAM_QOS)
         probe.wait_for(lambda: pub.get_subscription_count() > 0, 10, "the plant's reader")

@@ -268,9 +268,12 @@ class ControllerNode:
     def _refresh_health(self) -> None:
         """/diagnostics, once a second: state, the run's progress and its timing."""
         h = self.health
+        # a run's phase, else the lifecycle state (configure builds the law)
         h.state = ("running" if self.armed and self.n > 0 else "armed" if self.armed else
-                   "idle" if self.ctrl is not None else "waiting for /planned_path")
-        h.iteration = self.ctrl.memory.iterations if self.ctrl is not None else 0
+                   "active" if self.active else "inactive" if self.ctrl is not None else
+                   "unconfigured")
+        # after cleanup (the law released) the last learnt iteration is kept
+        h.iteration = self.ctrl.memory.iterations if self.ctrl is not None else h.iteration
         h.steps_us.clear()
         h.steps(np.array(self.computes[-STEP_WINDOW:]) * 1e6)
         if self.arrivals:

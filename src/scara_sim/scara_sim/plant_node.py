@@ -398,9 +398,11 @@ class PlantNode:
     def _refresh_health(self) -> None:
         """/diagnostics, once a second: the plant's state; a run's progress (sim.n)."""
         h, sim = self.health, self.sim
+        # a run's phase, else the lifecycle state (configure builds the simulator)
         h.state = ("running" if self.running else "armed" if self.armed else
-                   "idle" if sim is not None else "waiting for /planned_path")
-        h.iteration = sim.iteration if sim is not None else 0
+                   "active" if self.active else "inactive" if sim is not None else
+                   "unconfigured")
+        h.iteration = sim.iteration if sim is not None else h.iteration  # the last one kept
         h.late_steps = int(self.report.get("late_steps", 0))
         h.extra["mode"] = self.mode
         if not self.running:
