@@ -134,9 +134,7 @@ def test_second_goal_rejected_and_cancel_keeps_finished_iterations(cell, batch, 
     assert doc["status"] == "interrupted" and len(doc["iterations"]) == kept
     np.testing.assert_allclose(doc["iterations"][0]["e_max_deg"], batch[0].e_max_deg,
                                rtol=0, atol=1e-9)
-    # overrides are refused (the cell's configuration is read at configure)
-    refused = client.send([], iterations=1, overrides=["friction.viscous=0.06"])
-    assert not refused.accepted
+    # (a goal's overrides and law: tests/test_goal_overrides.py)
     # and the cell takes the next goal, from a fresh law
     again = client.result(client.send([], iterations=1, out_dir=str(tmp_path / "after")))
     np.testing.assert_allclose(again.result.errors[0].e_max_deg, batch[0].e_max_deg,

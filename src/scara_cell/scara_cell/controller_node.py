@@ -15,7 +15,11 @@ A managed node (scara_common.ros_lifecycle): configure builds the law on the rec
 (and loads `memory.file` when it exists; refused before the path came); activate arms it:
 only an active controller takes ~/reset_iteration and answers samples (a run's sample in
 another state is counted, `refused_inactive` in ~/timing, and logged); deactivate stops a
-run in progress; cleanup releases the law (its memory: only `memory.file` keeps it).
+run in progress; cleanup releases the law (its memory: only `memory.file` keeps it). With the live
+parameter `params_dir` set (only while unconfigured: the coordinator does, for an experiment
+goal with another law or overrides), configure reads the law, its sections, the nominal
+model and memory.file from that params folder (this node's own `declare` on
+scara_common.flat_params.folder_parameters) instead of the command line's.
 """
 
 from __future__ import annotations
@@ -40,7 +44,8 @@ from scara_control.nominal import (NominalExtras, NominalMismatch, check_no_abso
 from scara_common.cdr import cdr_header, joint_state_arrays, joint_state_cdr
 from scara_common.config import ParameterError, field_names
 from scara_common.diagnostics import STALL_TIMEOUT, Diagnostics
-from scara_common.flat_params import ParameterSource
+from scara_common.flat_params import (PARAMS_DIR_DESCRIPTION, ParameterSource,
+                                      folder_parameters)
 from scara_common.health import STEP_WINDOW, Health
 from scara_common.ros_io import LATCHED_QOS, STREAM_QOS, LeanLoop, node_loop, run_node
 from scara_common.ros_params import make_node
@@ -100,6 +105,7 @@ def declare(p: ParameterSource) -> tuple[ControllerConfig, Any, dict[str, Any], 
     p.declare_value("run_id", "", "run whose samples to answer (header.frame_id; the "
                     "coordinator sets it, between runs only)",
                     live="at the next ~/reset_iteration")
+    p.declare_value("params_dir", "", PARAMS_DIR_DESCRIPTION, live="at the next configure")
     p.check_unknown()
     return config, sections[spec.namespace], sections, nominal, extras, memory_file
 
@@ -113,6 +119,9 @@ class ControllerNode:
         self.node = node
         (self.config, self.law_config, self.sections, self.nominal, self.nominal_extras,
          self.memory_file) = declare(p)
+        # the command line's values; configure takes params_dir's when it is set
+        self.cli = (self.config, self.law_config, self.sections, self.nominal,
+                    self.nominal_extras, self.memory_file)
         self.ctrl: Any = None
         self.n = 0
         self.armed = False
@@ -149,6 +158,9 @@ class ControllerNode:
             return SetParametersResult(successful=False, reason="a run is in progress: "
                                        "run_id changes between runs only (the coordinator "
                                        "sets it)")
+        if any(p.name == "params_dir" for p in params) and self.ctrl is not None:
+            return SetParametersResult(successful=False, reason="params_dir is read at "
+                                       "configure: set it while /controller is unconfigured")
         return SetParametersResult(successful=True)
 
     def _on_path(self, msg: JointTrajectory) -> None:
@@ -173,6 +185,13 @@ class ControllerNode:
         """The law on the received path (and its memory from memory.file, if present)."""
         if self.reference is None:
             return "no /planned_path received yet"
+        folder = str(self.node.get_parameter("params_dir").value)
+        try:  # the controller's declare() on that folder's values (its law, model, memory)
+            values = declare(folder_parameters(folder, "controller")) if folder else self.cli
+        except (OSError, ValueError) as exc:
+            return f"params_dir {folder}: {exc}"
+        (self.config, self.law_config, self.sections, self.nominal, self.nominal_extras,
+         self.memory_file) = values
         ref = self.reference
         model = nominal_model(self.config.name, self.nominal, self.nominal_extras)
         self.ctrl = make_controller(self.config, self.law_config, ref, model, self.sections)

@@ -189,24 +189,28 @@ class Coordinator:
         """The experiment of the run's params: its stability check (UnstableLoopError: exit
         2, as the engine's), its path and the dense path between the samples."""
         try:
-            folder = None if str(self.params_dir) in ("", ".") else self.params_dir
-            self.experiment = load_experiment(None, self.iterations, params_dir=folder)
-            if self.external:  # the law is not known here: no stability check of it
-                from scara_control.engine import build_setup
-                setup, self.stability = build_setup(self.experiment), None
-            else:
-                setup, self.stability, warning = stability_report(self.experiment)
-                if warning:
-                    print(f"[coordinator] warning: {warning}", file=sys.stderr, flush=True)
-            self.expected_q = setup.reference.q  # the path of the run's params
-            # the path between the samples, for the continuous error (the engine's grid)
-            self.dense_points = setup.simulator.dense_points
-            self.dense_q_d = setup.dense_q_d
-            self.kin, self.marker_config = bag_markers(folder)
+            self._load(None if str(self.params_dir) in ("", ".") else self.params_dir)
         except (TypeError, ValueError) as exc:
             self._setup_error = exc
             return str(exc)
         return None
+
+    def _load(self, folder: Path | None) -> None:
+        """The experiment, stability check, path and dense path of params folder `folder`
+        (the cell's, or a goal's with overrides)."""
+        self.experiment = load_experiment(None, self.iterations, params_dir=folder)
+        if self.external:  # the law is not known here: no stability check of it
+            from scara_control.engine import build_setup
+            setup, self.stability = build_setup(self.experiment), None
+        else:
+            setup, self.stability, warning = stability_report(self.experiment)
+            if warning:
+                print(f"[coordinator] warning: {warning}", file=sys.stderr, flush=True)
+        self.expected_q = setup.reference.q  # the path of the run's params
+        # the path between the samples, for the continuous error (the engine's grid)
+        self.dense_points = setup.simulator.dense_points
+        self.dense_q_d = setup.dense_q_d
+        self.kin, self.marker_config = bag_markers(folder)
 
     def bring_cell(self, goal: str, end: float) -> None:
         """Plant and controller (an external controller: the plant only) to `goal` through
@@ -591,8 +595,11 @@ class Coordinator:
             "session": self.session, "live_parameters": self.live}
         if self.external:  # stability None: the law is not known here
             extra["external_controller"] = self.external_info
-        if status in ("interrupted", "failed"):
+        if status in ("interrupted", "failed", "rejected"):
             extra[status] = reason
+        if self.server is not None:  # a goal: its content, what it applied, and the goals
+            extra.update(self.goal_info)  # refused while it ran (rclpy names no sender)
+            extra["goals_refused_meanwhile"] = self.server.log[self._log_from:]
         name = EXTERNAL if self.external else self.experiment.controller.name
         write_summary(self.out, name, "ros", self.reference.dt,
                       self.reference.n_samples, scenario_dict(self.experiment), self.errors,
@@ -672,7 +679,8 @@ class Coordinator:
 
     def run_goal(self, goal: Any, server: Any) -> tuple[str, str]:
         """One goal's experiment: (status, reason) as summary.json says them."""
-        from scara_cell.experiment_server import GoalCancelled
+        from scara_cell.experiment_server import (GoalCancelled, GoalRefused, goal_params,
+                                                  goal_record, goal_sets)
 
         self.goals += 1
         t_goal = time.monotonic()
@@ -687,8 +695,24 @@ class Coordinator:
         self.session = self.cfg.session or secrets.token_hex(4)
         self.t_up = time.monotonic()
         status, reason = "complete", ""
+        log = server.log  # this goal is the last one accepted; those after it were refused
+        mine = max((i for i, e in enumerate(log) if e["accepted"]), default=len(log) - 1)
+        self.goal_info = {"goal": log[mine]["goal"] if log else goal_record(goal),
+                          "params_dir": str(self.params_dir), "overrides": {}}
+        self._log_from = mine + 1
+        folder = None
         try:
             self.out.mkdir(parents=True, exist_ok=True)
+            try:  # the goal's law and overrides: its own params folder, checked first
+                sets = goal_sets(goal, self.experiment.controller.name)
+                if sets:
+                    folder = goal_params(self.params_dir, self.out, sets, self.iterations,
+                                         self.mode, self.external)
+            except ValueError as exc:
+                raise GoalRefused(str(exc)) from None
+            if folder is not None:
+                self.reconfigure(folder)
+                self.goal_info.update(params_dir=str(folder), overrides=sets)
             self.bring_cell("active", time.monotonic() + self.service_timeout)
             self._warm_up(time.monotonic() + self.service_timeout)
             # a single run's first line (the first goal: since the coordinator started)
@@ -701,6 +725,11 @@ class Coordinator:
         except GoalCancelled as exc:
             status, reason = "interrupted", str(exc)
             self.save_partial(status, reason)
+        except GoalRefused as exc:
+            status, reason = "rejected", str(exc)
+            print(f"[coordinator] goal refused: {reason}", file=sys.stderr, flush=True)
+            self.save_partial(status, reason)
+            return status, reason  # nothing changed on the cell
         except (CellError, ForeignMessageError, OSError) as exc:
             status, reason = "failed", str(exc)
             self.finish_failed(reason)
@@ -708,11 +737,23 @@ class Coordinator:
         if status == "failed" and self._missing_nodes():
             return status, reason  # a node is gone: nothing to release
         try:  # released, and configured afresh for the next goal (a new law and model)
-            self.release_cell()
+            if folder is not None:
+                self.reconfigure(None)  # back to the cell's own params
+            else:
+                self.release_cell()
             self.bring_cell("inactive", time.monotonic() + self.service_timeout)
         except CellError as exc:
             print(f"[coordinator] warning: {exc}", file=sys.stderr, flush=True)
         return status, reason
+
+    def reconfigure(self, folder: Path | None) -> None:
+        """Plant and controller unconfigured with `params_dir` = `folder` (None: '', their
+        command line's values), and the coordinator's experiment of it (None: the cell's)."""
+        self.release_cell()
+        for name in self.set_params:
+            self._set(name, params_dir="" if folder is None else str(folder))
+        cell = None if str(self.params_dir) in ("", ".") else self.params_dir
+        self._load(cell if folder is None else folder)
 
     def _timing_note(self) -> str:
         t = self.timing[-1]

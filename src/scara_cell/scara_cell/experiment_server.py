@@ -3,10 +3,23 @@
 A running cell (coordinator `serve:=true`, scripts/start_cell.sh) takes experiments one after
 another as goals, its processes staying up. One goal at a time: a goal that comes while one
 is accepted or running is rejected, and the reason logged (an action's goal response carries
-no text). Goals are refused too when the coordinator is not active, when they name overrides
-or another law than the cell's (the nodes read their configuration when they are configured,
-from the params files they were started with: read-only parameters; restart the cell with
---set / --controller instead), and when their run folder exists and is not empty.
+no text). Goals are rejected too when the coordinator is not active, and when their run
+folder exists and is not empty.
+
+A goal's `controller` and `overrides` ("key=value" as --set takes them) are applied the way
+of managed nodes (`goal_params`): the coordinator writes the goal's params folder (the run
+folder's params/: the cell's params with the goal's overrides.yaml, as the launcher writes
+it), checks it with the launcher's preflight (scara_cell.preflight.check_params) and
+refuses what a running cell cannot change: parameters of the trajectory (its path is fixed
+while its nodes live), of the coordinator or the viewer (the cell's), and any override with
+an external controller. A refused goal is aborted, status 'rejected' and result.reason
+saying why, before any node changes. Otherwise plant and controller are cleaned up, their
+live `params_dir` set to that folder, configured from it (their own declare() on its
+values), the goal run, and afterwards they go back to the cell's own params.
+
+Every goal received is kept (`log`: its content, when it came, accepted or why not;
+rclpy tells nothing of the sender): a run's summary.json holds its own goal and the goals
+refused while it ran.
 
 The goal is run by the coordinator's own loop, not inside the executor: the execute callback
 only awaits a future that the loop completes, so an experiment's service waits spin the
@@ -17,8 +30,11 @@ and ends the goal canceled.
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Any
+
+from scara_common.config import ParameterError
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.task import Future
@@ -26,6 +42,10 @@ from rclpy.task import Future
 
 class GoalCancelled(Exception):
     """The running goal's client asked to cancel it."""
+
+
+class GoalRefused(Exception):
+    """The goal asks what this running cell cannot do (its reason: one line)."""
 
 
 def errors_msg(errs: Any, run_id: str = "") -> Any:
@@ -48,6 +68,58 @@ def errors_msg(errs: Any, run_id: str = "") -> Any:
     return m
 
 
+FIXED_NODES = ("trajectory", "coordinator", "viewer")  # their values are the cell's
+
+
+def goal_record(goal: Any) -> dict[str, Any]:
+    """A goal's content, as summary.json keeps it."""
+    return {"controller": goal.controller, "iterations": int(goal.iterations),
+            "overrides": list(goal.overrides), "out_dir": goal.out_dir}
+
+
+def goal_sets(goal: Any, cell_law: str) -> dict[str, Any]:
+    """The goal's flat overrides (--set's parsing), with controller.name when it names
+    another law than the cell's; ParameterError for a malformed or launcher-owned one."""
+    from scara_control.config import check_controller_name
+    from scara_control.overrides import parse_sets, route
+
+    sets = parse_sets(list(goal.overrides))
+    if goal.controller and goal.controller != cell_law:
+        sets["controller.name"] = check_controller_name(goal.controller)
+    route(sets)  # a name no node declares
+    return sets
+
+
+def goal_params(cell: Path, out: Path, sets: dict[str, Any], iterations: int, mode: str,
+                external: bool = False) -> Path:
+    """Write and check the goal's params folder out/params (the cell's params `cell` with
+    `sets` over its overrides); ParameterError saying why a running cell refuses it."""
+    from scara_cell.run_folder import check_params, write_params
+    from scara_control.overrides import node_params
+
+    if external:
+        raise ParameterError("this cell's controller is external: a goal takes no overrides "
+                             "or other law (restart the cell with --set)")
+    if not str(cell) or str(cell) == ".":
+        raise ParameterError("this cell's coordinator has no params_dir: a goal takes no "
+                             "overrides")
+    if (out / "params").exists():
+        raise ParameterError(f"run folder {out} already has params/: a goal with overrides "
+                             "writes its own")
+    folder = write_params(out, cell, sets)
+    for node in FIXED_NODES:
+        mine, theirs = node_params(folder, node), node_params(cell, node)
+        changed = sorted(k for k in {*mine, *theirs} if mine.get(k) != theirs.get(k))
+        if changed:
+            why = ("the path is fixed while the cell's nodes live" if node == "trajectory"
+                   else "they are the cell's own")
+            raise ParameterError(f"overrides of {', '.join(changed)} change /{node}'s "
+                                 f"parameters, which a running cell cannot change ({why}): "
+                                 "start a cell with --set instead")
+    check_params(folder, iterations, mode)  # the launcher's preflight, one line
+    return folder
+
+
 class ExperimentServer:
     """~/run_experiment of `coord` (a coordinator_node.Coordinator)."""
 
@@ -60,6 +132,7 @@ class ExperimentServer:
         self.pending: tuple[Any, Future] | None = None
         self.goal: Any = None  # the running goal's handle
         self.rejected: list[str] = []
+        self.log: list[dict[str, Any]] = []  # every goal received (goal_record), in order
         self.server = ActionServer(coord.node, RunExperiment, "~/run_experiment",
                                    execute_callback=self._execute,
                                    goal_callback=self._on_goal,
@@ -74,15 +147,6 @@ class ExperimentServer:
         state = coord.node.state()
         if state != "active":
             return f"/coordinator is {state}: goals need it active"
-        if list(goal.overrides):
-            return (f"overrides {list(goal.overrides)} need a reconfigured cell: the nodes "
-                    "read their configuration from the params files they were started with "
-                    "(read-only parameters); restart the cell with --set")
-        name = coord.experiment.controller.name
-        if goal.controller and goal.controller != name:
-            return (f"controller '{goal.controller}' is not this cell's ('{name}'): the law "
-                    "is read at configure from the controller's params; restart the cell "
-                    "with --controller")
         if goal.iterations < 0:
             return f"iterations must be at least 1 (0: the cell's {coord.cfg.iterations})"
         if goal.out_dir:
@@ -94,6 +158,9 @@ class ExperimentServer:
 
     def _on_goal(self, goal: Any) -> GoalResponse:
         why = self.refusal(goal)
+        self.log.append({"received": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                         "goal": goal_record(goal), "accepted": not why,
+                         **({"reason": why} if why else {})})
         if why:
             self.rejected.append(why)
             self.coord.node.get_logger().warn(f"goal rejected: {why}")

@@ -143,3 +143,32 @@ class FlatParameters(ParameterSource):
                                  f"{_kind(v)}, expected {want}")
         check_range(name, v, meta)  # the descriptor's range (build's words)
         return v
+
+
+PARAMS_DIR_DESCRIPTION = (
+    "params folder (a run folder's params/: the files of each node, then overrides.yaml) "
+    "that configure reads this node's values from, instead of its command-line "
+    "parameters; '' = the command line. Settable only while unconfigured (the coordinator "
+    "sets it for an experiment goal with overrides)")
+
+
+def folder_parameters(folder: str, node: str, given: Mapping[str, Any] | None = None
+                      ) -> FlatParameters:
+    """The values node `node` reads from params folder `folder` (its files in the order of
+    scara_common.paths.NODE_FILES, then overrides.yaml, as rcl layers --params-file), with
+    `given` (the launcher's -p values) last: what `declare(p)` of a live node gets from its
+    command line when started on that folder."""
+    from pathlib import Path
+
+    from scara_common import ros_yaml
+    from scara_common.config import load_ros_params
+    from scara_common.paths import NODE_FILES
+
+    d = Path(folder)
+    flat: dict[str, Any] = {}
+    for f in [d / f"{n}.yaml" for n in NODE_FILES[node]] + [d / "overrides.yaml"]:
+        if f.name == "overrides.yaml" and (not f.is_file() or not ros_yaml.load(
+                f.read_text())):
+            continue
+        flat.update(load_ros_params(f, node))
+    return FlatParameters(node, {**flat, **(given or {})})

@@ -23,6 +23,11 @@ simulator on the received path (refused before the path came); activate arms it:
 active plant takes ~/reset, ~/start and commands (refused with the reason otherwise, and a
 command counted in ~/run_report's `refused_inactive`); deactivate aborts a run in progress;
 cleanup releases the model. The held state between runs is published while configured.
+With the live parameter `params_dir` set (only while unconfigured: the coordinator does, for
+an experiment goal with overrides), configure reads the model's values (robot, plant,
+scenario, reset_state) from that params folder through this node's own `declare` on
+scara_common.flat_params.folder_parameters, instead of the command line's; '' goes back to
+the command line's. (`ros2 param get` still shows the command line's read-only values.)
 """
 
 from __future__ import annotations
@@ -42,7 +47,8 @@ from scara_common.arrays import pack
 from scara_common.cdr import cdr_header, clock_cdr, joint_state_arrays, joint_state_cdr
 from scara_common.config import ParameterError
 from scara_common.diagnostics import STALL_TIMEOUT, Diagnostics
-from scara_common.flat_params import ParameterSource
+from scara_common.flat_params import (PARAMS_DIR_DESCRIPTION, ParameterSource,
+                                      folder_parameters)
 from scara_common.health import Health
 from scara_common.path_msg import ConvertError, parse_planned_path
 from scara_common.ros_io import (LATCHED_QOS, STREAM_QOS, LeanLoop, node_loop,
@@ -101,6 +107,7 @@ def declare(p: ParameterSource) -> tuple[RobotParams, PlantConfig, ScenarioConfi
                              + ", ".join(MODES))
     idle_rate = p.declare_value("idle_rate", 10.0, "rate of the held-state /joint_states "
                                 "between runs (wall clock)", 0.1, 1000.0)
+    p.declare_value("params_dir", "", PARAMS_DIR_DESCRIPTION, live="at the next configure")
     p.check_unknown()
     return robot, config, scenario, mode, idle_rate, np.array(reset, dtype=float)
 
@@ -115,6 +122,8 @@ class PlantNode:
         self.robot, self.config, self.scenario, self.mode, idle_rate, self.reset_state = \
             declare(p)
         self.idle_period = 1.0 / idle_rate
+        # the command line's model values; configure takes params_dir's when it is set
+        self.cli = (self.robot, self.config, self.scenario, self.reset_state)
         self.plant: Any = None
         self.active = False
         self.refused_inactive = 0
@@ -155,6 +164,9 @@ class PlantNode:
             return SetParametersResult(successful=False, reason=f"a run is in progress: "
                                        f"{names} change between runs only (the coordinator "
                                        "sets them)")
+        if any(p.name == "params_dir" for p in params) and self.plant is not None:
+            return SetParametersResult(successful=False, reason="params_dir is read at "
+                                       "configure: set it while /plant is unconfigured")
         return SetParametersResult(successful=True)
 
     def _on_path(self, msg: JointTrajectory) -> None:
@@ -180,6 +192,17 @@ class PlantNode:
         """The model and its simulator on the received path."""
         if self.reference is None:
             return "no /planned_path received yet"
+        folder = str(self.node.get_parameter("params_dir").value)
+        if folder:  # the plant's declare() on that folder's values (mode: the launcher's)
+            try:
+                robot, config, scenario, _, _, reset = declare(folder_parameters(
+                    folder, "plant", {"mode": self.mode}))
+            except (OSError, ValueError) as exc:
+                return f"params_dir {folder}: {exc}"
+            self.robot, self.config, self.scenario = robot, config, scenario
+            self.reset_state = np.array(reset, dtype=float)
+        else:
+            self.robot, self.config, self.scenario, self.reset_state = self.cli
         try:
             self.plant = make_plant(self.config, self.robot)
         except ValueError as exc:
