@@ -72,11 +72,13 @@ def test_goal_with_law_and_overrides_equals_batch_engine(cell, tmp_path):
     assert doc["params_dir"] == str(out / "params")
     assert doc["goal"] == {**goal, "overrides": ["friction.viscous=0.06"]}
     assert "'viscous': 0.06" in (out / "params" / "overrides.yaml").read_text()
-    # afterwards the cell is its own again: unconfigured params_dir, configured, inactive
-    assert lifecycle_state(client.probe, "controller") == "inactive"
+    # afterwards: plant and controller unconfigured; the next goal is the cell's own again
+    assert {lifecycle_state(client.probe, n) for n in ("plant", "controller")} == \
+        {"unconfigured"}
     plain = client.result(client.send([], iterations=2, out_dir=str(tmp_path / "plain")))
     _same(plain.result.errors, _batch({}))
     assert json.loads(plain.result.summary_json)["overrides"] == {}
+    assert lifecycle_state(client.probe, "plant") == "inactive"
     assert dict(domain_pids(domain)) == pids  # no process restarted
 
 
@@ -92,6 +94,7 @@ def test_refused_goal_says_why(cell, tmp_path, overrides, why):
     import re
 
     client, domain, pids = cell
+    before = {n: lifecycle_state(client.probe, n) for n in ("plant", "controller")}
     handle = client.send([], iterations=1, overrides=overrides, out_dir=str(tmp_path / "r"))
     res = client.result(handle).result
     assert res.status == "rejected" and not res.success
@@ -99,5 +102,6 @@ def test_refused_goal_says_why(cell, tmp_path, overrides, why):
     doc = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert doc["status"] == "rejected" and doc["rejected"] == res.reason
     assert doc["goal"]["overrides"] == overrides
-    assert lifecycle_state(client.probe, "plant") == "inactive"
+    # refused before any node changed
+    assert {n: lifecycle_state(client.probe, n) for n in ("plant", "controller")} == before
     assert dict(domain_pids(domain)) == pids

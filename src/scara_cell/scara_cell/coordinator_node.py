@@ -189,11 +189,16 @@ class Coordinator:
         """The experiment of the run's params: its stability check (UnstableLoopError: exit
         2, as the engine's), its path and the dense path between the samples."""
         try:
-            self._load(None if str(self.params_dir) in ("", ".") else self.params_dir)
+            self._load(self._cell_folder())
+            self.cell_law = self.experiment.controller.name
+            self.loaded: Path | None = None  # a goal's params folder loaded (None: the cell's)
         except (TypeError, ValueError) as exc:
             self._setup_error = exc
             return str(exc)
         return None
+
+    def _cell_folder(self) -> Path | None:
+        return None if str(self.params_dir) in ("", ".") else self.params_dir
 
     def _load(self, folder: Path | None) -> None:
         """The experiment, stability check, path and dense path of params folder `folder`
@@ -704,7 +709,7 @@ class Coordinator:
         try:
             self.out.mkdir(parents=True, exist_ok=True)
             try:  # the goal's law and overrides: its own params folder, checked first
-                sets = goal_sets(goal, self.experiment.controller.name)
+                sets = goal_sets(goal, self.cell_law)
                 if sets:
                     folder = goal_params(self.params_dir, self.out, sets, self.iterations,
                                          self.mode, self.external)
@@ -713,6 +718,9 @@ class Coordinator:
             if folder is not None:
                 self.reconfigure(folder)
                 self.goal_info.update(params_dir=str(folder), overrides=sets)
+            elif self.loaded is not None:  # after a goal with overrides: the cell's again
+                self._load(self._cell_folder())
+                self.loaded = None
             self.bring_cell("active", time.monotonic() + self.service_timeout)
             self._warm_up(time.monotonic() + self.service_timeout)
             # a single run's first line (the first goal: since the coordinator started)
@@ -736,24 +744,27 @@ class Coordinator:
         server.goal = None  # no feedback or cancel from here on
         if status == "failed" and self._missing_nodes():
             return status, reason  # a node is gone: nothing to release
-        try:  # released, and configured afresh for the next goal (a new law and model)
+        try:  # released, and configured afresh for the next goal (a new law and model);
+            # after a goal with overrides: left unconfigured, params_dir back to '' (the next
+            # goal configures them, from its own folder or the cell's command line)
+            self.release_cell()
             if folder is not None:
-                self.reconfigure(None)  # back to the cell's own params
+                for name in self.set_params:
+                    self._set(name, params_dir="")
             else:
-                self.release_cell()
-            self.bring_cell("inactive", time.monotonic() + self.service_timeout)
+                self.bring_cell("inactive", time.monotonic() + self.service_timeout)
         except CellError as exc:
             print(f"[coordinator] warning: {exc}", file=sys.stderr, flush=True)
         return status, reason
 
-    def reconfigure(self, folder: Path | None) -> None:
-        """Plant and controller unconfigured with `params_dir` = `folder` (None: '', their
-        command line's values), and the coordinator's experiment of it (None: the cell's)."""
+    def reconfigure(self, folder: Path) -> None:
+        """Plant and controller unconfigured with `params_dir` = `folder` (a goal's params),
+        and the coordinator's experiment of it."""
         self.release_cell()
         for name in self.set_params:
-            self._set(name, params_dir="" if folder is None else str(folder))
-        cell = None if str(self.params_dir) in ("", ".") else self.params_dir
-        self._load(cell if folder is None else folder)
+            self._set(name, params_dir=str(folder))
+        self._load(folder)
+        self.loaded = folder
 
     def _timing_note(self) -> str:
         t = self.timing[-1]

@@ -15,7 +15,10 @@ while its nodes live), of the coordinator or the viewer (the cell's), and any ov
 an external controller. A refused goal is aborted, status 'rejected' and result.reason
 saying why, before any node changes. Otherwise plant and controller are cleaned up, their
 live `params_dir` set to that folder, configured from it (their own declare() on its
-values), the goal run, and afterwards they go back to the cell's own params.
+values), the goal run; afterwards they are left unconfigured with `params_dir` '' (the next
+goal configures them: from its own folder, or from their command line, the cell's params).
+Between goals without overrides they stay configured (inactive) on the cell's params, so
+such a goal starts at once.
 
 Every goal received is kept (`log`: its content, when it came, accepted or why not;
 rclpy tells nothing of the sender): a run's summary.json holds its own goal and the goals

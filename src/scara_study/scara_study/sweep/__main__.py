@@ -1,13 +1,16 @@
 """Command line of the sweeps (docs/sweeps.md):
 
     python -m scara_study.sweep SPEC.yaml --out DIR [--workers N] [--scheduler ADDR]
+    python -m scara_study.sweep SPEC.yaml --out DIR --engine ros --cells 41,42
+                                          # the points as goals on cells it starts
     python -m scara_study.sweep report DIR           # DIR/report.md + DIR/figures/
     python -m scara_study.sweep study DIR [DIR ...] --docs docs
                                           # docs/sweeps.md (one section per folder)
 
 Re-running a spec into its folder skips the finished points. Exit status: 0 done (failed
 points included, they are results), 2 refused spec or folder, 3 the folder could not be
-written (disk full; summary.json says failed), 130 interrupted.
+written (disk full; summary.json says failed), 4 a cell of --cells could not be started,
+130 interrupted.
 """
 
 from __future__ import annotations
@@ -19,11 +22,13 @@ from pathlib import Path
 from typing import Sequence
 
 from scara_study.sweep.report import write_report, write_study_doc
+from scara_study.sweep.ros_engine import CellStartError, parse_cells
 from scara_study.sweep.runner import run_sweep
 from scara_study.sweep.spec import load_spec
 from scara_study.sweep.store import SweepWriteError
 
 WRITE_FAILED = 3  # exit status: a file of the sweep folder could not be written
+CELLS_FAILED = 4  # exit status: a cell of --cells could not be started
 
 
 def _run(argv: Sequence[str]) -> int:
@@ -37,6 +42,12 @@ def _run(argv: Sequence[str]) -> int:
                     "in this process)")
     ap.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
                     help="run on an existing Dask cluster instead of a local one")
+    ap.add_argument("--engine", choices=("batch", "ros"), default="batch",
+                    help="batch: the batch engine on Dask (default); ros: each point a goal "
+                    "of /coordinator/run_experiment on the cells of --cells")
+    ap.add_argument("--cells", default="", metavar="41,42",
+                    help="--engine ros: ROS_DOMAIN_IDs, one cell each, started (and stopped) "
+                    "by the sweep with start_cell.sh")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--report", action="store_true", help="write report.md afterwards")
     args = ap.parse_args(argv)
@@ -44,7 +55,12 @@ def _run(argv: Sequence[str]) -> int:
         ap.error("--workers must be 0 or more")
     try:
         spec = load_spec(args.spec)
-        out = run_sweep(spec, args.out, args.workers, args.scheduler, not args.no_progress)
+        cells = parse_cells(args.cells) if args.engine == "ros" else []
+        out = run_sweep(spec, args.out, args.workers, args.scheduler, not args.no_progress,
+                        args.engine, cells)
+    except CellStartError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return CELLS_FAILED
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

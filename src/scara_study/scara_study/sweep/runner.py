@@ -38,6 +38,7 @@ BLAS_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREAD
 FLUSH_SECONDS = 1.0  # results.parquet and summary.json rewritten at most this often
 RESERVE_MIN = 64 * 1024  # bytes held for the final summary.json: at least this, and
 RESERVE_FACTOR = 2  # this many times the first summary.json's size
+ENGINES = ("batch", "ros")  # batch: the engine on Dask; ros: goals on running cells
 
 
 @dataclass
@@ -64,12 +65,14 @@ def default_workers() -> int:
 
 
 def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
-              scheduler: str | None = None, progress: bool = True) -> Outcome:
+              scheduler: str | None = None, progress: bool = True, engine: str = "batch",
+              cells: Sequence[int] = ()) -> Outcome:
     """Run every point of `spec` not yet finished in `out`; returns the Outcome.
     A KeyboardInterrupt stops the sweep: the table keeps the points done, summary.json
     says 'interrupted', and the interrupt propagates. A failed write (disk full) stops it
     too: summary.json says 'failed' with the reason, and a SweepWriteError (one line: the
-    file, the points kept, the summary's state) propagates."""
+    file, the points kept, the summary's state) propagates. `engine` 'ros': the points
+    are goals on cells started on the ROS_DOMAIN_IDs `cells` (sweep/ros_engine.py)."""
     t0 = time.perf_counter()
     pts = expand(spec)
     folder = Path(out)
@@ -80,7 +83,16 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
     done = store.finished()
     todo = [p for p in pts if p.key not in done]
     n_workers = default_workers() if workers is None else workers
-    info: dict[str, Any] = {"spec": spec.as_dict(), "engine": "batch",
+    if engine not in ENGINES:
+        raise ValueError(f"engine {engine!r} is not one of: {', '.join(ENGINES)}")
+    if engine == "ros":
+        from scara_study.sweep.ros_engine import check_points
+
+        if not cells:
+            raise ValueError("--engine ros needs --cells (ROS_DOMAIN_IDs, e.g. 41,42)")
+        check_points(spec, pts)  # before anything runs
+        n_workers, scheduler = len(cells), "cells " + ",".join(map(str, cells))
+    info: dict[str, Any] = {"spec": spec.as_dict(), "engine": engine,
                             "scheduler": scheduler or ("local" if n_workers else "in-process"),
                             "points_total": len(pts),
                             "points_skipped": len(pts) - len(todo),
@@ -108,7 +120,12 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
             "calls": calls + [call]}).stat().st_size
 
     bar = _Bar(len(todo), progress)
-    results = _execute(todo, n_workers, scheduler, state)
+    if engine == "ros":
+        from scara_study.sweep.ros_engine import run_on_cells
+
+        results = run_on_cells(spec, pts, todo, folder, cells, state)
+    else:
+        results = _execute(todo, n_workers, scheduler, state)
     last = time.perf_counter()
     try:
         store.reserve(max(RESERVE_MIN, RESERVE_FACTOR * summary()))
