@@ -75,6 +75,14 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
     are goals on cells started on the ROS_DOMAIN_IDs `cells` (sweep/ros_engine.py)."""
     t0 = time.perf_counter()
     pts = expand(spec)
+    if engine not in ENGINES:
+        raise ValueError(f"engine {engine!r} is not one of: {', '.join(ENGINES)}")
+    if engine == "ros":  # before the folder is touched
+        from scara_study.sweep.ros_engine import check_points
+
+        if not cells:
+            raise ValueError("--engine ros needs --cells (ROS_DOMAIN_IDs, e.g. 41,42)")
+        check_points(spec, pts)
     folder = Path(out)
     try:
         store = Store(folder, spec, pts)
@@ -83,14 +91,7 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
     done = store.finished()
     todo = [p for p in pts if p.key not in done]
     n_workers = default_workers() if workers is None else workers
-    if engine not in ENGINES:
-        raise ValueError(f"engine {engine!r} is not one of: {', '.join(ENGINES)}")
     if engine == "ros":
-        from scara_study.sweep.ros_engine import check_points
-
-        if not cells:
-            raise ValueError("--engine ros needs --cells (ROS_DOMAIN_IDs, e.g. 41,42)")
-        check_points(spec, pts)  # before anything runs
         n_workers, scheduler = len(cells), "cells " + ",".join(map(str, cells))
     info: dict[str, Any] = {"spec": spec.as_dict(), "engine": engine,
                             "scheduler": scheduler or ("local" if n_workers else "in-process"),
