@@ -20,6 +20,7 @@ parameter `params_dir` set (only while unconfigured: the coordinator does, for a
 goal with another law or overrides), configure reads the law, its sections, the nominal
 model and memory.file from that params folder (this node's own `declare` on
 scara_common.flat_params.folder_parameters) instead of the command line's.
+Size: over 350 lines: the lifecycle, the services and the sample loop share one state.
 """
 
 from __future__ import annotations

@@ -56,7 +56,6 @@ from trajectory_msgs.msg import JointTrajectory
 from scara_common.arrays import unpack
 from scara_common.cdr import cdr_header, cdr_time, joint_state_arrays
 from scara_common.diagnostics import Diagnostics
-from scara_common.flat_params import ParameterSource
 from scara_common.health import Health
 from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, MARKER_QOS, STREAM_QOS, LeanLoop,
                                  check_interrupted, node_loop, publisher_names, run_node)
@@ -66,7 +65,8 @@ from scara_common.stamps import stamp_ns
 from scara_cell.bag import BagWriter, QosInfo
 from scara_cell.bag import prepare as prepare_types
 from scara_cell.bag_markers import MARKERS_TOPIC, bag_markers
-from scara_control.config import CoordinatorConfig, load_experiment
+from scara_cell.coordinator_params import declare
+from scara_control.config import load_experiment
 from scara_control.engine import format_table, scenario_dict
 from scara_control.metrics import (error_rows, iteration_errors, tracking_errors,
                                    true_errors, write_errors, write_summary)
@@ -106,13 +106,6 @@ def _header_of(topic: str, data: bytes) -> tuple[int, str]:
     if topic == "/clock":
         return cdr_time(data), ""
     return cdr_header(data)
-
-
-def declare(p: ParameterSource) -> CoordinatorConfig:
-    """The coordinator's parameters (a live node's, or the launcher's ROS-free check)."""
-    cfg = p.declare_config(CoordinatorConfig)
-    p.check_unknown()
-    return cfg
 
 
 class Coordinator:

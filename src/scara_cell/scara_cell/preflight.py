@@ -40,7 +40,7 @@ def check_params(params: Path, iterations: int, mode: str = "lockstep",
     StabilityReport and a marginal loop's warning ('' if none); ParameterError /
     ValueError with one line for a refused value."""
     from scara_common.flat_params import FlatParameters
-    from scara_cell import controller_node, coordinator_node
+    from scara_cell import controller_node, coordinator_params
     from scara_cell.bag_markers import bag_markers
     from scara_control.config import load_experiment
     from scara_control.engine import stability_report
@@ -64,7 +64,7 @@ def check_params(params: Path, iterations: int, mode: str = "lockstep",
         check_reset_state(reset)
     traj_robot, path = trajectory_node.declare(given("trajectory"))
     controller_node.declare(given("controller"))
-    coordinator_node.declare(given("coordinator"))
+    coordinator_params.declare(given("coordinator"))
     viewer_node.declare(given("viewer"))
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)

@@ -28,6 +28,7 @@ an experiment goal with overrides), configure reads the model's values (robot, p
 scenario, reset_state) from that params folder through this node's own `declare` on
 scara_common.flat_params.folder_parameters, instead of the command line's; '' goes back to
 the command line's. (`ros2 param get` still shows the command line's read-only values.)
+Size: over 350 lines: the lifecycle, the services and the sample loop share one state.
 """
 
 from __future__ import annotations

@@ -35,7 +35,6 @@ from scara_control.metrics import IterationErrors
 from scara_study.sweep.point import ERROR, FAILED, OK, PointResult
 from scara_study.sweep.spec import Point, Spec, SweepSpecError
 
-ACTION = "/coordinator/run_experiment"
 RUNS_DIR = "ros"  # <out>/ros/<point>: each goal's run folder
 CELL_FIXED = ("trajectory", "coordinator", "viewer")  # a running cell's own parameters
 START_TIMEOUT = 180.0  # [s] start_cell.sh, per cell
@@ -90,59 +89,6 @@ def check_points(spec: Spec, pts: Sequence[Point]) -> dict[str, Any]:
                                      f"(/{node}'s parameters), which a running cell cannot "
                                      "change; use the batch engine")
     return dict(spec.fixed)
-
-
-class _Cell:
-    """One started cell and an rclpy action client of it."""
-
-    def __init__(self, domain: int) -> None:
-        import rclpy
-        from rclpy.action import ActionClient
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.signals import SignalHandlerOptions
-        from scara_interfaces.action import RunExperiment
-
-        self.domain, self.type = domain, RunExperiment
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx, domain_id=domain,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node("sweep_client", context=self.ctx, enable_rosout=False,
-                                      start_parameter_services=False)
-        self.executor = SingleThreadedExecutor(context=self.ctx)
-        self.executor.add_node(self.node)
-        self.client = ActionClient(self.node, RunExperiment, ACTION)
-        self.point: Point | None = None
-        self.sent: Any = None
-        self.result: Any = None
-        self.t0 = 0.0
-        self.lost = False
-
-    def send(self, point: Point, iterations: int, run: Path) -> None:
-        over = [set_item(k, v) for k, v in point.overrides.items() if k != "controller.name"]
-        goal = self.type.Goal(controller=point.law, iterations=iterations, overrides=over,
-                              out_dir=str(run))
-        self.point, self.result, self.t0 = point, None, time.perf_counter()
-        self.sent = self.client.send_goal_async(goal)
-
-    def poll(self) -> Any:
-        """The goal's result message once it came (None before); RuntimeError when the
-        goal was not accepted."""
-        self.executor.spin_once(timeout_sec=0.01)
-        if self.result is None and self.sent is not None and self.sent.done():
-            handle = self.sent.result()
-            if not handle.accepted:
-                raise RuntimeError(f"cell {self.domain} rejected the goal (its log says why)")
-            self.result = handle.get_result_async()
-        if self.result is not None and self.result.done():
-            return self.result.result().result
-        return None
-
-    def close(self) -> None:
-        try:
-            self.client.destroy()  # before its context (else its participant's files stay)
-            self.node.destroy_node()
-        finally:
-            self.ctx.try_shutdown()
 
 
 class CellStartError(RuntimeError):
@@ -209,14 +155,16 @@ def run_on_cells(spec: Spec, pts: Sequence[Point], todo: Sequence[Point], folder
         start_args += ["--set", set_item(k, v)]
     t0 = time.perf_counter()
     started: list[int] = []
-    clients: list[_Cell] = []
+    clients: list[Any] = []  # scara_cell.goal_client.GoalClient
     try:
         try:
             started = _scripts("start_cell.sh", cells, start_args, START_TIMEOUT)
         except CellStartError as exc:
             started = exc.ok  # type: ignore[attr-defined]  (stopped below)
             raise
-        clients = [_Cell(d) for d in cells]
+        from scara_cell.goal_client import GoalClient
+
+        clients = [GoalClient(d) for d in cells]
         end = time.monotonic() + 60.0
         while not all(c.client.server_is_ready() for c in clients):
             for c in clients:
@@ -233,7 +181,9 @@ def run_on_cells(spec: Spec, pts: Sequence[Point], todo: Sequence[Point], folder
                     p = queue.pop(0)
                     run = folder / RUNS_DIR / p.key
                     shutil.rmtree(run, ignore_errors=True)  # an unfinished earlier try
-                    c.send(p, spec.iterations, run)
+                    over = [set_item(k, v) for k, v in p.overrides.items()
+                            if k != "controller.name"]
+                    c.send(p, p.law, spec.iterations, over, run)
                 if c.point is None:
                     continue
                 try:
