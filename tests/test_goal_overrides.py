@@ -68,7 +68,7 @@ def test_goal_with_law_and_overrides_equals_batch_engine(cell, tmp_path):
     assert not np.array_equal(res.errors[0].e_max_deg, _batch({})[0].e_max_deg)
     doc = json.loads((out / "summary.json").read_text())
     assert doc["controller"] == "pd_ilc"
-    assert doc["overrides"] == {"friction.viscous": 0.06, "controller.name": "pd_ilc"}
+    assert doc["goal_overrides"] == {"friction.viscous": 0.06, "controller.name": "pd_ilc"}
     assert doc["params_dir"] == str(out / "params")
     assert doc["goal"] == {**goal, "overrides": ["friction.viscous=0.06"]}
     assert "'viscous': 0.06" in (out / "params" / "overrides.yaml").read_text()
@@ -77,7 +77,7 @@ def test_goal_with_law_and_overrides_equals_batch_engine(cell, tmp_path):
         {"unconfigured"}
     plain = client.result(client.send([], iterations=2, out_dir=str(tmp_path / "plain")))
     _same(plain.result.errors, _batch({}))
-    assert json.loads(plain.result.summary_json)["overrides"] == {}
+    assert json.loads(plain.result.summary_json)["goal_overrides"] == {}
     assert lifecycle_state(client.probe, "plant") == "inactive"
     assert dict(domain_pids(domain)) == pids  # no process restarted
 

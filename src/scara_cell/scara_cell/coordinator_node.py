@@ -696,7 +696,7 @@ class Coordinator:
         log = server.log  # this goal is the last one accepted; those after it were refused
         mine = max((i for i, e in enumerate(log) if e["accepted"]), default=len(log) - 1)
         self.goal_info = {"goal": log[mine]["goal"] if log else goal_record(goal),
-                          "params_dir": str(self.params_dir), "overrides": {}}
+                          "params_dir": str(self.params_dir), "goal_overrides": {}}
         self._log_from = mine + 1
         folder = None
         try:
@@ -710,7 +710,7 @@ class Coordinator:
                 raise GoalRefused(str(exc)) from None
             if folder is not None:
                 self.reconfigure(folder)
-                self.goal_info.update(params_dir=str(folder), overrides=sets)
+                self.goal_info.update(params_dir=str(folder), goal_overrides=sets)
             elif self.loaded is not None:  # after a goal with overrides: the cell's again
                 self._load(self._cell_folder())
                 self.loaded = None
