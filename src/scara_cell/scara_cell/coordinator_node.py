@@ -130,6 +130,7 @@ class Coordinator:
         self.external_info: dict[str, Any] = {}
         self.required = ("plant", "trajectory") if self.external else NODES
         self._setup_error: Exception | None = None
+        self._paths: dict[str, tuple[Any, Any]] = {}  # _load's path of the last params
         node.trigger_configure()  # the experiment's setup (configure)
         if self._setup_error is not None:
             raise self._setup_error  # a parameter error: exit 2
@@ -196,18 +197,27 @@ class Coordinator:
     def _load(self, folder: Path | None) -> None:
         """The experiment, stability check, path and dense path of params folder `folder`
         (the cell's, or a goal's with overrides)."""
-        self.experiment = load_experiment(None, self.iterations, params_dir=folder)
+        from scara_common.config import to_dict
+
+        self.experiment = exp = load_experiment(None, self.iterations, params_dir=folder)
+        # the path and its dense grid: built once per path, robot and grid (a goal's
+        # params have the cell's path: ~0.3 s saved per goal)
+        key = json.dumps([to_dict(exp.path), to_dict(exp.robot), exp.scenario.dense_points],
+                         sort_keys=True)
+        ref, dense = self._paths.get(key, (None, None))
         if self.external:  # the law is not known here: no stability check of it
             from scara_control.engine import build_setup
-            setup, self.stability = build_setup(self.experiment), None
+            setup, self.stability = build_setup(exp, ref, dense_q_d=dense), None
         else:
-            setup, self.stability, warning = stability_report(self.experiment)
+            setup, self.stability, warning = stability_report(exp, reference=ref,
+                                                              dense_q_d=dense)
             if warning:
                 print(f"[coordinator] warning: {warning}", file=sys.stderr, flush=True)
         self.expected_q = setup.reference.q  # the path of the run's params
         # the path between the samples, for the continuous error (the engine's grid)
         self.dense_points = setup.simulator.dense_points
         self.dense_q_d = setup.dense_q_d
+        self._paths = {key: (setup.reference, setup.dense_q_d)}
         self.kin, self.marker_config = bag_markers(folder)
 
     def bring_cell(self, goal: str, end: float) -> None:
