@@ -132,6 +132,11 @@ def test_second_goal_rejected_and_cancel_keeps_finished_iterations(cell, batch, 
     assert 1 <= kept < 30
     doc = json.loads((tmp_path / "long" / "summary.json").read_text())
     assert doc["status"] == "interrupted" and len(doc["iterations"]) == kept
+    # the run's summary keeps its own goal and the goal refused while it ran
+    assert doc["goal"]["out_dir"] == str(tmp_path / "long")
+    (refused,) = doc["goals_refused_meanwhile"]
+    assert refused["goal"]["out_dir"] == str(tmp_path / "second")
+    assert refused["reason"].startswith("an experiment is running") and not refused["accepted"]
     np.testing.assert_allclose(doc["iterations"][0]["e_max_deg"], batch[0].e_max_deg,
                                rtol=0, atol=1e-9)
     # (a goal's overrides and law: tests/test_goal_overrides.py)
