@@ -105,3 +105,22 @@ def test_refused_goal_says_why(cell, tmp_path, overrides, why):
     # refused before any node changed
     assert {n: lifecycle_state(client.probe, n) for n in ("plant", "controller")} == before
     assert dict(domain_pids(domain)) == pids
+
+
+def test_params_dir_is_live_but_refused_while_configured(cell):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import DescribeParameters, SetParameters
+
+    client, _, _ = cell
+    for node in ("plant", "controller"):
+        assert lifecycle_state(client.probe, node) == "inactive"
+        d = client.probe.call(DescribeParameters, f"/{node}/describe_parameters",
+                              DescribeParameters.Request(names=["params_dir"]))
+        assert not d.descriptors[0].read_only
+        assert d.descriptors[0].description.endswith("(applied at the next configure)")
+        value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="/tmp")
+        res = client.probe.call(SetParameters, f"/{node}/set_parameters", SetParameters.Request(
+            parameters=[Parameter(name="params_dir", value=value)]))
+        assert not res.results[0].successful
+        assert res.results[0].reason == (f"params_dir is read at configure: set it while "
+                                         f"/{node} is unconfigured")
