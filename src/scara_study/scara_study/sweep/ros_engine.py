@@ -59,9 +59,7 @@ def set_item(name: str, value: Any) -> str:
 
     def text(v: Any) -> str:
         if isinstance(v, float):
-            r = repr(v)
-            mant, e, exp = r.partition("e")
-            return f"{mant}.0e{exp}" if e and "." not in mant else r
+            return repr(v)  # shortest round trip ('1e-05' is a double for rcl too)
         if isinstance(v, (list, tuple)):
             return "[" + ", ".join(text(x) for x in v) + "]"
         return json.dumps(v)
