@@ -85,3 +85,19 @@ def test_cells_option():
     assert parse_cells("41,42") == [41, 42]
     with pytest.raises(SweepSpecError, match=r"--cells '41,41': give distinct"):
         parse_cells("41,41")
+
+
+def test_a_cell_that_cannot_start_fails_the_sweep_summary(tmp_path, monkeypatch):
+    from scara_study.sweep import ros_engine
+
+    def busy(name, domains, args, timeout):
+        err = ros_engine.CellStartError(f"{name} on ROS_DOMAIN_ID={domains[0]} failed (exit "
+                                        "2): already has a cell")
+        err.ok = []
+        raise err
+
+    monkeypatch.setattr(ros_engine, "_scripts", busy)
+    with pytest.raises(ros_engine.CellStartError, match="already has a cell"):
+        run_sweep(parse_spec(SPEC), tmp_path / "s", progress=False, engine="ros", cells=[7])
+    doc = json.loads((tmp_path / "s" / "summary.json").read_text())
+    assert doc["status"] == "failed" and doc["failed"].endswith("already has a cell")

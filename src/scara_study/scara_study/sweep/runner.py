@@ -152,6 +152,12 @@ def run_sweep(spec: Spec, out: str | Path, workers: int | None = None,
         store.write()
         summary()
         raise
+    except RuntimeError as exc:  # --engine ros: a cell could not be started (CellStartError)
+        state["status"], state["reason"] = "failed", str(exc)
+        store.release()
+        store.write()
+        summary()
+        raise
     except SweepWriteError as exc:
         state["status"], state["reason"] = "failed", str(exc)
         store.release()  # room for the summary below
