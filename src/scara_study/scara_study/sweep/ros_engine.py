@@ -125,7 +125,10 @@ def _scripts(name: str, domains: Sequence[int], args: Sequence[str], timeout: fl
 
 def result_of(point: Point, res: Any, seconds: float, domain: int) -> PointResult:
     """The PointResult of a goal's result (the batch engine's fields)."""
-    doc = json.loads(res.summary_json) if res.summary_json else {}
+    text = getattr(res, "summary_json", "")  # else the run folder's file (the same text)
+    summary = Path(res.run_folder) / "summary.json"
+    doc = json.loads(text) if text else json.loads(summary.read_text()) \
+        if summary.is_file() else {}
     its = [IterationErrors.from_dict(d) for d in doc.get("iterations", [])]
     status = OK if res.status == "complete" else FAILED if res.status in (
         "failed", "rejected") else ERROR
