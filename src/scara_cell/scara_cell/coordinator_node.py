@@ -55,7 +55,6 @@ from trajectory_msgs.msg import JointTrajectory
 
 from scara_common.cdr import cdr_header, cdr_time, joint_state_arrays
 from scara_common.diagnostics import Diagnostics
-from scara_common.flat_params import ParameterSource
 from scara_common.health import Health
 from scara_common.ros_io import (EVENT_QOS, LATCHED_QOS, MARKER_QOS, STREAM_QOS, LeanLoop,
                                  check_interrupted, node_loop, publisher_names, run_node)
@@ -66,7 +65,8 @@ from scara_common.stamps import stamp_ns
 from scara_cell.bag import BagWriter, QosInfo
 from scara_cell.bag import prepare as prepare_types
 from scara_cell.bag_markers import MARKERS_TOPIC, bag_markers
-from scara_control.config import CoordinatorConfig, load_experiment
+from scara_cell.coordinator_params import declare
+from scara_control.config import load_experiment
 from scara_control.engine import format_table, scenario_dict
 from scara_control.metrics import (error_rows, iteration_errors, tracking_errors,
                                    true_errors, write_errors, write_summary)
@@ -110,13 +110,6 @@ def _header_of(topic: str, data: bytes) -> tuple[int, str]:
     return cdr_header(data)
 
 
-def declare(p: ParameterSource) -> CoordinatorConfig:
-    """The coordinator's parameters (a live node's, or the launcher's ROS-free check)."""
-    cfg = p.declare_config(CoordinatorConfig)
-    p.check_unknown()
-    return cfg
-
-
 class Coordinator:
     def __init__(self, context: Any, args: list[str] | None = None,
                  loop: LeanLoop | None = None) -> None:
@@ -139,6 +132,7 @@ class Coordinator:
         self.external_info: dict[str, Any] = {}
         self.required = ("plant", "trajectory") if self.external else NODES
         self._setup_error: Exception | None = None
+        self._paths: dict[str, tuple[Any, Any]] = {}  # _load's path of the last params
         node.trigger_configure()  # the experiment's setup (configure)
         if self._setup_error is not None:
             raise self._setup_error  # a parameter error: exit 2
@@ -191,24 +185,42 @@ class Coordinator:
         """The experiment of the run's params: its stability check (UnstableLoopError: exit
         2, as the engine's), its path and the dense path between the samples."""
         try:
-            folder = None if str(self.params_dir) in ("", ".") else self.params_dir
-            self.experiment = load_experiment(None, self.iterations, params_dir=folder)
-            if self.external:  # the law is not known here: no stability check of it
-                from scara_control.engine import build_setup
-                setup, self.stability = build_setup(self.experiment), None
-            else:
-                setup, self.stability, warning = stability_report(self.experiment)
-                if warning:
-                    print(f"[coordinator] warning: {warning}", file=sys.stderr, flush=True)
-            self.expected_q = setup.reference.q  # the path of the run's params
-            # the path between the samples, for the continuous error (the engine's grid)
-            self.dense_points = setup.simulator.dense_points
-            self.dense_q_d = setup.dense_q_d
-            self.kin, self.marker_config = bag_markers(folder)
+            self._load(self._cell_folder())
+            self.cell_law = self.experiment.controller.name
+            self.loaded: Path | None = None  # a goal's params folder loaded (None: the cell's)
         except (TypeError, ValueError) as exc:
             self._setup_error = exc
             return str(exc)
         return None
+
+    def _cell_folder(self) -> Path | None:
+        return None if str(self.params_dir) in ("", ".") else self.params_dir
+
+    def _load(self, folder: Path | None) -> None:
+        """The experiment, stability check, path and dense path of params folder `folder`
+        (the cell's, or a goal's with overrides)."""
+        from scara_common.config import to_dict
+
+        self.experiment = exp = load_experiment(None, self.iterations, params_dir=folder)
+        # the path and its dense grid: built once per path, robot and grid (a goal's
+        # params have the cell's path: ~0.3 s saved per goal)
+        key = json.dumps([to_dict(exp.path), to_dict(exp.robot), exp.scenario.dense_points],
+                         sort_keys=True)
+        ref, dense = self._paths.get(key, (None, None))
+        if self.external:  # the law is not known here: no stability check of it
+            from scara_control.engine import build_setup
+            setup, self.stability = build_setup(exp, ref, dense_q_d=dense), None
+        else:
+            setup, self.stability, warning = stability_report(exp, reference=ref,
+                                                              dense_q_d=dense)
+            if warning:
+                print(f"[coordinator] warning: {warning}", file=sys.stderr, flush=True)
+        self.expected_q = setup.reference.q  # the path of the run's params
+        # the path between the samples, for the continuous error (the engine's grid)
+        self.dense_points = setup.simulator.dense_points
+        self.dense_q_d = setup.dense_q_d
+        self._paths = {key: (setup.reference, setup.dense_q_d)}
+        self.kin, self.marker_config = bag_markers(folder)
 
     def bring_cell(self, goal: str, end: float) -> None:
         """Plant and controller (an external controller: the plant only) to `goal` through
@@ -605,8 +617,11 @@ class Coordinator:
             "session": self.session, "live_parameters": self.live}
         if self.external:  # stability None: the law is not known here
             extra["external_controller"] = self.external_info
-        if status in ("interrupted", "failed"):
+        if status in ("interrupted", "failed", "rejected"):
             extra[status] = reason
+        if self.server is not None:  # a goal: its content, what it applied, and the goals
+            extra.update(self.goal_info)  # refused while it ran (rclpy names no sender)
+            extra["goals_refused_meanwhile"] = self.server.log[self._log_from:]
         name = EXTERNAL if self.external else self.experiment.controller.name
         write_summary(self.out, name, "ros", self.reference.dt,
                       self.reference.n_samples, scenario_dict(self.experiment), self.errors,
@@ -686,7 +701,8 @@ class Coordinator:
 
     def run_goal(self, goal: Any, server: Any) -> tuple[str, str]:
         """One goal's experiment: (status, reason) as summary.json says them."""
-        from scara_cell.experiment_server import GoalCancelled
+        from scara_cell.experiment_server import (GoalCancelled, GoalRefused, goal_params,
+                                                  goal_record, goal_sets)
 
         self.goals += 1
         t_goal = time.monotonic()
@@ -701,8 +717,27 @@ class Coordinator:
         self.session = self.cfg.session or secrets.token_hex(4)
         self.t_up = time.monotonic()
         status, reason = "complete", ""
+        log = server.log  # this goal is the last one accepted; those after it were refused
+        mine = max((i for i, e in enumerate(log) if e["accepted"]), default=len(log) - 1)
+        self.goal_info = {"goal": log[mine]["goal"] if log else goal_record(goal),
+                          "params_dir": str(self.params_dir), "goal_overrides": {}}
+        self._log_from = mine + 1
+        folder = None
         try:
             self.out.mkdir(parents=True, exist_ok=True)
+            try:  # the goal's law and overrides: its own params folder, checked first
+                sets = goal_sets(goal, self.cell_law)
+                if sets:
+                    folder = goal_params(self.params_dir, self.out, sets, self.iterations,
+                                         self.mode, self.external)
+            except ValueError as exc:
+                raise GoalRefused(str(exc)) from None
+            if folder is not None:
+                self.reconfigure(folder)
+                self.goal_info.update(params_dir=str(folder), goal_overrides=sets)
+            elif self.loaded is not None:  # after a goal with overrides: the cell's again
+                self._load(self._cell_folder())
+                self.loaded = None
             self.bring_cell("active", time.monotonic() + self.service_timeout)
             self._warm_up(time.monotonic() + self.service_timeout)
             # a single run's first line (the first goal: since the coordinator started)
@@ -715,18 +750,38 @@ class Coordinator:
         except GoalCancelled as exc:
             status, reason = "interrupted", str(exc)
             self.save_partial(status, reason)
+        except GoalRefused as exc:
+            status, reason = "rejected", str(exc)
+            print(f"[coordinator] goal refused: {reason}", file=sys.stderr, flush=True)
+            self.save_partial(status, reason)
+            return status, reason  # nothing changed on the cell
         except (CellError, ForeignMessageError, OSError) as exc:
             status, reason = "failed", str(exc)
             self.finish_failed(reason)
         server.goal = None  # no feedback or cancel from here on
         if status == "failed" and self._missing_nodes():
             return status, reason  # a node is gone: nothing to release
-        try:  # released, and configured afresh for the next goal (a new law and model)
+        try:  # released, and configured afresh for the next goal (a new law and model);
+            # after a goal with overrides: left unconfigured, params_dir back to '' (the next
+            # goal configures them, from its own folder or the cell's command line)
             self.release_cell()
-            self.bring_cell("inactive", time.monotonic() + self.service_timeout)
+            if folder is not None:
+                for name in self.set_params:
+                    self._set(name, params_dir="")
+            else:
+                self.bring_cell("inactive", time.monotonic() + self.service_timeout)
         except CellError as exc:
             print(f"[coordinator] warning: {exc}", file=sys.stderr, flush=True)
         return status, reason
+
+    def reconfigure(self, folder: Path) -> None:
+        """Plant and controller unconfigured with `params_dir` = `folder` (a goal's params),
+        and the coordinator's experiment of it."""
+        self.release_cell()
+        for name in self.set_params:
+            self._set(name, params_dir=str(folder))
+        self._load(folder)
+        self.loaded = folder
 
     def _timing_note(self) -> str:
         t = self.timing[-1]
