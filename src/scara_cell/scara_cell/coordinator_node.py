@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import errno
+import json
 import os
 import secrets
 import signal
@@ -136,6 +137,8 @@ class Coordinator:
         node.trigger_configure()  # the experiment's setup (configure)
         if self._setup_error is not None:
             raise self._setup_error  # a parameter error: exit 2
+        if node.transition_error is not None:  # a bug in configure: its traceback, exit 1
+            raise node.transition_error
         self.shared = loop is not None
         self.loop = node_loop(node, loop, batch_period=BATCH_PERIOD)
         self.run: RunRecord | None = None

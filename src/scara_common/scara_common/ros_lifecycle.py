@@ -13,6 +13,8 @@ ChangeState (`ros2 lifecycle get/set` do the same).
 
 from __future__ import annotations
 
+import traceback
+
 from typing import Any, Callable
 
 from lifecycle_msgs.msg import Transition
@@ -39,6 +41,7 @@ class ManagedNode(LifecycleNode):
                          automatically_declare_parameters_from_overrides=True)
         self.owner: Any = None
         self.last_refusal = ""
+        self.transition_error = None  # the exception a transition raised (a bug)
         self._srv: dict[Any, Any] = {}
         for srv in self.services:
             if srv.srv_type in (ChangeState, GetState, GetAvailableTransitions):
@@ -83,7 +86,12 @@ class ManagedNode(LifecycleNode):
     # -- transitions (rclpy's callbacks) ------------------------------------------------
     def _run(self, name: str) -> TransitionCallbackReturn:
         fn = getattr(self.owner, name, None)
-        why = fn() if fn is not None else None
+        try:
+            why = fn() if fn is not None else None
+        except Exception as exc:  # a bug, not a refusal: said with its traceback, never lost
+            self.get_logger().error(f"{name} raised:\n{traceback.format_exc()}")
+            self.transition_error: BaseException | None = exc
+            why = f"{type(exc).__name__}: {exc}"
         if why:
             self.last_refusal = f"{name} failed: {why}"
             self.get_logger().error(self.last_refusal)
