@@ -9,7 +9,7 @@ command -v "$py" >/dev/null || py=python3
 stamp=.venv/.requirements.sha
 want="$(sha256sum requirements.txt | cut -d' ' -f1)"
 if [ ! -x .venv/bin/python ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
-  echo "[setup] creating .venv and installing pinned requirements (about a minute)" >&2
+  echo "[setup] creating .venv and installing pinned requirements (the first time: minutes)" >&2
   "$py" -m venv .venv
   .venv/bin/python -m pip install -q --upgrade pip
   .venv/bin/python -m pip install -q -r requirements.txt

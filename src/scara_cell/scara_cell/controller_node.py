@@ -257,6 +257,7 @@ class ControllerNode:
         self.timing = timing_stats(self.arrivals, self.computes, self.dt)
         self.timing["learning_events"] = list(events[seen:])
         self.health.learnt(np.degrees(np.sqrt(self.sq / max(self.n, 1))), events[seen:])
+        self.health.iteration = self.ctrl.memory.iterations  # kept after a cleanup
         self.node.get_logger().info(
             f"iteration learnt; control law {self.timing['compute_us']['p50']:.0f} us per "
             f"sample (p50), period p99 {self.timing['period_us']['p99']:.0f} us")
