@@ -14,8 +14,9 @@ import pytest
 from ros_helpers import Cell, Probe, coordinator_cmd, new_domain, ros_env
 
 pytestmark = pytest.mark.timeout(120)
-WARN_TEXT = ("refused 1 message(s); last: a command of run 'intruder' while no run is "
-             "armed (the last run is '{run}')")
+# (the coordinator released the plant after its last iteration: unconfigured)
+WARN_TEXT = ("refused 1 message(s); last: a command of run 'intruder' while /plant is "
+             "unconfigured (the last run is '{run}')")
 
 
 def _by_node(got: list, name: str, state: str = "") -> list:

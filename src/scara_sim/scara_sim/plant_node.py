@@ -338,6 +338,9 @@ class PlantNode:
             self.node.get_logger().warn(f"refused /{CMD_TOPIC}: "
                                         + self.node.refusal("a command"),
                                         throttle_duration_sec=1.0)
+            last = f"the last run is '{self.run_id}'" if self.run_id else "no run yet"
+            self.health.refused(f"a command of run '{cdr_header(data)[1]}' while /plant is "
+                                f"{self.node.state()} ({last})")
             return
         if not self.running:
             if self.report:
