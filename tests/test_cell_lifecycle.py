@@ -321,10 +321,13 @@ def test_a_domain_with_a_participant_is_never_leased(monkeypatch):
     on a domain of the range keeps that domain out of every lease."""
     from scara_cell.domain_leases import domain_ports_bound, lease_domain
 
-    monkeypatch.setenv("SCARA_TEST_DOMAINS", "123-124")
+    # two domains outside the suite's range whose RTPS ports (7400 + 250 d ...) lie below the
+    # kernel's ephemeral ports (32768-60999 here): 123-124 sat inside them, and any process's
+    # send socket bound there looked like a participant (seen in full runs, never alone)
+    monkeypatch.setenv("SCARA_TEST_DOMAINS", "36-37")
     other = subprocess.Popen([sys.executable, "-c", textwrap.dedent("""
         import sys, time, rclpy
-        rclpy.init(domain_id=123)
+        rclpy.init(domain_id=36)
         node = rclpy.create_node("someone_else")
         print("up", flush=True)
         time.sleep(30)
@@ -332,9 +335,9 @@ def test_a_domain_with_a_participant_is_never_leased(monkeypatch):
         stdout=subprocess.PIPE, text=True)
     try:
         assert other.stdout.readline() == "up\n"
-        assert domain_ports_bound(123) != []
+        assert domain_ports_bound(36) != []
         lease = lease_domain()
-        assert lease.domain == 124
+        assert lease.domain == 37
         lease.release()
     finally:
         other.kill()
