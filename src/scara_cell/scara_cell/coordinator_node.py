@@ -838,10 +838,11 @@ def _idle_server(coord: Coordinator) -> bool:
 
 
 def interrupted(coord: Coordinator, signum: int) -> int:
-    """SIGINT/SIGTERM: save the partial run (none for a serving cell between goals), exit
-    128 + signum."""
+    """SIGINT/SIGTERM: save the partial run, exit 128 + signum; a serving cell between goals
+    has nothing to save and stops cleanly (exit 0: how stop_cell.sh and run_experiment.sh
+    end it after its goal, so ros2run reports no failure)."""
     if _idle_server(coord):
-        return 128 + signum
+        return 0
     name = signal.Signals(signum).name
     where = f" during iteration {coord.k}" if coord.k else " before the first iteration"
     print(f"[coordinator] {name}{where}: stopping", file=sys.stderr, flush=True)
